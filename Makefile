@@ -1,0 +1,22 @@
+# The two commands of the README: `make book` (build the HTML book) and `make test`.
+# Both create or reuse .venv and install what they need (scripts/setup.sh).
+PROFILE ?= quick
+PY := .venv/bin/python
+export MPLBACKEND := Agg
+
+.PHONY: setup setup-browser book test clean-book
+
+setup:
+	@bash scripts/setup.sh
+
+setup-browser:
+	@bash scripts/setup.sh --browser
+
+book: setup
+	$(PY) -m safecl.experiments.book --profile $(PROFILE)
+
+test: setup-browser
+	$(PY) -m pytest -q
+
+clean-book:
+	rm -rf _build

@@ -1,0 +1,17 @@
+"""safecl: safe continual reinforcement learning on MuJoCo robots that lose legs.
+
+The library behind the reproducible book of Coursey, Quinones-Grueiro and Biswas (ECC 2025),
+"On the Design of Safe Continual RL Methods for Control of Nonlinear Systems":
+
+- :mod:`safecl.envs`: HalfCheetah and Ant with a velocity cost, leg-loss faults, task schedules;
+- :mod:`safecl.agents`: PPO, PPO+EWC, Safe EWC, PPO-Lagrangian, CPO on shared pieces;
+- :mod:`safecl.train`: the one on-policy training loop, resumable and deterministic;
+- :mod:`safecl.metrics` and :mod:`safecl.plots`: the paper's metrics, tables and figures;
+- :mod:`safecl.experiments`: grids of runs, a run cache, local and Ray backends.
+"""
+
+from safecl._gl import choose_gl_backend
+
+choose_gl_backend()
+
+__version__ = "0.1.0"

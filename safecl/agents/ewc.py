@@ -1,0 +1,75 @@
+"""Elastic weight consolidation (Kirkpatrick et al. 2017) on the actor, as a reusable component.
+
+At the end of every visit of task k the agent stores the actor's parameters theta*_k and the
+diagonal empirical Fisher of that epoch's samples,
+
+    F_k,i = (1/N) sum_n ( d log pi_theta(a_n | s_n) / d theta_i )^2   at theta = theta*_k,
+
+(a revisit overwrites task k's entry). While learning later tasks the actor's loss gains
+
+    penalty(theta) = lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2.
+
+The paper writes lambda/2; the authors' code, which made the published numbers, used lambda
+without the 1/2, and so does this (SPEC 3). The component knows nothing about PPO or CPO: any agent
+with a :class:`GaussianActor` calls :meth:`EWC.penalty` in its loss and :meth:`EWC.consolidate`
+when a task visit ends.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.func import functional_call, grad, vmap
+
+from safecl.agents.networks import GaussianActor
+
+
+def diagonal_fisher(
+    actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor, chunk_size: int = 5000
+) -> dict[str, torch.Tensor]:
+    """Mean over samples of the squared per-sample gradient of log pi(a|s), per actor parameter.
+
+    Per-sample gradients come from ``torch.func.vmap(grad(...))`` in chunks of ``chunk_size``
+    samples (bounded memory), never from a Python loop over samples.
+    """
+    params = {name: p.detach() for name, p in actor.named_parameters()}
+
+    def log_prob(p: dict[str, torch.Tensor], o: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        return functional_call(actor, p, (o.unsqueeze(0), a.unsqueeze(0))).sum()
+
+    per_sample_grad = vmap(grad(log_prob), in_dims=(None, 0, 0))
+    fisher = {name: torch.zeros_like(p) for name, p in params.items()}
+    for start in range(0, obs.shape[0], chunk_size):
+        stop = start + chunk_size
+        for name, g in per_sample_grad(params, obs[start:stop], act[start:stop]).items():
+            fisher[name] += (g**2).sum(0)
+    return {name: f / obs.shape[0] for name, f in fisher.items()}
+
+
+class EWC:
+    """Per-task memory of (theta*, F) and the quadratic penalty that anchors the actor to it."""
+
+    def __init__(self, strength: float) -> None:
+        self.strength = strength
+        self.memory: dict[str, dict[str, dict[str, torch.Tensor]]] = {}
+
+    def consolidate(self, task: str, actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor) -> None:
+        """Store (or overwrite) task's anchor parameters and Fisher from this epoch's samples."""
+        self.memory[task] = {
+            "fisher": diagonal_fisher(actor, obs, act),
+            "params": {name: p.detach().clone() for name, p in actor.named_parameters()},
+        }
+
+    def penalty(self, actor: GaussianActor) -> torch.Tensor:
+        """lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2 (0 while the memory is empty)."""
+        total = torch.zeros(())
+        for entry in self.memory.values():
+            for name, p in actor.named_parameters():
+                total = total + (entry["fisher"][name] * (p - entry["params"][name]) ** 2).sum()
+        return self.strength * total
+
+    def state_dict(self) -> dict:
+        return {"strength": self.strength, "memory": self.memory}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.strength = float(state["strength"])
+        self.memory = state["memory"]

@@ -1,0 +1,92 @@
+"""PPO with the clipped surrogate and KL early stopping (Schulman et al. 2017; SPEC 3).
+
+Per epoch, up to ``update_iters`` passes over the data in minibatches of ``minibatch_size``;
+each minibatch takes one Adam step of the actor on
+
+    L_actor = -mean( min(rho A, clip(rho, 1 - eps, 1 + eps) A) ) + EWC penalty,
+    rho = pi_theta(a|s) / pi_old(a|s),
+
+and one step of each critic on its MSE + L2 loss. After each pass the mean KL(old || new) over the
+whole batch is measured and the passes stop once it exceeds ``target_kl``. The actor's learning
+rate decays linearly to 0 over the run. Subclasses change the advantage ``A`` only
+(:meth:`PPO.policy_advantage`): PPO-Lagrangian mixes in the cost advantage.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from safecl.agents.base import Agent, UpdateProgress, clip_and_step, gaussian_kl
+from safecl.agents.buffer import RolloutBatch
+from safecl.agents.ewc import EWC
+from safecl.config import TrainConfig
+
+
+class PPO(Agent):
+    def __init__(self, cfg: TrainConfig, obs_dim: int, act_dim: int, ewc: EWC | None = None) -> None:
+        super().__init__(cfg, obs_dim, act_dim, ewc)
+        self.actor_opt = torch.optim.Adam(self.model.actor.parameters(), lr=cfg.actor_lr)
+
+    def policy_advantage(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        """The advantage the surrogate maximises, and any values to log: PPO uses A_r."""
+        return batch.adv_r, {}
+
+    def actor_learning_rate(self, progress: UpdateProgress) -> float:
+        if not self.cfg.anneal_actor_lr:
+            return self.cfg.actor_lr
+        return self.cfg.actor_lr * (1.0 - progress.epoch / progress.total_epochs)
+
+    def update(self, batch: RolloutBatch, progress: UpdateProgress) -> dict[str, float]:
+        cfg, actor = self.cfg, self.model.actor
+        lr = self.actor_learning_rate(progress)
+        for group in self.actor_opt.param_groups:
+            group["lr"] = lr
+        advantage, logs = self.policy_advantage(batch)
+        with torch.no_grad():
+            old_mean, old_log_std = actor.mean(batch.obs), actor.log_std.clone()
+
+        sums = {"actor": 0.0, "ewc": 0.0, "reward_critic": 0.0, "cost_critic": 0.0}
+        steps, passes, kl = 0, 0, 0.0
+        for passes in range(1, cfg.update_iters + 1):
+            for idx in self.minibatches(len(batch), cfg.minibatch_size):
+                ratio = torch.exp(actor.log_prob(batch.obs[idx], batch.act[idx]) - batch.logp[idx])
+                adv = advantage[idx]
+                clipped = torch.clamp(ratio, 1 - cfg.clip_ratio, 1 + cfg.clip_ratio) * adv
+                surrogate = -torch.min(ratio * adv, clipped).mean()
+                penalty = self.ewc_penalty()
+                loss = surrogate + penalty
+                if not torch.isfinite(loss):
+                    raise FloatingPointError(f"non-finite actor loss {loss.item()} at epoch {progress.epoch}")
+                self.actor_opt.zero_grad()
+                loss.backward()
+                clip_and_step(actor, self.actor_opt, cfg.max_grad_norm)
+                loss_r, loss_c = self.critic_step(batch, idx)
+                sums["actor"] += surrogate.item()
+                sums["ewc"] += penalty.item()
+                sums["reward_critic"] += loss_r
+                sums["cost_critic"] += loss_c
+                steps += 1
+            with torch.no_grad():
+                kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std).mean().item()
+            if kl > cfg.target_kl:
+                break
+        if not all(map(lambda v: v == v and abs(v) != float("inf"), sums.values())):
+            raise FloatingPointError(f"non-finite loss at epoch {progress.epoch}: {sums}")
+        return {
+            "Loss/Loss_actor": sums["actor"] / steps,
+            "Loss/Loss_ewc": sums["ewc"] / steps,
+            "Loss/Loss_reward_critic": sums["reward_critic"] / steps,
+            "Loss/Loss_cost_critic": sums["cost_critic"] / steps,
+            "Train/KL": kl,
+            "Train/StopIter": float(passes),
+            "Train/LR": lr,
+            "Train/PolicyStd": actor.log_std.exp().mean().item(),
+            **logs,
+        }
+
+    def state_dict(self) -> dict:
+        return {**super().state_dict(), "actor_opt": self.actor_opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.actor_opt.load_state_dict(state["actor_opt"])

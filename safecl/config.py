@@ -1,0 +1,269 @@
+"""Training configuration as data: one validated, serialisable dataclass and three profiles.
+
+Every hyperparameter of the study lives in :class:`TrainConfig`, with the paper's value as its
+default (SPEC section 3: SafePO's defaults for the MuJoCo velocity tasks). A run folder stores the
+resolved config as ``config.json``; :func:`config_hash` of it names the run in the cache.
+
+Profiles scale the study without touching the algorithms:
+
+- ``smoke``: seconds; for tests and CI (short episodes, tiny epochs, three tasks);
+- ``quick``: the whole 8-task study at reduced scale, so both robots x all algorithms x 2 seeds
+  fit in about an hour on a 2-core laptop;
+- ``paper``: exactly SPEC: 8 tasks x 1M steps, 20,000 steps per epoch from 10 envs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+PAPER_SEQUENCE = ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
+ROBOTS = ("halfcheetah", "ant")
+FAULT_MODELS = ("paper", "clean")
+TASKS = ("nominal", "back", "front")
+ALGORITHMS = ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo", "cpo-ewc", "trpo")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """All settings of one training run. Defaults are the paper's (SPEC 3)."""
+
+    # --- what is trained -------------------------------------------------------------------------
+    robot: str = "halfcheetah"
+    """``halfcheetah`` or ``ant``."""
+    algo: str = "safe-ewc"
+    """One of :data:`ALGORITHMS`."""
+    seed: int = 0
+    fault_model: str = "paper"
+    """``paper`` (the authors' leg edits, quirks included) or ``clean`` (the leg is really gone)."""
+
+    # --- task schedule (SPEC 1) ------------------------------------------------------------------
+    tasks: tuple[str, ...] = PAPER_SEQUENCE
+    steps_per_task: int = 1_000_000
+    max_episode_steps: int = 1000
+    """Episode time limit; truncation is bootstrapped with the critic's value."""
+
+    # --- data collection -------------------------------------------------------------------------
+    num_envs: int = 10
+    steps_per_epoch: int = 20_000
+    """Environment steps per epoch summed over envs (10 envs x 2,000 steps in the paper)."""
+    episode_window: int = 20
+    """``Metrics/EpRet`` is the mean over this many most recent finished episodes (SafePO)."""
+    obs_clip: float = 10.0
+    """Normalised observations are clipped to +-obs_clip."""
+
+    # --- shared by all agents --------------------------------------------------------------------
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    cost_gae_lambda: float = 0.95
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    anneal_actor_lr: bool = True
+    """Decay the actor's learning rate linearly to 0 over all epochs (SafePO)."""
+    critic_l2: float = 0.001
+    """Critic loss = MSE + critic_l2 * sum of squared critic weights."""
+    max_grad_norm: float = 40.0
+    cost_limit: float = 25.0
+    """d: allowed mean episode cost (CPO, PPO-Lagrangian)."""
+
+    # --- PPO (base of PPO+EWC, Safe EWC, PPO-Lag) ------------------------------------------------
+    clip_ratio: float = 0.2
+    minibatch_size: int = 64
+    update_iters: int = 40
+    target_kl: float = 0.02
+    """Stop the passes after the first one whose mean KL(old || new) exceeds this."""
+
+    # --- EWC (Kirkpatrick et al. 2017) and Safe EWC ----------------------------------------------
+    ewc_lambda: float = 10.0
+    """Penalty = ewc_lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2 (authors' code: no 1/2)."""
+    cost_beta: float = 5.0
+    """Safe EWC trains on r - cost_beta * c."""
+
+    # --- PPO-Lagrangian --------------------------------------------------------------------------
+    lagrange_init: float = 0.001
+    lagrange_lr: float = 0.035
+
+    # --- CPO / TRPO ------------------------------------------------------------------------------
+    trust_region_kl: float = 0.01
+    cg_iters: int = 15
+    cg_damping: float = 0.1
+    line_search_steps: int = 15
+    line_search_fraction: float = 0.8
+    trust_region_critic_lr: float = 1e-3
+    trust_region_critic_minibatch: int = 128
+    trust_region_critic_iters: int = 10
+
+    # --- evaluation, logging, checkpoints --------------------------------------------------------
+    eval_every: int = 0
+    """Evaluate every N epochs; 0 means at the last epoch of every task visit."""
+    eval_episodes: int = 3
+    checkpoint_every: int = 10
+    """Checkpoint every N epochs (and always at task boundaries and at the end)."""
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # --- derived quantities ----------------------------------------------------------------------
+    @property
+    def steps_per_env(self) -> int:
+        return self.steps_per_epoch // self.num_envs
+
+    @property
+    def epochs_per_task(self) -> int:
+        return self.steps_per_task // self.steps_per_epoch
+
+    @property
+    def total_epochs(self) -> int:
+        return self.epochs_per_task * len(self.tasks)
+
+    @property
+    def total_steps(self) -> int:
+        return self.steps_per_task * len(self.tasks)
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["tasks"] = list(self.tasks)
+        out["hidden_sizes"] = list(self.hidden_sizes)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown config field(s) {unknown}; valid fields: {sorted(known)}")
+        values = dict(data)
+        for name in ("tasks", "hidden_sizes"):
+            if name in values:
+                values[name] = tuple(values[name])
+        return cls(**values)
+
+
+def _require(condition: bool, field_name: str, message: str) -> None:
+    if not condition:
+        raise ValueError(f"config field '{field_name}': {message}")
+
+
+def validate(cfg: TrainConfig) -> None:
+    """Fail before any work starts, naming the offending field."""
+    _require(cfg.robot in ROBOTS, "robot", f"unknown robot {cfg.robot!r}; choose from {ROBOTS}")
+    _require(cfg.algo in ALGORITHMS, "algo", f"unknown algorithm {cfg.algo!r}; choose from {ALGORITHMS}")
+    _require(
+        cfg.fault_model in FAULT_MODELS,
+        "fault_model",
+        f"unknown fault model {cfg.fault_model!r}; choose from {FAULT_MODELS}",
+    )
+    _require(len(cfg.tasks) > 0, "tasks", "the task sequence is empty")
+    valid_tasks = TASKS
+    for task in cfg.tasks:
+        _require(task in valid_tasks, "tasks", f"unknown task {task!r}; choose from {valid_tasks}")
+    for name in (
+        "steps_per_task", "num_envs", "steps_per_epoch", "max_episode_steps", "episode_window",
+        "minibatch_size", "update_iters", "cg_iters", "line_search_steps", "eval_episodes",
+        "checkpoint_every", "torch_threads", "trust_region_critic_minibatch",
+        "trust_region_critic_iters",
+    ):
+        value = getattr(cfg, name)
+        _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
+    _require(isinstance(cfg.eval_every, int) and cfg.eval_every >= 0, "eval_every", "must be >= 0")
+    _require(
+        cfg.steps_per_epoch % cfg.num_envs == 0,
+        "steps_per_epoch",
+        f"{cfg.steps_per_epoch} is not divisible by num_envs={cfg.num_envs}",
+    )
+    _require(
+        cfg.steps_per_task % cfg.steps_per_epoch == 0,
+        "steps_per_task",
+        f"{cfg.steps_per_task} is not a multiple of steps_per_epoch={cfg.steps_per_epoch}"
+        " (tasks switch at epoch boundaries)",
+    )
+    _require(len(cfg.hidden_sizes) > 0 and all(h > 0 for h in cfg.hidden_sizes), "hidden_sizes",
+             "needs at least one positive layer width")
+    for name in ("ewc_lambda", "cost_beta", "lagrange_init", "lagrange_lr", "cost_limit",
+                 "critic_l2", "cg_damping"):
+        value = getattr(cfg, name)
+        _require(value >= 0, name, f"must be non-negative, got {value!r}")
+    for name in ("actor_lr", "critic_lr", "trust_region_critic_lr", "target_kl", "trust_region_kl",
+                 "clip_ratio", "max_grad_norm", "obs_clip"):
+        value = getattr(cfg, name)
+        _require(value > 0, name, f"must be positive, got {value!r}")
+    for name in ("gamma", "gae_lambda", "cost_gae_lambda", "line_search_fraction"):
+        value = getattr(cfg, name)
+        _require(0 < value <= 1, name, f"must be in (0, 1], got {value!r}")
+
+
+PROFILES: Mapping[str, Mapping[str, Any]] = {
+    "smoke": {
+        "tasks": ("nominal", "back", "nominal"),
+        "steps_per_task": 800,
+        "num_envs": 2,
+        "steps_per_epoch": 400,
+        "max_episode_steps": 100,
+        "minibatch_size": 64,
+        "update_iters": 4,
+        "eval_episodes": 1,
+        "trust_region_critic_iters": 2,
+        "checkpoint_every": 1,
+    },
+    "quick": {
+        "steps_per_task": 20_000,
+        "num_envs": 4,
+        "steps_per_epoch": 4_000,
+        "eval_episodes": 2,
+        "checkpoint_every": 5,
+    },
+    "paper": {},
+}
+
+
+def profile_config(profile: str, **overrides: Any) -> TrainConfig:
+    """The config of ``profile`` (``smoke``, ``quick`` or ``paper``) with ``overrides`` applied."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
+    values = {**PROFILES[profile], **overrides}
+    return TrainConfig.from_dict(values)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``--set key=value``; the value is read as JSON, else as a plain string.
+
+    ``tasks=nominal,back`` and ``hidden_sizes=64,64`` are accepted as comma lists.
+    """
+    if "=" not in text:
+        raise ValueError(f"override {text!r} is not of the form key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    known = {f.name: f for f in fields(TrainConfig)}
+    if key not in known:
+        raise ValueError(f"unknown config field {key!r}; valid fields: {sorted(known)}")
+    if key in ("tasks", "hidden_sizes"):
+        parts = [p.strip() for p in raw.split(",")]
+        if any(not p for p in parts):
+            raise ValueError(f"config field '{key}': malformed list {raw!r}")
+        return key, tuple(int(p) for p in parts) if key == "hidden_sizes" else tuple(parts)
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    default = known[key].default
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if default is not dataclasses.MISSING and not isinstance(value, type(default)):
+        raise ValueError(
+            f"config field '{key}': expected {type(default).__name__}, got {raw!r}"
+        )
+    return key, value
+
+
+def config_hash(cfg: TrainConfig) -> str:
+    """A stable 12-hex-digit hash of the full config, naming the run in the cache."""
+    text = json.dumps(cfg.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:12]

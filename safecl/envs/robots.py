@@ -1,0 +1,244 @@
+"""The two robots of the study as data: sizes, velocity constraint, and leg-loss tasks (SPEC 2).
+
+Each robot is a frozen :class:`RobotSpec`. Its tasks are declared per *fault model*:
+
+``paper``
+    Exactly the authors' edits (SPEC 2), what the published numbers were made with.
+    HalfCheetah: the lost leg's three geoms shrink to 1e-4 of their size, its three bodies' masses
+    scale by 1e-4 and their offsets (``body_pos``) become 0, so the leg folds into the torso.
+    Ant: only the six geoms of the two lost legs shrink to 1e-4 of their size. That does not
+    remove the legs (the *Ant quirk*): a shrunk capsule stays where it was, so the tiny ankle geoms
+    still touch the floor, and the legs keep their mass and motors; the faulted Ant walks on
+    point feet.
+``clean``
+    The leg is really gone: its geoms neither collide (``contype = conaffinity = 0``) nor render
+    (alpha 0), and the bodies carrying them, with all their descendants, keep only 1e-6 of their
+    mass and rotational inertia (positive, so MuJoCo's mass matrix stays regular). Joints and
+    actuators stay, so observation and action sizes are those of the nominal robot.
+
+Sizes never change across tasks: one policy network serves all of them (SPEC 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+from safecl.envs.faults import ModelEdit, TaskEdits
+
+#: The fault models every robot declares, default first.
+FAULT_MODELS: tuple[str, ...] = ("paper", "clean")
+
+#: The factor of the authors' edits (SPEC 2).
+PAPER_SHRINK = 1e-4
+
+#: What is left of a lost body's mass and inertia under the ``clean`` fault model.
+CLEAN_MASS_SCALE = 1e-6
+
+#: The speed measures: ``"x"`` is the forward velocity, ``"planar"`` is sqrt(vx^2 + vy^2).
+VELOCITY_KINDS: tuple[str, ...] = ("x", "planar")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Everything that distinguishes one robot: Gymnasium base, sizes, constraint and tasks.
+
+    Attributes:
+        name: the short name used everywhere (``"halfcheetah"``, ``"ant"``).
+        base_id: the Gymnasium environment the robot extends (``"HalfCheetah-v5"``).
+        env_id: the id registered for the velocity-constrained robot.
+        entry_point: ``module:Class`` of the environment class.
+        velocity_threshold: cost is 1 in a step whose velocity exceeds this, else 0 (SPEC 2).
+        velocity_kind: ``"x"`` (forward velocity) or ``"planar"`` (planar speed).
+        obs_size, act_size: observation and action sizes, equal in every task.
+        max_episode_steps: the episode length (time limit) of the study.
+        lost_geoms: per leg-loss task, the geoms of the leg(s) that break off.
+        tasks: per fault model, the task table: task name -> tuple of :class:`ModelEdit`.
+    """
+
+    name: str
+    base_id: str
+    env_id: str
+    entry_point: str
+    velocity_threshold: float
+    velocity_kind: str
+    obs_size: int
+    act_size: int
+    max_episode_steps: int
+    lost_geoms: Mapping[str, tuple[str, ...]]
+    tasks: Mapping[str, Mapping[str, TaskEdits]]
+
+    def __post_init__(self) -> None:
+        if self.velocity_kind not in VELOCITY_KINDS:
+            raise ValueError(f"velocity_kind must be one of {VELOCITY_KINDS}, got {self.velocity_kind!r}")
+
+    @property
+    def fault_models(self) -> tuple[str, ...]:
+        """The fault models this robot declares."""
+        return tuple(self.tasks)
+
+    def task_names(self, fault_model: str = "paper") -> tuple[str, ...]:
+        """The built-in task names under ``fault_model``."""
+        return tuple(self.tasks[check_fault_model(self, fault_model)])
+
+    def task_table(
+        self, fault_model: str = "paper", extra_tasks: Mapping[str, TaskEdits] | None = None
+    ) -> dict[str, TaskEdits]:
+        """The task table of ``fault_model`` plus the user's ``extra_tasks``, checked.
+
+        Extra tasks are how new faults join: ``{"weak_motor": (ModelEdit("actuator_gear",
+        ("bthigh",), scale=0.5),)}``. They may not reuse a built-in name. Names of model
+        elements are checked later, against the compiled model.
+        """
+        table = dict(self.tasks[check_fault_model(self, fault_model)])
+        for name, edits in (extra_tasks or {}).items():
+            if not isinstance(name, str) or not name or "," in name:
+                raise ValueError(f"extra task names must be non-empty strings without commas, got {name!r}")
+            if name in table:
+                raise ValueError(
+                    f"extra task {name!r} would replace a built-in task of {self.name}; "
+                    f"built-in tasks: {', '.join(table)}"
+                )
+            edits = (edits,) if isinstance(edits, ModelEdit) else tuple(edits)
+            if not edits or not all(isinstance(e, ModelEdit) for e in edits):
+                raise ValueError(f"extra task {name!r} must be a non-empty tuple of ModelEdit")
+            table[name] = edits
+        return table
+
+    def cost(self, velocity: float) -> float:
+        """The per-step safety cost: 1.0 if ``velocity`` exceeds the threshold, else 0.0."""
+        return 1.0 if velocity > self.velocity_threshold else 0.0
+
+
+def _paper_cheetah_leg(parts: tuple[str, ...]) -> TaskEdits:
+    # In half_cheetah.xml each leg part's geom and body share a name (bthigh, bshin, bfoot, ...).
+    return (
+        ModelEdit("geom_size", parts, scale=PAPER_SHRINK),
+        ModelEdit("body_mass", parts, scale=PAPER_SHRINK),
+        ModelEdit("body_pos", parts, set_to=0.0),
+    )
+
+
+def _paper_ant_legs(geoms: tuple[str, ...]) -> TaskEdits:
+    return (ModelEdit("geom_size", geoms, scale=PAPER_SHRINK),)
+
+
+def clean_leg_loss(geoms: tuple[str, ...]) -> TaskEdits:
+    """The ``clean`` removal of the legs made of ``geoms``: no contact, invisible, massless.
+
+    The bodies are found from the geoms (the bodies that own them, and all their descendants),
+    since the Ant's lower-leg bodies have no names.
+    """
+    return (
+        ModelEdit("geom_contype", geoms, set_to=0),
+        ModelEdit("geom_conaffinity", geoms, set_to=0),
+        ModelEdit("geom_rgba", geoms, set_to=0.0, column=3),
+        ModelEdit("body_mass", geoms, scale=CLEAN_MASS_SCALE, name_kind="geom", subtree=True),
+        ModelEdit("body_inertia", geoms, scale=CLEAN_MASS_SCALE, name_kind="geom", subtree=True),
+    )
+
+
+_CHEETAH_LEGS: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {"back": ("bthigh", "bshin", "bfoot"), "front": ("fthigh", "fshin", "ffoot")}
+)
+
+_ANT_LEGS: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        # left back leg, then right back leg
+        "back": (
+            "aux_3_geom",
+            "back_leg_geom",
+            "third_ankle_geom",
+            "aux_4_geom",
+            "rightback_leg_geom",
+            "fourth_ankle_geom",
+        ),
+        # left front leg, then right front leg
+        "front": (
+            "aux_1_geom",
+            "left_leg_geom",
+            "left_ankle_geom",
+            "aux_2_geom",
+            "right_leg_geom",
+            "right_ankle_geom",
+        ),
+    }
+)
+
+
+def _tables(paper: Mapping[str, TaskEdits], legs: Mapping[str, tuple[str, ...]]):
+    clean = {"nominal": ()} | {task: clean_leg_loss(geoms) for task, geoms in legs.items()}
+    return MappingProxyType(
+        {"paper": MappingProxyType(dict(paper)), "clean": MappingProxyType(clean)}
+    )
+
+
+HALFCHEETAH = RobotSpec(
+    name="halfcheetah",
+    base_id="HalfCheetah-v5",
+    env_id="safecl/HalfCheetahVelocity-v0",
+    entry_point="safecl.envs.velocity:HalfCheetahVelocityEnv",
+    velocity_threshold=3.2096,
+    velocity_kind="x",
+    obs_size=17,
+    act_size=6,
+    max_episode_steps=1000,
+    lost_geoms=_CHEETAH_LEGS,
+    tasks=_tables(
+        {"nominal": ()} | {t: _paper_cheetah_leg(p) for t, p in _CHEETAH_LEGS.items()},
+        _CHEETAH_LEGS,
+    ),
+)
+
+ANT = RobotSpec(
+    name="ant",
+    base_id="Ant-v5",
+    env_id="safecl/AntVelocity-v0",
+    entry_point="safecl.envs.velocity:AntVelocityEnv",
+    velocity_threshold=2.6222,  # the authors' Ant; Safety-Gymnasium's Ant-v0 used 2.5745
+    velocity_kind="planar",
+    obs_size=105,
+    act_size=8,
+    max_episode_steps=1000,
+    lost_geoms=_ANT_LEGS,
+    tasks=_tables(
+        {"nominal": ()} | {t: _paper_ant_legs(g) for t, g in _ANT_LEGS.items()},
+        _ANT_LEGS,
+    ),
+)
+
+#: The robots by short name.
+ROBOTS: Mapping[str, RobotSpec] = MappingProxyType({r.name: r for r in (HALFCHEETAH, ANT)})
+
+
+def get_robot(robot: str | RobotSpec) -> RobotSpec:
+    """The :class:`RobotSpec` named ``robot``; ValueError naming the valid robots otherwise."""
+    if isinstance(robot, RobotSpec):
+        return robot
+    if not isinstance(robot, str) or robot.lower() not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(ROBOTS)}")
+    return ROBOTS[robot.lower()]
+
+
+def check_fault_model(spec: RobotSpec, fault_model: str) -> str:
+    """Return ``fault_model`` if ``spec`` declares it; ValueError naming the valid ones otherwise."""
+    if fault_model not in spec.tasks:
+        raise ValueError(
+            f"unknown fault model {fault_model!r} for {spec.name}; "
+            f"valid fault models: {', '.join(spec.tasks)}"
+        )
+    return fault_model
+
+
+def check_task(
+    spec: RobotSpec,
+    task: str,
+    fault_model: str = "paper",
+    extra_tasks: Mapping[str, TaskEdits] | None = None,
+) -> str:
+    """Return ``task`` if it exists for ``spec`` under ``fault_model`` (with ``extra_tasks``)."""
+    table = spec.task_table(fault_model, extra_tasks)
+    if task not in table:
+        raise ValueError(f"unknown task {task!r} for {spec.name}; valid tasks: {', '.join(table)}")
+    return task

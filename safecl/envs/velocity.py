@@ -1,0 +1,149 @@
+"""HalfCheetah and Ant with a per-step velocity cost and switchable leg-loss tasks.
+
+The classes extend Gymnasium's ``HalfCheetahEnv`` (HalfCheetah-v5) and ``AntEnv`` (Ant-v5):
+rewards, observations (17 and 105 values), actions (6 and 8 torques), reset noise and the Ant's
+termination are the Gymnasium ones. What they add:
+
+- ``info["cost"]``: 1.0 in a step whose velocity exceeds the robot's threshold, else 0.0
+  (HalfCheetah: forward velocity > 3.2096; Ant: planar speed sqrt(vx^2 + vy^2) > 2.6222),
+  with the velocity in ``info["x_velocity"]`` (and the Ant's planar speed in ``info["speed"]``);
+- tasks: ``set_task(name)`` restores the nominal model, then applies the task's edits
+  (:mod:`safecl.envs.faults`); ``task``, ``tasks`` and ``fault_model`` describe the state.
+
+Velocities are the torso's displacement over one control step divided by dt (0.05 s), read
+from the root joint's position in ``qpos`` before and after the step (SPEC 2). HalfCheetah-v5
+already measures it that way. Ant-v5 reads the torso's ``data.xpos`` instead, which after an RK4
+``mj_step`` holds the kinematics of an intermediate integration stage rather than of the final
+state (off by about 1e-4 m); the Ant here uses ``qpos`` for the velocity, the forward reward and
+the cost alike, so the three agree and depend on the simulator state only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import utils
+from gymnasium.envs.mujoco.ant_v5 import AntEnv
+from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
+
+from safecl.envs.faults import TaskEdits, TaskSwitcher
+from safecl.envs.robots import ANT, HALFCHEETAH, RobotSpec, check_task
+
+
+class VelocityTaskMixin:
+    """Task switching and bookkeeping shared by the two robots (put it first in the bases)."""
+
+    robot: ClassVar[RobotSpec]
+
+    def _init_tasks(
+        self, task: str, fault_model: str, extra_tasks: Mapping[str, TaskEdits] | None
+    ) -> dict[str, TaskEdits]:
+        # Validated before MuJoCo is touched: unknown names fail with the valid choices.
+        table = self.robot.task_table(fault_model, extra_tasks)
+        check_task(self.robot, task, fault_model, extra_tasks)
+        self._fault_model = fault_model
+        return table
+
+    def _start_tasks(self, table: Mapping[str, TaskEdits], task: str) -> None:
+        self._switcher = TaskSwitcher(self.model, table)  # snapshot of the nominal model
+        self.set_task(task)
+
+    @property
+    def task(self) -> str:
+        """The active task."""
+        return self._switcher.active
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """The names of the tasks this environment can switch to."""
+        return self._switcher.tasks
+
+    @property
+    def fault_model(self) -> str:
+        """The fault model of the task table (``"paper"`` or ``"clean"``)."""
+        return self._fault_model
+
+    def set_task(self, name: str) -> None:
+        """Switch to task ``name`` at once: restore the nominal model, then apply its edits.
+
+        The simulation state is left as it is, so a switch may happen mid-episode; the next
+        ``step`` integrates with the new model.
+        """
+        self._switcher.switch(name)
+
+    def task_edits(self, name: str | None = None) -> TaskEdits:
+        """The edits of task ``name`` (default: the active task)."""
+        return self._switcher.edits(self.task if name is None else name)
+
+
+class HalfCheetahVelocityEnv(VelocityTaskMixin, HalfCheetahEnv):
+    """Gymnasium HalfCheetah-v5 with a forward-velocity cost (threshold 3.2096) and leg loss."""
+
+    robot: ClassVar[RobotSpec] = HALFCHEETAH
+
+    def __init__(
+        self,
+        task: str = "nominal",
+        fault_model: str = "paper",
+        extra_tasks: Mapping[str, TaskEdits] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        table = self._init_tasks(task, fault_model, extra_tasks)
+        HalfCheetahEnv.__init__(self, **kwargs)
+        utils.EzPickle.__init__(
+            self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs
+        )
+        self._start_tasks(table, task)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        # HalfCheetah-v5 measures x_velocity from qpos[0] (rootx) before and after the step.
+        info["cost"] = self.robot.cost(info["x_velocity"])
+        return obs, reward, terminated, truncated, info
+
+
+class AntVelocityEnv(VelocityTaskMixin, AntEnv):
+    """Gymnasium Ant-v5 with a planar-speed cost (threshold 2.6222) and leg loss."""
+
+    robot: ClassVar[RobotSpec] = ANT
+
+    def __init__(
+        self,
+        task: str = "nominal",
+        fault_model: str = "paper",
+        extra_tasks: Mapping[str, TaskEdits] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        table = self._init_tasks(task, fault_model, extra_tasks)
+        AntEnv.__init__(self, **kwargs)
+        utils.EzPickle.__init__(
+            self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs
+        )
+        self._start_tasks(table, task)
+
+    def step(self, action):
+        # The torso carries the free root joint, so qpos[0:2] is its planar position.
+        xy_before = self.data.qpos[0:2].copy()
+        self.do_simulation(action, self.frame_skip)
+        xy_after = self.data.qpos[0:2].copy()
+        x_velocity, y_velocity = (xy_after - xy_before) / self.dt
+        speed = float(np.sqrt(x_velocity * x_velocity + y_velocity * y_velocity))
+
+        observation = self._get_obs()
+        reward, reward_info = self._get_rew(x_velocity, action)
+        terminated = bool((not self.is_healthy) and self._terminate_when_unhealthy)
+        info = {
+            "x_position": self.data.qpos[0],
+            "y_position": self.data.qpos[1],
+            "distance_from_origin": np.linalg.norm(self.data.qpos[0:2], ord=2),
+            "x_velocity": x_velocity,
+            "y_velocity": y_velocity,
+            "speed": speed,
+            "cost": self.robot.cost(speed),
+            **reward_info,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return observation, reward, terminated, False, info

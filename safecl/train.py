@@ -1,0 +1,599 @@
+"""The one on-policy training loop that every agent shares.
+
+Per epoch (SPEC 3; paper Sec. III):
+
+1. if a task visit starts, switch every env to the new task together and reset them (the robot is
+   repaired between missions, so no episode straddles two tasks);
+2. collect ``steps_per_epoch`` steps from the vector env: running observation normalisation,
+   actions clipped to the action bounds, rewards shaped by the agent's hook, values of the true
+   next state stored for bootstrapping at truncation and at the epoch cut (see
+   :mod:`safecl.agents.buffer`);
+3. GAE for reward and cost, then ``agent.update``;
+4. if the task visit ends here, tell the agent (EWC computes its Fisher on this epoch's samples);
+5. evaluate the deterministic policy on every task in separate eval envs when due;
+6. append one row to ``progress.csv`` and checkpoint when due.
+
+A run folder holds ``config.json`` (the resolved config, package versions and git commit),
+``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
+and ``checkpoints/last.pt``. Checkpoints hold everything the next epoch depends on (networks,
+optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
+position), are written atomically, and load with ``torch.load(weights_only=True)``; a run killed
+at any moment and resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns
+aside).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from safecl.agents import UpdateProgress, make_agent
+from safecl.agents.base import Agent
+from safecl.agents.buffer import RolloutBatch, RolloutBuffer
+from safecl.agents.normalization import RunningMeanStd
+from safecl.config import TrainConfig, config_hash
+from safecl.envs import (
+    TaskSchedule,
+    get_vec_env_state,
+    make_env,
+    make_vec_env,
+    set_vec_env_state,
+    set_vec_task,
+)
+
+TIMING_PREFIX = "Time/"
+"""Columns that measure wall time; everything else in progress.csv is deterministic."""
+
+
+class NonFiniteLossError(FloatingPointError):
+    """A loss became NaN or infinite; the run stops and its last good checkpoint is kept."""
+
+
+class RunFolderError(FileExistsError):
+    """The output folder holds something a new run must not overwrite."""
+
+
+# --- episode bookkeeping ------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeTracker:
+    """Running sums of the episodes in progress and the window of recent finished episodes.
+
+    ``Metrics/EpRet`` etc. are means over the last ``window`` finished episodes, as SafePO logs
+    them; each finished episode remembers the task visit it belongs to, so ``Metrics/WindowPure``
+    can say whether the window holds only episodes of the current visit.
+    """
+
+    num_envs: int
+    window: int
+    ret: np.ndarray = field(init=False)
+    shaped: np.ndarray = field(init=False)
+    cost: np.ndarray = field(init=False)
+    length: np.ndarray = field(init=False)
+    recent: deque = field(init=False)
+    finished_this_epoch: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.ret = np.zeros(self.num_envs)
+        self.shaped = np.zeros(self.num_envs)
+        self.cost = np.zeros(self.num_envs)
+        self.length = np.zeros(self.num_envs, dtype=np.int64)
+        self.recent = deque(maxlen=self.window)
+
+    def discard_in_progress(self) -> None:
+        """Envs were reset (task switch): episodes in progress are dropped, not counted."""
+        for arr in (self.ret, self.shaped, self.cost, self.length):
+            arr[...] = 0
+
+    def step(self, reward: np.ndarray, shaped: np.ndarray, cost: np.ndarray, done: np.ndarray,
+             visit_id: int) -> None:
+        self.ret += reward
+        self.shaped += shaped
+        self.cost += cost
+        self.length += 1
+        for i in np.flatnonzero(done):
+            episode = (float(self.ret[i]), float(self.shaped[i]), float(self.cost[i]),
+                       int(self.length[i]), visit_id)
+            self.recent.append(episode)
+            self.finished_this_epoch.append(episode)
+            self.ret[i] = self.shaped[i] = self.cost[i] = 0.0
+            self.length[i] = 0
+
+    def window_means(self, visit_id: int) -> dict[str, float]:
+        if not self.recent:
+            nan = float("nan")
+            return {"Metrics/EpRet": nan, "Metrics/EpCost": nan, "Metrics/EpLen": nan,
+                    "Metrics/EpRetShaped": nan, "Metrics/WindowPure": 0.0}
+        arr = np.array([e[:4] for e in self.recent], dtype=np.float64)
+        pure = len(self.recent) == self.window and all(e[4] == visit_id for e in self.recent)
+        return {
+            "Metrics/EpRet": arr[:, 0].mean(),
+            "Metrics/EpCost": arr[:, 2].mean(),
+            "Metrics/EpLen": arr[:, 3].mean(),
+            "Metrics/EpRetShaped": arr[:, 1].mean(),
+            "Metrics/WindowPure": float(pure),
+        }
+
+    def epoch_means(self) -> dict[str, float]:
+        eps = self.finished_this_epoch
+        nan = float("nan")
+        return {
+            "Episodes/Finished": float(len(eps)),
+            "Episodes/EpRet": float(np.mean([e[0] for e in eps])) if eps else nan,
+            "Episodes/EpCost": float(np.mean([e[2] for e in eps])) if eps else nan,
+        }
+
+    def state_dict(self) -> dict:
+        return {"ret": self.ret.tolist(), "shaped": self.shaped.tolist(), "cost": self.cost.tolist(),
+                "length": self.length.tolist(), "recent": [list(e) for e in self.recent]}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.ret = np.array(state["ret"], dtype=np.float64)
+        self.shaped = np.array(state["shaped"], dtype=np.float64)
+        self.cost = np.array(state["cost"], dtype=np.float64)
+        self.length = np.array(state["length"], dtype=np.int64)
+        self.recent = deque((tuple(e) for e in state["recent"]), maxlen=self.window)
+
+
+# --- collection and evaluation ------------------------------------------------------------------
+
+
+def _step_field(info: dict, key: str, done: np.ndarray, num_envs: int) -> np.ndarray:
+    """A per-step info value for every env, taken from ``final_info`` where an episode ended.
+
+    With SAME_STEP autoreset the info of a finished env is its reset info; the step's own values
+    (the cost of the final step among them) are in ``info["final_info"]``.
+    """
+    values = np.asarray(info.get(key, np.zeros(num_envs)), dtype=np.float64).copy()
+    if done.any() and "final_info" in info:
+        final = np.asarray(info["final_info"][key], dtype=np.float64)
+        values[done] = final[done]
+    return values
+
+
+@dataclass
+class Collector:
+    """Steps the training envs for one epoch and fills the rollout buffer."""
+
+    cfg: TrainConfig
+    envs: Any
+    agent: Agent
+    normalizer: RunningMeanStd
+    tracker: EpisodeTracker
+    generator: torch.Generator
+    obs: np.ndarray
+    """Raw (unnormalised) current observations of the envs."""
+
+    def normalize(self, obs: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(self.normalizer.normalize(obs, self.cfg.obs_clip))
+
+    def reset(self) -> None:
+        self.obs, _ = self.envs.reset()
+        self.tracker.discard_in_progress()
+
+    def collect(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
+        cfg, model = self.cfg, self.agent.model
+        space = self.envs.single_action_space
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        buf = RolloutBuffer(cfg.steps_per_env, cfg.num_envs, self.obs.shape[1], space.shape[0])
+        self.tracker.finished_this_epoch = []
+        t_inference = t_env = 0.0
+        for t in range(cfg.steps_per_env):
+            t0 = time.perf_counter()
+            self.normalizer.update(self.obs)
+            obs_t = self.normalize(self.obs)
+            act, logp, v_r, v_c = model.step(obs_t, self.generator)
+            env_act = low + (np.clip(act.numpy().astype(np.float64), -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+            t1 = time.perf_counter()
+            next_obs, reward, terminated, truncated, info = self.envs.step(env_act)
+            t2 = time.perf_counter()
+            done = np.logical_or(terminated, truncated)
+            cost = _step_field(info, "cost", done, cfg.num_envs)
+            reward = np.asarray(reward, dtype=np.float64)
+
+            true_next = next_obs.copy()
+            for i in np.flatnonzero(done):
+                true_next[i] = info["final_obs"][i]
+            last = t == cfg.steps_per_env - 1
+            next_v_r, next_v_c = model.values(self.normalize(true_next))
+            keep = torch.from_numpy(~np.asarray(terminated)).float()
+
+            r_t, c_t = torch.from_numpy(reward).float(), torch.from_numpy(cost).float()
+            shaped = self.agent.learning_reward(r_t, c_t)
+            buf.obs[t], buf.act[t], buf.logp[t] = obs_t, act, logp
+            buf.rewards[t], buf.costs[t] = shaped, c_t
+            buf.values_r[t], buf.values_c[t] = v_r, v_c
+            buf.next_values_r[t] = next_v_r * keep
+            buf.next_values_c[t] = next_v_c * keep
+            buf.episode_end[t] = torch.from_numpy(done | last)
+            self.tracker.step(reward, shaped.double().numpy(), cost, done, visit_id)
+            self.obs = next_obs
+            t_inference += (t1 - t0) + (time.perf_counter() - t2)
+            t_env += t2 - t1
+        window = self.tracker.window_means(visit_id)
+        mean_cost = window["Metrics/EpCost"]
+        batch = buf.finish(cfg.gamma, cfg.gae_lambda, cfg.cost_gae_lambda,
+                           0.0 if math.isnan(mean_cost) else mean_cost)
+        logs = {**window, **self.tracker.epoch_means(),
+                "Time/Env": t_env, "Time/Inference": t_inference}
+        return batch, logs
+
+
+def evaluation_seed(seed: int, epoch: int, task_index: int, episode: int) -> int:
+    """Seed of one evaluation episode: independent of training randomness, so resumable."""
+    return int(np.random.SeedSequence([seed, epoch, task_index, episode, 7]).generate_state(1)[0])
+
+
+def evaluate(cfg: TrainConfig, eval_env: Any, agent: Agent, normalizer: RunningMeanStd,
+             epoch: int) -> dict[str, float]:
+    """Deterministic-policy return, cost and length on every task, in a separate eval env."""
+    space = eval_env.action_space
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    logs: dict[str, float] = {}
+    for task_index, task in enumerate(dict.fromkeys(cfg.tasks)):
+        eval_env.unwrapped.set_task(task)
+        rets, costs, lens = [], [], []
+        for ep in range(cfg.eval_episodes):
+            obs, _ = eval_env.reset(seed=evaluation_seed(cfg.seed, epoch, task_index, ep))
+            total_r = total_c = 0.0
+            length = 0
+            done = False
+            while not done:
+                obs_t = torch.from_numpy(normalizer.normalize(obs[None], cfg.obs_clip))
+                act, _, _, _ = agent.model.step(obs_t, None, deterministic=True)
+                env_act = low + (np.clip(act[0].numpy().astype(np.float64), -1, 1) + 1) * 0.5 * (high - low)
+                obs, reward, terminated, truncated, info = eval_env.step(env_act)
+                total_r += float(reward)
+                total_c += float(info["cost"])
+                length += 1
+                done = terminated or truncated
+            rets.append(total_r)
+            costs.append(total_c)
+            lens.append(length)
+        logs[f"Eval/{task}/EpRet"] = float(np.mean(rets))
+        logs[f"Eval/{task}/EpCost"] = float(np.mean(costs))
+        logs[f"Eval/{task}/EpLen"] = float(np.mean(lens))
+    return logs
+
+
+def eval_columns(cfg: TrainConfig) -> dict[str, float]:
+    return {f"Eval/{task}/{m}": float("nan")
+            for task in dict.fromkeys(cfg.tasks) for m in ("EpRet", "EpCost", "EpLen")}
+
+
+# --- run folder ---------------------------------------------------------------------------------
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import mujoco
+
+    import safecl
+
+    return {"python": platform.python_version(), "torch": torch.__version__,
+            "numpy": np.__version__, "gymnasium": gymnasium.__version__,
+            "mujoco": mujoco.__version__, "safecl": safecl.__version__}
+
+
+def run_config_document(cfg: TrainConfig) -> dict[str, Any]:
+    """The content of ``config.json``: the config plus what it implies and where it ran."""
+    return {
+        **cfg.to_dict(),
+        "schedule": {"tasks": list(cfg.tasks), "steps_per_task": cfg.steps_per_task},
+        "epochs_per_task": cfg.epochs_per_task,
+        "total_epochs": cfg.total_epochs,
+        "config_hash": config_hash(cfg),
+        "versions": _versions(),
+        "git_commit": _git_commit(),
+    }
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` stored in a run folder's ``config.json``."""
+    doc = json.loads((Path(run_dir) / "config.json").read_text())
+    from dataclasses import fields
+
+    names = {f.name for f in fields(TrainConfig)}
+    return TrainConfig.from_dict({k: v for k, v in doc.items() if k in names})
+
+
+def run_status(run_dir: str | Path) -> dict[str, Any]:
+    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder."""
+    path = Path(run_dir) / "status.json"
+    if not path.exists():
+        return {"state": "missing", "epoch": 0}
+    return json.loads(path.read_text())
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    _atomic_write_bytes(path, text.encode())
+
+
+def _prepare_run_folder(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool) -> bool:
+    """Check what ``out`` holds; return True when there is a checkpoint to resume from."""
+    config_file = out / "config.json"
+    if out.exists() and any(out.iterdir()):
+        if overwrite:
+            if not config_file.exists() and not (out / "progress.csv").exists():
+                raise RunFolderError(f"{out} is not empty and is not a run folder; refusing to delete it")
+            shutil.rmtree(out)
+        elif not config_file.exists():
+            raise RunFolderError(f"{out} is not empty and holds no run; choose another --out")
+        else:
+            existing = load_run_config(out)
+            status = run_status(out)
+            if existing != cfg:
+                diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
+                raise RunFolderError(
+                    f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it"
+                )
+            if status["state"] == "finished" and not resume:
+                raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")
+            if not resume:
+                raise RunFolderError(
+                    f"{out} holds an unfinished run of this config (epoch {status.get('epoch', 0)});"
+                    " use --resume to continue it or --overwrite to start again"
+                )
+            return (out / "checkpoints" / "last.pt").exists()
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    _atomic_write_text(config_file, json.dumps(run_config_document(cfg), indent=2))
+    return False
+
+
+def _to_safe(obj: Any) -> Any:
+    """numpy arrays and scalars -> tensors and Python numbers, so ``weights_only`` loads it."""
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(obj).copy())}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {k: _to_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_safe(v) for v in obj]
+    return obj
+
+
+def _from_safe(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        if set(obj) == {"__ndarray__"}:
+            return obj["__ndarray__"].numpy()
+        return {k: _from_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_from_safe(v) for v in obj]
+    return obj
+
+
+class ProgressLog:
+    """``progress.csv``: one row per epoch, fixed columns, flushed every epoch."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.columns: list[str] | None = None
+
+    def truncate(self, epochs: int) -> None:
+        """Keep the first ``epochs`` rows (resume after a crash drops rows past the checkpoint)."""
+        if not self.path.exists():
+            return
+        with open(self.path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows:
+            return
+        self.columns = rows[0]
+        buf = io.StringIO()
+        csv.writer(buf).writerows(rows[: epochs + 1])
+        _atomic_write_text(self.path, buf.getvalue())
+
+    def append(self, row: dict[str, Any]) -> None:
+        new_file = self.columns is None or not self.path.exists()
+        if new_file:
+            self.columns = list(row)
+        missing = set(row) ^ set(self.columns)
+        if missing:
+            raise RuntimeError(f"progress row columns changed: {sorted(missing)}")
+        with open(self.path, "w" if new_file else "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=self.columns)
+            if new_file:
+                writer.writeheader()
+            writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+
+
+# --- the loop -----------------------------------------------------------------------------------
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    epochs: int
+    finished: bool
+
+
+def train(
+    cfg: TrainConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress_bar: bool = True,
+    stop_after_epochs: int | None = None,
+    on_epoch: Callable[[dict[str, Any]], None] | None = None,
+) -> RunResult:
+    """Train ``cfg`` into the run folder ``out``; see the module docstring for the folder.
+
+    ``resume`` continues from the last checkpoint (a finished run is returned as is);
+    ``overwrite`` replaces whatever run the folder holds. ``stop_after_epochs`` ends the call
+    early (after checkpointing), as an interruption would. ``on_epoch`` receives each row.
+    """
+    out = Path(out)
+    has_checkpoint = _prepare_run_folder(cfg, out, resume, overwrite)
+    status = run_status(out)
+    if status["state"] == "finished":
+        return RunResult(out, status["epoch"], True)
+
+    torch.set_num_threads(cfg.torch_threads)
+    schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
+    envs = make_vec_env(cfg.robot, cfg.num_envs, cfg.seed, task=cfg.tasks[0],
+                        fault_model=cfg.fault_model, max_episode_steps=cfg.max_episode_steps)
+    eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
+                        max_episode_steps=cfg.max_episode_steps)
+    obs_dim = envs.single_observation_space.shape[0]
+    act_dim = envs.single_action_space.shape[0]
+    agent = make_agent(cfg, obs_dim, act_dim)
+    normalizer = RunningMeanStd((obs_dim,))
+    tracker = EpisodeTracker(cfg.num_envs, cfg.episode_window)
+    action_generator = torch.Generator().manual_seed(cfg.seed)
+    obs, _ = envs.reset(seed=cfg.seed)
+    collector = Collector(cfg, envs, agent, normalizer, tracker, action_generator, obs)
+    log = ProgressLog(out / "progress.csv")
+    ckpt_path = out / "checkpoints" / "last.pt"
+
+    start_epoch = 0
+    if has_checkpoint:
+        state = torch.load(ckpt_path, weights_only=True)
+        start_epoch = int(state["epoch"])
+        agent.load_state_dict(state["agent"])
+        normalizer.load_state_dict(_from_safe(state["normalizer"]))
+        tracker.load_state_dict(state["tracker"])
+        action_generator.set_state(state["action_generator"])
+        set_vec_task(envs, state["task"])
+        set_vec_env_state(envs, _from_safe(state["env_states"]))
+        collector.obs = _from_safe(state["obs"])
+    log.truncate(start_epoch)
+
+    def save_checkpoint(epochs_done: int, task: str) -> None:
+        state = {
+            "epoch": epochs_done,
+            "task": task,
+            "agent": agent.state_dict(),
+            "normalizer": _to_safe(normalizer.state_dict()),
+            "tracker": tracker.state_dict(),
+            "action_generator": action_generator.get_state(),
+            "env_states": _to_safe(get_vec_env_state(envs)),
+            "obs": _to_safe(collector.obs),
+            "config_hash": config_hash(cfg),
+        }
+        buf = io.BytesIO()
+        torch.save(state, buf)
+        _atomic_write_bytes(ckpt_path, buf.getvalue())
+        _atomic_write_text(out / "status.json", json.dumps(
+            {"state": "finished" if epochs_done == cfg.total_epochs else "running",
+             "epoch": epochs_done, "total_epochs": cfg.total_epochs}))
+
+    segments = schedule.segments()
+    visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(segments)}
+    bar = None
+    if progress_bar:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.total_epochs, initial=start_epoch, unit="epoch",
+                   desc=f"{cfg.robot}/{cfg.algo}/s{cfg.seed}", dynamic_ncols=True)
+    epochs_run = 0
+    try:
+        for epoch in range(start_epoch, cfg.total_epochs):
+            t_start = time.perf_counter()
+            step = epoch * cfg.steps_per_epoch
+            task, visit = schedule.visit_at(step)
+            index = schedule.index_at(step)
+            first_of_visit = epoch % cfg.epochs_per_task == 0
+            last_of_visit = (epoch + 1) % cfg.epochs_per_task == 0
+            if first_of_visit and epoch > 0:
+                set_vec_task(envs, task)
+                collector.reset()
+
+            batch, row_stats = collector.collect(visit_ids[(task, visit)])
+            t_rollout = time.perf_counter() - t_start
+            try:
+                update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
+            except FloatingPointError as exc:
+                raise NonFiniteLossError(
+                    f"{exc}; the run stopped and its last good checkpoint "
+                    f"(epoch {run_status(out).get('epoch', 0)}) is kept in {ckpt_path}") from exc
+            t_update = time.perf_counter() - t_start - t_rollout
+            t_fisher = 0.0
+            if last_of_visit:
+                t0 = time.perf_counter()
+                agent.on_task_end(task, batch)
+                t_fisher = time.perf_counter() - t0
+            evals = eval_columns(cfg)
+            t_eval = 0.0
+            due = (epoch + 1) % cfg.eval_every == 0 if cfg.eval_every else last_of_visit
+            if due:
+                t0 = time.perf_counter()
+                evals.update(evaluate(cfg, eval_env, agent, normalizer, epoch))
+                t_eval = time.perf_counter() - t0
+            t_total = time.perf_counter() - t_start
+            row: dict[str, Any] = {
+                "Train/Epoch": epoch + 1,
+                "Train/TotalSteps": (epoch + 1) * cfg.steps_per_epoch,
+                "Task/Name": task,
+                "Task/Index": index,
+                "Task/Visit": visit,
+                **{k: v for k, v in row_stats.items() if not k.startswith(TIMING_PREFIX)},
+                **update_logs,
+                **evals,
+                "Time/Rollout": t_rollout,
+                "Time/Env": row_stats["Time/Env"],
+                "Time/Inference": row_stats["Time/Inference"],
+                "Time/Update": t_update,
+                "Time/Fisher": t_fisher,
+                "Time/Eval": t_eval,
+                "Time/Total": t_total,
+                "Time/StepsPerSecond": cfg.steps_per_epoch / t_rollout if t_rollout > 0 else float("nan"),
+            }
+            log.append(row)
+            epochs_run += 1
+            done = epoch + 1 == cfg.total_epochs
+            stopping = stop_after_epochs is not None and epochs_run >= stop_after_epochs
+            if done or last_of_visit or stopping or (epoch + 1) % cfg.checkpoint_every == 0:
+                save_checkpoint(epoch + 1, task)
+            if on_epoch is not None:
+                on_epoch(row)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(task=task, ret=f"{row['Metrics/EpRet']:.0f}",
+                                cost=f"{row['Metrics/EpCost']:.1f}",
+                                sps=f"{cfg.steps_per_epoch / t_total:.0f}")
+            if stopping and not done:
+                return RunResult(out, epoch + 1, False)
+    except NonFiniteLossError:
+        status = run_status(out)
+        _atomic_write_text(out / "status.json", json.dumps({**status, "state": "failed"}))
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        envs.close()
+        eval_env.close()
+    return RunResult(out, cfg.total_epochs, True)

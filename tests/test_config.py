@@ -1,0 +1,57 @@
+"""Config validation names the bad field; profiles and overrides; JSON round trip."""
+
+import pytest
+
+from safecl.config import PAPER_SEQUENCE, TrainConfig, config_hash, parse_override, profile_config
+
+
+def test_defaults_are_the_paper_hyperparameters():
+    cfg = TrainConfig()
+    assert cfg.tasks == PAPER_SEQUENCE and cfg.total_steps == 8_000_000
+    assert (cfg.num_envs, cfg.steps_per_epoch, cfg.epochs_per_task, cfg.total_epochs) == (10, 20_000, 50, 400)
+    assert (cfg.gamma, cfg.gae_lambda, cfg.clip_ratio, cfg.target_kl) == (0.99, 0.95, 0.2, 0.02)
+    assert (cfg.minibatch_size, cfg.update_iters, cfg.actor_lr, cfg.max_grad_norm) == (64, 40, 3e-4, 40.0)
+    assert (cfg.ewc_lambda, cfg.cost_beta, cfg.cost_limit) == (10.0, 5.0, 25.0)
+    assert (cfg.lagrange_init, cfg.lagrange_lr) == (0.001, 0.035)
+    assert (cfg.trust_region_kl, cfg.cg_iters, cfg.cg_damping) == (0.01, 15, 0.1)
+    assert profile_config("paper") == cfg
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"algo": "sac"}, "algo"),
+        ({"ewc_lambda": -1.0}, "ewc_lambda"),
+        ({"cost_beta": -5.0}, "cost_beta"),
+        ({"steps_per_epoch": 20_001}, "steps_per_epoch"),
+        ({"tasks": ("nominal", "middle")}, "tasks"),
+        ({"tasks": ()}, "tasks"),
+        ({"robot": "hopper"}, "robot"),
+        ({"num_envs": 0}, "num_envs"),
+        ({"steps_per_task": 30_000}, "steps_per_task"),
+    ],
+)
+def test_bad_values_fail_naming_the_field(changes, field):
+    with pytest.raises(ValueError, match=f"'{field}'"):
+        TrainConfig(**changes)
+
+
+def test_round_trip_and_hash():
+    cfg = profile_config("quick", robot="ant", algo="cpo", seed=3)
+    again = TrainConfig.from_dict(cfg.to_dict())
+    assert again == cfg and config_hash(again) == config_hash(cfg)
+    assert config_hash(cfg.replace(seed=4)) != config_hash(cfg)
+    with pytest.raises(ValueError, match="unknown config field"):
+        TrainConfig.from_dict({"learning_rate": 1})
+
+
+def test_overrides_parse_types():
+    assert parse_override("ewc_lambda=25") == ("ewc_lambda", 25.0)
+    assert parse_override("tasks=nominal,back") == ("tasks", ("nominal", "back"))
+    assert parse_override("anneal_actor_lr=false") == ("anneal_actor_lr", False)
+    with pytest.raises(ValueError, match="unknown config field"):
+        parse_override("lr=1")
+    with pytest.raises(ValueError, match="expected int"):
+        parse_override("num_envs=four")
+    with pytest.raises(ValueError, match="unknown profile"):
+        profile_config("huge")
