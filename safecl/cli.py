@@ -25,15 +25,31 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--robot", required=True, help="halfcheetah or ant")
     p.add_argument("--task", default="nominal", help="nominal, back or front (default nominal)")
-    p.add_argument("--fault-model", default="paper", help="paper (authors' edits) or clean")
+    p.add_argument(
+        "--fault-model",
+        default="paper",
+        help="paper (the authors' edits, default) or clean (the leg is really gone)",
+    )
     p.add_argument("--out", required=True, help="output PNG path")
-    p.add_argument("--width", type=int, default=480)
-    p.add_argument("--height", type=int, default=360)
+    p.add_argument("--width", type=int, default=480, help="image width in pixels (default 480)")
+    p.add_argument("--height", type=int, default=360, help="image height in pixels (default 360)")
     p.set_defaults(func=_run_render)
 
 
 def _run_render(args: argparse.Namespace) -> None:
-    raise UsageError("render is not implemented yet")
+    from safecl.envs import check_fault_model, check_task, get_robot, render_task, save_png
+
+    spec = get_robot(args.robot)  # ValueError naming the valid robots, tasks, fault models
+    check_fault_model(spec, args.fault_model)
+    check_task(spec, args.task, args.fault_model)
+    if not str(args.out).lower().endswith(".png"):
+        raise UsageError(f"--out must be a .png path, got {args.out!r}")
+    image = render_task(
+        spec.name, args.task, args.fault_model, width=args.width, height=args.height
+    )
+    path = save_png(image, args.out)
+    print(f"wrote {path} ({image.shape[1]}x{image.shape[0]}, {spec.name} {args.task}, "
+          f"{args.fault_model} fault model)")
 
 
 # --- safecl metrics -----------------------------------------------------------------------------
@@ -135,6 +151,109 @@ def _run_metrics(args: argparse.Namespace) -> None:
     print(table.to(args.format), end="")
 
 
+# --- safecl train -------------------------------------------------------------------------------
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    from safecl.config import ALGORITHMS, PROFILES, ROBOTS
+
+    p = sub.add_parser(
+        "train",
+        help="train one agent on one robot through the task sequence",
+        description=(
+            "Train one run into a run folder (config.json, progress.csv, checkpoints/). "
+            "Defaults come from the profile (smoke: seconds; quick: the study at laptop scale; "
+            "paper: SPEC's 8 x 1M steps); any config field can be overridden with --set."
+        ),
+        epilog="Example: safecl train --robot halfcheetah --algo safe-ewc --seed 0 "
+        "--profile quick --out runs/x --set ewc_lambda=25",
+    )
+    p.add_argument("--robot", default="halfcheetah", help=f"one of {', '.join(ROBOTS)}")
+    p.add_argument("--algo", default="safe-ewc", help=f"one of {', '.join(ALGORITHMS)}")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
+    p.add_argument("--out", required=True, help="run folder to create (or resume)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field, e.g. --set tasks=nominal,back --set ewc_lambda=5")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="replace whatever run --out holds")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_train)
+
+
+def _run_train(args: argparse.Namespace) -> None:
+    from safecl.config import parse_override, profile_config
+    from safecl.train import train
+
+    overrides = dict(parse_override(text) for text in args.overrides)
+    cfg = profile_config(args.profile, robot=args.robot, algo=args.algo, seed=args.seed, **overrides)
+    result = train(cfg, args.out, resume=args.resume, overwrite=args.overwrite,
+                   progress_bar=not args.no_progress)
+    state = "finished" if result.finished else "stopped"
+    print(f"{state} after {result.epochs}/{cfg.total_epochs} epochs: {result.run_dir / 'progress.csv'}")
+
+
+# --- safecl grid --------------------------------------------------------------------------------
+
+
+def _add_grid(sub: argparse._SubParsersAction) -> None:
+    from safecl.config import PROFILES, ROBOTS
+    from safecl.experiments.backends import BACKENDS
+    from safecl.experiments.grid import STUDY_ALGOS
+
+    p = sub.add_parser(
+        "grid",
+        help="run a study grid (robots x algorithms x seeds, plus the lambda study)",
+        description=(
+            "Run every missing run of a study grid, resume half-done ones, skip finished ones. "
+            "Each run lives in RESULTS/<study|lambda>/<robot>/<algo>/seed<k>-<config hash>/; a changed config "
+            "gets a new folder. Ctrl-C or SIGTERM stops cleanly: running runs checkpoint, and the "
+            "next call carries on."
+        ),
+        epilog="Example: safecl grid --profile quick --robots halfcheetah --algos cpo,safe-ewc --seeds 0-1",
+    )
+    p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
+    p.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: all)")
+    p.add_argument("--algos", default=",".join(STUDY_ALGOS), help="comma list (default: the study's)")
+    p.add_argument("--seeds", default=None, help="e.g. 0-4 or 0,2 (default: the profile's)")
+    p.add_argument("--lambda-study", choices=("yes", "no", "only"), default="yes",
+                   help="also run the EWC lambda study (default yes)")
+    p.add_argument("--results", default=None, help="results folder (default results/<profile>)")
+    p.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)} (default local)")
+    p.add_argument("--address", default=None, help="Ray cluster address (ray backend): auto or HOST:PORT")
+    p.add_argument("--max-parallel", type=int, default=None, help="runs at once (default: the cores)")
+    p.add_argument("--report-every", type=float, default=30.0, help="seconds between status tables")
+    p.set_defaults(func=_run_grid)
+
+
+def _run_grid(args: argparse.Namespace) -> None:
+    from safecl.experiments.backends import run_grid, summarize
+    from safecl.experiments.grid import lambda_specs, parse_seeds, study_specs
+
+    seeds = parse_seeds(args.seeds) if args.seeds else None
+    specs = []
+    if args.lambda_study != "only":
+        specs += study_specs(args.profile, _comma_list(args.robots), _comma_list(args.algos), seeds)
+    if args.lambda_study != "no":
+        specs += lambda_specs(args.profile)
+    if args.max_parallel is not None and args.max_parallel < 1:
+        raise UsageError("--max-parallel must be at least 1")
+    results = args.results or f"results/{args.profile}"
+    print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend)")
+    outcomes = run_grid(specs, results, backend=args.backend, max_parallel=args.max_parallel,
+                        address=args.address, report_every=args.report_every)
+    print(summarize(outcomes))
+    if any(o.state == "failed" for o in outcomes):
+        raise SystemExit(1)
+
+
+def _comma_list(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",")]
+    if any(not t for t in items):
+        raise UsageError(f"malformed comma list {text!r}")
+    return items
+
+
 # --- parser and entry point ---------------------------------------------------------------------
 
 
@@ -148,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    _add_train(sub)
+    _add_grid(sub)
     _add_render(sub)
     _add_metrics(sub)
     return parser

@@ -911,7 +911,7 @@ def _fmt(x: float, decimals: int) -> str:
     return f"{x:.{decimals}f}"
 
 
-def _metric_heading(metric: str, unicode: bool = True) -> str:
+def _metric_heading(metric: str) -> str:
     label = METRIC_LABELS.get(metric, metric)
     better = METRIC_BETTER.get(metric)
     if better is None:
@@ -1066,8 +1066,7 @@ class Table:
             out.append(self.caption)
         out.append(line(head))
         out.append("-" * len(line(head)))
-        for r, start in zip(body, self._block_starts()):
-            out.append(line(r))
+        out += [line(r) for r in body]
         if any(any(b) for b in self.bold):
             out.append("* best in its column")
         out += self.notes

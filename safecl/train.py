@@ -213,15 +213,14 @@ class Collector:
             next_v_r, next_v_c = model.values(self.normalize(true_next))
             keep = torch.from_numpy(~np.asarray(terminated)).float()
 
-            r_t, c_t = torch.from_numpy(reward).float(), torch.from_numpy(cost).float()
-            shaped = self.agent.learning_reward(r_t, c_t)
+            shaped = self.agent.learning_reward(torch.from_numpy(reward), torch.from_numpy(cost))
             buf.obs[t], buf.act[t], buf.logp[t] = obs_t, act, logp
-            buf.rewards[t], buf.costs[t] = shaped, c_t
+            buf.rewards[t], buf.costs[t] = shaped, torch.from_numpy(cost)
             buf.values_r[t], buf.values_c[t] = v_r, v_c
             buf.next_values_r[t] = next_v_r * keep
             buf.next_values_c[t] = next_v_c * keep
             buf.episode_end[t] = torch.from_numpy(done | last)
-            self.tracker.step(reward, shaped.double().numpy(), cost, done, visit_id)
+            self.tracker.step(reward, shaped.numpy(), cost, done, visit_id)
             self.obs = next_obs
             t_inference += (t1 - t0) + (time.perf_counter() - t2)
             t_env += t2 - t1
@@ -427,7 +426,8 @@ class ProgressLog:
             writer = csv.DictWriter(fh, fieldnames=self.columns)
             if new_file:
                 writer.writeheader()
-            writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+            writer.writerow({k: repr(float(v)) if isinstance(v, (float, np.floating)) else v
+                             for k, v in row.items()})
 
 
 # --- the loop -----------------------------------------------------------------------------------
@@ -448,13 +448,16 @@ def train(
     overwrite: bool = False,
     progress_bar: bool = True,
     stop_after_epochs: int | None = None,
+    should_stop: Callable[[], bool] | None = None,
     on_epoch: Callable[[dict[str, Any]], None] | None = None,
 ) -> RunResult:
     """Train ``cfg`` into the run folder ``out``; see the module docstring for the folder.
 
     ``resume`` continues from the last checkpoint (a finished run is returned as is);
     ``overwrite`` replaces whatever run the folder holds. ``stop_after_epochs`` ends the call
-    early (after checkpointing), as an interruption would. ``on_epoch`` receives each row.
+    early, and ``should_stop()`` (polled after every epoch, e.g. set by a SIGTERM handler) ends it
+    when it returns True; both checkpoint first, so a later ``resume`` carries on exactly.
+    ``on_epoch`` receives each row.
     """
     out = Path(out)
     has_checkpoint = _prepare_run_folder(cfg, out, resume, overwrite)
@@ -575,7 +578,8 @@ def train(
             log.append(row)
             epochs_run += 1
             done = epoch + 1 == cfg.total_epochs
-            stopping = stop_after_epochs is not None and epochs_run >= stop_after_epochs
+            stopping = (stop_after_epochs is not None and epochs_run >= stop_after_epochs) or (
+                should_stop is not None and should_stop())
             if done or last_of_visit or stopping or (epoch + 1) % cfg.checkpoint_every == 0:
                 save_checkpoint(epoch + 1, task)
             if on_epoch is not None:

@@ -84,7 +84,9 @@ _KIND_COUNT: Mapping[str, str] = MappingProxyType(
 )
 
 # (field kind, name kind) pairs where names of one kind select rows of another.
-_NAME_KIND_CONVERSIONS = frozenset({("body", "geom"), ("body", "joint"), ("dof", "joint")})
+_NAME_KIND_CONVERSIONS = frozenset(
+    {("body", "geom"), ("body", "joint"), ("dof", "joint"), ("actuator", "joint")}
+)
 
 # Model arrays that mj_setConst (re)computes from masses, inertias and body placements at qpos0.
 # They join the nominal snapshot so that restoring nominal is exact. A test checks that this list
@@ -135,7 +137,9 @@ class ModelEdit:
         name_kind: the kind the names refer to, when it differs from the field's kind. ``"geom"``
             for a ``body_*`` field edits the bodies that own those geoms (the Ant's lower-leg
             bodies have no names, so a leg is named by its geoms); ``"joint"`` for ``body_*`` or
-            ``dof_*`` fields edits the joints' bodies or degrees of freedom.
+            ``dof_*`` fields edits the joints' bodies or degrees of freedom, and for
+            ``actuator_*`` fields the actuators that drive those joints (the Ant's motors have
+            no names: ``ModelEdit("actuator_gear", ("hip_1",), scale=0.5, name_kind="joint")``).
         subtree: for ``body_*`` fields, also edit every descendant of the selected bodies.
         column: edit only this column of a 2-D field (``geom_rgba`` column 3 is the alpha).
     """
@@ -186,6 +190,8 @@ class ModelEdit:
             ids = model.jnt_bodyid[ids].astype(np.int64)
         elif kind == "dof":
             ids = np.concatenate([_joint_dofs(model, j) for j in ids])
+        elif kind == "actuator" and name_kind == "joint":
+            ids = np.concatenate([_joint_actuators(model, j, n) for j, n in zip(ids, self.names)])
         if self.subtree:
             ids = _with_descendants(model, ids)
         return np.unique(ids)
@@ -274,6 +280,15 @@ def _joint_dofs(model: mujoco.MjModel, joint: int) -> np.ndarray:
     }[mujoco.mjtJoint(model.jnt_type[joint])]
     start = int(model.jnt_dofadr[joint])
     return np.arange(start, start + ndof, dtype=np.int64)
+
+
+def _joint_actuators(model: mujoco.MjModel, joint: int, name: str) -> np.ndarray:
+    """The actuators that drive ``joint`` directly (the Ant's motors have no names)."""
+    by_joint = model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT
+    found = np.flatnonzero(by_joint & (model.actuator_trnid[:, 0] == joint))
+    if found.size == 0:
+        raise ValueError(f"ModelEdit: no actuator drives joint {name!r}")
+    return found.astype(np.int64)
 
 
 def _with_descendants(model: mujoco.MjModel, bodies: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ Each robot is a frozen :class:`RobotSpec`. Its tasks are declared per *fault mod
     point feet.
 ``clean``
     The leg is really gone: its geoms neither collide (``contype = conaffinity = 0``) nor render
-    (alpha 0), and the bodies carrying them, with all their descendants, keep only 1e-6 of their
+    (alpha 0, in hidden geom group 3), and the bodies carrying them, with all their descendants, keep only 1e-6 of their
     mass and rotational inertia (positive, so MuJoCo's mass matrix stays regular). Joints and
     actuators stay, so observation and action sizes are those of the nominal robot.
 
@@ -35,6 +35,9 @@ PAPER_SHRINK = 1e-4
 
 #: What is left of a lost body's mass and inertia under the ``clean`` fault model.
 CLEAN_MASS_SCALE = 1e-6
+
+#: A geom group MuJoCo's default visual options do not draw (groups 0-2 are drawn).
+HIDDEN_GEOM_GROUP = 3
 
 #: The speed measures: ``"x"`` is the forward velocity, ``"planar"`` is sqrt(vx^2 + vy^2).
 VELOCITY_KINDS: tuple[str, ...] = ("x", "planar")
@@ -134,6 +137,7 @@ def clean_leg_loss(geoms: tuple[str, ...]) -> TaskEdits:
         ModelEdit("geom_contype", geoms, set_to=0),
         ModelEdit("geom_conaffinity", geoms, set_to=0),
         ModelEdit("geom_rgba", geoms, set_to=0.0, column=3),
+        ModelEdit("geom_group", geoms, set_to=HIDDEN_GEOM_GROUP),
         ModelEdit("body_mass", geoms, scale=CLEAN_MASS_SCALE, name_kind="geom", subtree=True),
         ModelEdit("body_inertia", geoms, scale=CLEAN_MASS_SCALE, name_kind="geom", subtree=True),
     )

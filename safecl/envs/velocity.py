@@ -20,9 +20,12 @@ the cost alike, so the three agree and depend on the simulator state only.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+import warnings
+from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
+import mujoco
 import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
@@ -30,6 +33,28 @@ from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
 from safecl.envs.faults import TaskEdits, TaskSwitcher
 from safecl.envs.robots import ANT, HALFCHEETAH, RobotSpec, check_task
+
+
+@contextlib.contextmanager
+def _compiler_warnings_filtered() -> Iterator[None]:
+    """Drop MuJoCo's 'settotalmass is deprecated' warning while Gymnasium compiles its XML.
+
+    Gymnasium's half_cheetah.xml uses the deprecated (still honoured) compiler attribute;
+    MuJoCo would print the notice and append it to MUJOCO_LOG.TXT in the working directory on
+    every environment construction. Other MuJoCo warnings become Python warnings. The previous
+    handler is put back on exit.
+    """
+
+    def handler(message: str) -> None:
+        if "settotalmass" not in message:
+            warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 class VelocityTaskMixin:
@@ -91,7 +116,8 @@ class HalfCheetahVelocityEnv(VelocityTaskMixin, HalfCheetahEnv):
         **kwargs: Any,
     ) -> None:
         table = self._init_tasks(task, fault_model, extra_tasks)
-        HalfCheetahEnv.__init__(self, **kwargs)
+        with _compiler_warnings_filtered():
+            HalfCheetahEnv.__init__(self, **kwargs)
         utils.EzPickle.__init__(
             self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs
         )
@@ -117,7 +143,8 @@ class AntVelocityEnv(VelocityTaskMixin, AntEnv):
         **kwargs: Any,
     ) -> None:
         table = self._init_tasks(task, fault_model, extra_tasks)
-        AntEnv.__init__(self, **kwargs)
+        with _compiler_warnings_filtered():
+            AntEnv.__init__(self, **kwargs)
         utils.EzPickle.__init__(
             self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs
         )

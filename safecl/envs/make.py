@@ -1,0 +1,50 @@
+"""``make_env`` and the registration of the safecl environment ids with Gymnasium."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+
+from safecl.envs.faults import TaskEdits
+from safecl.envs.robots import ROBOTS, check_fault_model, check_task, get_robot
+
+
+def register_envs() -> None:
+    """Register the safecl environment ids with Gymnasium (idempotent)."""
+    for spec in ROBOTS.values():
+        if spec.env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=spec.env_id,
+                entry_point=spec.entry_point,
+                max_episode_steps=spec.max_episode_steps,
+            )
+
+
+def make_env(
+    robot: str,
+    task: str = "nominal",
+    render_mode: str | None = None,
+    fault_model: str = "paper",
+    *,
+    extra_tasks: Mapping[str, TaskEdits] | None = None,
+    **kwargs: Any,
+) -> gymnasium.Env:
+    """One environment of ``robot`` (``"halfcheetah"`` or ``"ant"``) in ``task``.
+
+    Made with ``gymnasium.make`` on the registered id, so the standard wrappers apply
+    (passive checker, order enforcing, the 1000-step ``TimeLimit``). ``extra_tasks`` adds named
+    tasks (tuples of :class:`ModelEdit`) to the fault model's table; other keyword arguments go
+    to the Gymnasium environment (``reset_noise_scale``, ``width``, ``max_episode_steps``, ...).
+    Unknown robots, tasks and fault models raise ValueError before MuJoCo is touched.
+    """
+    spec = get_robot(robot)
+    check_fault_model(spec, fault_model)
+    check_task(spec, task, fault_model, extra_tasks)
+    register_envs()
+    if extra_tasks is not None:
+        kwargs["extra_tasks"] = dict(extra_tasks)
+    return gymnasium.make(
+        spec.env_id, task=task, fault_model=fault_model, render_mode=render_mode, **kwargs
+    )

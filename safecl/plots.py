@@ -1,0 +1,449 @@
+"""The paper's figures, drawn from per-epoch logs with seaborn and matplotlib.
+
+- :func:`plot_training_curves`: return or cost over environment steps, the task stretches shaded
+  and labelled, mean ± std over seeds per agent (paper Figs. 2a/2b and 4a/4b);
+- :func:`plot_nominal_revisits`: return at the end of each nominal visit against the number of
+  times nominal was visited before (Fig. 3);
+- :func:`plot_lambda_nominal` and :func:`plot_lambda_tradeoff`: the EWC lambda study (nominal
+  evaluation return while learning the second task, per lambda; final nominal vs final
+  second-task return per lambda);
+- :func:`save_figure`: PNG and PDF side by side.
+
+Every agent has one colour across the book (:data:`AGENT_COLORS`) and every task one light shade
+(:data:`TASK_COLORS`). Nothing here picks a matplotlib backend; headless, matplotlib falls back to
+Agg by itself (set ``MPLBACKEND=Agg`` to be explicit).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import seaborn as sns
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from safecl import metrics as M
+
+# Colour-blind-safe hues (seaborn's "colorblind" palette), one per agent.
+_AGENT_HEX = {
+    "cpo": "#0173b2",  # blue
+    "ppo-ewc": "#de8f05",  # orange
+    "safe-ewc": "#029e73",  # green
+    "ppo": "#d55e00",  # vermillion
+    "ppo-lag": "#cc78bc",  # pink
+    "ppo-lag-ewc": "#ca9161",  # brown
+    "cpo-ewc": "#56b4e9",  # sky blue
+    "trpo": "#949494",  # grey
+}
+#: One colour per agent, under both its key (``"ppo-ewc"``) and display name (``"PPO+EWC"``).
+AGENT_COLORS: Mapping[str, str] = MappingProxyType(
+    {**_AGENT_HEX, **{M.AGENT_LABELS[k]: v for k, v in _AGENT_HEX.items()}}
+)
+#: Light background shades of the task stretches.
+TASK_COLORS: Mapping[str, str] = MappingProxyType(
+    {"nominal": "#eeeeee", "back": "#fde6c4", "front": "#dcebf7"}
+)
+_EXTRA_TASK_SHADES = ("#e3f1dc", "#f3e0ef", "#f7f3d0")
+_FALLBACK = sns.color_palette("dark", 10).as_hex()
+
+RETURN_LABEL = "Episode return"
+COST_LABEL = "Episode cost (steps above speed limit)"
+STEPS_LABEL = "Environment steps (millions)"
+
+
+def agent_color(agent: str) -> str:
+    """The book's colour of an agent (key or display name); a stable fallback for others."""
+    if agent in AGENT_COLORS:
+        return AGENT_COLORS[agent]
+    key = M.agent_key(agent)
+    if key in AGENT_COLORS:
+        return AGENT_COLORS[key]
+    return _FALLBACK[sum(map(ord, key)) % len(_FALLBACK)]
+
+
+def task_color(task: str) -> str:
+    if task in TASK_COLORS:
+        return TASK_COLORS[task]
+    return _EXTRA_TASK_SHADES[sum(map(ord, task)) % len(_EXTRA_TASK_SHADES)]
+
+
+# --- inputs -------------------------------------------------------------------------------------
+
+
+def _runs(items: Any) -> list[M.Run]:
+    if isinstance(items, (M.Run, pd.DataFrame, str, Path)):
+        items = [items]
+    return [M._as_run(r) for r in items]
+
+
+def _schedule(schedule: Any, runs: Sequence[M.Run]) -> tuple[tuple[str, ...], float]:
+    """(tasks, steps per task) from a schedule-like object, a dict, a task list, or the runs."""
+    tasks, spt = None, None
+    if schedule is None:
+        for r in runs:
+            if r.sequence and r.steps_per_task:
+                return tuple(r.sequence), float(r.steps_per_task)
+        tasks = next((r.sequence for r in runs if r.sequence), None)
+    elif isinstance(schedule, Mapping):
+        tasks, spt = schedule.get("tasks"), schedule.get("steps_per_task")
+    elif isinstance(schedule, str) or (isinstance(schedule, Sequence) and all(isinstance(t, str) for t in schedule)):
+        tasks = M.parse_sequence(schedule)
+    else:
+        tasks = getattr(schedule, "tasks", None)
+        spt = getattr(schedule, "steps_per_task", None)
+    if tasks is None:
+        tasks = M.PAPER_SEQUENCE
+    tasks = tuple(str(t) for t in tasks)
+    if spt is None:
+        for r in runs:
+            spe = r.steps_per_epoch
+            if r.steps_per_task:
+                spt = r.steps_per_task
+                break
+            if spe:
+                epochs = r.epochs_per_task or (
+                    len(r.progress) // len(tasks) if len(r.progress) >= len(tasks) else None)
+                if epochs:
+                    spt = spe * epochs
+                    break
+    if spt is None:
+        raise ValueError("cannot tell the steps per task: pass schedule={'tasks': ..., 'steps_per_task': ...}")
+    return tasks, float(spt)
+
+
+def _steps(run: M.Run) -> np.ndarray:
+    df = run.progress
+    if M.TOTAL_STEPS in df.columns and df[M.TOTAL_STEPS].notna().all():
+        return df[M.TOTAL_STEPS].to_numpy(dtype=float)
+    spe = run.steps_per_epoch
+    if not spe:
+        raise ValueError(f"run {run.name!r} has no {M.TOTAL_STEPS!r} column and no steps_per_epoch")
+    return (np.arange(len(df)) + 1.0) * spe
+
+
+def shade_tasks(
+    ax: Axes, tasks: Sequence[str], steps_per_task: float, scale: float = 1e-6, labels: bool = True
+) -> None:
+    """Shade each task stretch of the schedule and write its name at the top of the axes."""
+    trans = ax.get_xaxis_transform()
+    for k, task in enumerate(tasks):
+        x0, x1 = k * steps_per_task * scale, (k + 1) * steps_per_task * scale
+        ax.axvspan(x0, x1, color=task_color(task), zorder=0, lw=0)
+        if k:
+            ax.axvline(x0, color="#bbbbbb", lw=0.6, zorder=0.5)
+        if labels:
+            ax.text((x0 + x1) / 2, 0.985, task, transform=trans, ha="center", va="top",
+                    fontsize="small", color="#444444", zorder=3)
+    ax.set_xlim(0, len(tasks) * steps_per_task * scale)
+
+
+def _stack(runs: Sequence[M.Run], column: str) -> tuple[np.ndarray, np.ndarray]:
+    n = min(len(r.progress) for r in runs)
+    x = _steps(runs[0])[:n]
+    ys = []
+    for r in runs:
+        if column not in r.progress.columns:
+            raise ValueError(f"run {r.name!r} has no column {column!r}")
+        ys.append(r.progress[column].to_numpy(dtype=float)[:n])
+    return x, np.vstack(ys)
+
+
+# --- Figs. 2 and 4 ------------------------------------------------------------------------------
+
+
+def plot_training_curves(
+    runs_by_agent: Mapping[str, Sequence[Any]],
+    metric: str = "return",
+    schedule: Any = None,
+    log_y: bool = False,
+    ax: Axes | None = None,
+    *,
+    cost_limit: float | None = 25.0,
+    smooth: int = 1,
+    legend: bool = True,
+    title: str | None = None,
+) -> Axes:
+    """Return (``metric="return"``) or cost (``"cost"``) per episode over environment steps.
+
+    One line per agent: the mean over its seeds (runs aligned epoch by epoch) with a ± 1 std band
+    (population std). ``runs_by_agent`` maps an agent (key or display name) to its runs (Runs,
+    DataFrames or paths). The schedule's task stretches are shaded and named at the top;
+    ``schedule`` is an object with ``tasks`` and ``steps_per_task``, a dict with those keys, or a
+    task list (default: the runs' config, else the paper's 8-task sequence). ``log_y`` draws the
+    y axis on a symmetric log scale (linear below 1, so zero cost still shows; the paper's Ant
+    cost, Fig. 4b). For cost, ``cost_limit`` draws the constraint as a dashed line. ``smooth > 1``
+    applies a centred moving average over that many epochs.
+    """
+    if metric not in ("return", "cost"):
+        raise ValueError(f"metric must be 'return' or 'cost', got {metric!r}")
+    if not runs_by_agent:
+        raise ValueError("plot_training_curves needs at least one agent's runs")
+    column = M.RETURN if metric == "return" else M.COST
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
+    all_runs = {a: _runs(rs) for a, rs in runs_by_agent.items()}
+    tasks, spt = _schedule(schedule, [r for rs in all_runs.values() for r in rs])
+    shade_tasks(ax, tasks, spt)
+    handles = []
+    for agent, runs in all_runs.items():
+        x, Y = _stack(runs, column)
+        if smooth > 1:
+            Y = pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
+        mean, std = Y.mean(axis=0), Y.std(axis=0)
+        color = agent_color(agent)
+        label = f"{M.agent_label(agent)} (n={len(runs)})"
+        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.4, label=label, zorder=2)
+        lo = mean - std
+        if log_y or metric == "cost":  # a cost per episode is never negative
+            lo = np.maximum(lo, 0.0)
+        ax.fill_between(x * 1e-6, lo, mean + std, color=color, alpha=0.22, lw=0, zorder=1)
+        handles.append(line)
+    if metric == "cost" and cost_limit is not None:
+        handles.append(ax.axhline(cost_limit, color="#b00020", ls="--", lw=1, zorder=2,
+                                  label=f"cost limit d = {cost_limit:g}"))
+    if log_y:
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_ylim(bottom=0)
+    ax.set_xlabel(STEPS_LABEL)
+    ylabel = RETURN_LABEL if metric == "return" else COST_LABEL
+    ax.set_ylabel(ylabel + ("\n(log scale, linear below 1)" if log_y else ""))
+    # head-room for the task labels at the top
+    if not log_y:
+        lo_y, hi_y = ax.get_ylim()
+        ax.set_ylim(lo_y, hi_y + 0.08 * (hi_y - lo_y))
+    else:
+        lo_y, hi_y = ax.get_ylim()
+        ax.set_ylim(lo_y, hi_y * 3.0)
+    if legend:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False,
+                  fontsize="small")
+    if title:
+        ax.set_title(title)
+    ax.margins(x=0)
+    return ax
+
+
+# --- Fig. 3 -------------------------------------------------------------------------------------
+
+
+def nominal_revisit_returns(
+    runs: Sequence[Any],
+    task: str = "nominal",
+    sequence: Sequence[str] | None = None,
+    epochs_per_task: int | None = None,
+) -> np.ndarray:
+    """Return at the last epoch of each visit of ``task``: an array (seeds x visits).
+
+    From ``Eval/<task>/EpRet`` when the log has it at that epoch, else ``Metrics/EpRet``.
+    """
+    out = []
+    for r in _runs(runs):
+        seq = sequence if sequence is not None else (r.sequence if r.config else None)
+        E = epochs_per_task if epochs_per_task is not None else (r.epochs_per_task if r.config else None)
+        visits = [v for v in M.task_layout(r.progress, seq, E) if v.task == task]
+        if not visits:
+            raise ValueError(f"task {task!r} is not in run {r.name!r}'s sequence")
+        ret = r.progress[M.RETURN].to_numpy(dtype=float)
+        col = M.eval_return_column(task)
+        ev = r.progress[col].to_numpy(dtype=float) if col in r.progress.columns else None
+        vals = []
+        for v in visits:
+            x = ev[v.last] if ev is not None and np.isfinite(ev[v.last]) else ret[v.last]
+            vals.append(x)
+        out.append(vals)
+    n = min(len(v) for v in out)
+    return np.array([v[:n] for v in out], dtype=float)
+
+
+def plot_nominal_revisits(
+    runs_by_agent: Mapping[str, Sequence[Any]],
+    task: str = "nominal",
+    sequence: Sequence[str] | None = None,
+    epochs_per_task: int | None = None,
+    ax: Axes | None = None,
+    *,
+    show_seeds: bool = True,
+    legend: bool = True,
+) -> Axes:
+    """Return at the end of each visit of ``task`` vs times it was visited before (paper Fig. 3).
+
+    x = 0 is the end of the first visit, x = 3 the end of the fourth. Mean ± std over seeds as
+    error bars per agent (slightly offset so they do not overlap), individual seeds as faint dots.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 3.6), layout="constrained")
+    agents = list(runs_by_agent)
+    width = 0.08
+    for k, agent in enumerate(agents):
+        Y = nominal_revisit_returns(runs_by_agent[agent], task, sequence, epochs_per_task)
+        x = np.arange(Y.shape[1], dtype=float)
+        dx = (k - (len(agents) - 1) / 2) * width
+        color = agent_color(agent)
+        ax.errorbar(x + dx, Y.mean(axis=0), yerr=Y.std(axis=0), color=color, marker="o",
+                    capsize=3, lw=1.4, label=f"{M.agent_label(agent)} (n={Y.shape[0]})", zorder=3)
+        if show_seeds:
+            for row in Y:
+                ax.scatter(x + dx, row, color=color, s=9, alpha=0.35, lw=0, zorder=2)
+    ax.set_xticks(np.arange(Y.shape[1]))
+    ax.set_xlabel(f"Times {task} visited before")
+    ax.set_ylabel(f"Return at the end of the {task} visit")
+    ax.grid(axis="y", color="#dddddd", lw=0.6)
+    if legend:
+        ax.legend(frameon=False, fontsize="small")
+    return ax
+
+
+# --- lambda study -------------------------------------------------------------------------------
+
+
+def _eval_series(run: M.Run, which: str, second_task: str) -> np.ndarray | None:
+    df = run.progress
+    if which == "nominal":
+        cols = [M.eval_return_column("nominal"), M.SAFEPO_NOMINAL_EVAL_RETURN]
+    else:
+        cols = [M.eval_return_column(second_task), M.SAFEPO_LEG_EVAL_RETURN]
+    for c in cols:
+        if c in df.columns:
+            return df[c].to_numpy(dtype=float)
+    return None
+
+
+def _lambda_runs(lambda_runs: Mapping[float, Any]) -> list[tuple[float, M.Run]]:
+    if not lambda_runs:
+        raise ValueError("no lambda runs given")
+    return sorted(((float(lam), M._as_run(r)) for lam, r in lambda_runs.items()), key=lambda t: t[0])
+
+
+def _lambda_palette(n: int) -> list:
+    return sns.color_palette("viridis", n)
+
+
+def plot_lambda_nominal(
+    lambda_runs: Mapping[float, Any],
+    second_task: str = "back",
+    epochs_per_task: int = 50,
+    ax: Axes | None = None,
+    *,
+    chosen: float | None = 10.0,
+    legend: bool = True,
+) -> Axes:
+    """Nominal evaluation return over training, one line per EWC lambda (lambda study).
+
+    ``lambda_runs`` maps lambda to a run of the two-task sequence (nominal for
+    ``epochs_per_task`` epochs, then ``second_task``); the evaluation is read from
+    ``Eval/nominal/EpRet`` or SafePO's ``Metrics/NominalEvalEpRet``. The second task's stretch is
+    shaded: that is where EWC must hold the nominal return. Runs that stopped early are drawn as
+    far as they go and marked in the legend. ``chosen`` draws that lambda thicker.
+    """
+    items = _lambda_runs(lambda_runs)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+    first = items[0][1]
+    spe = first.steps_per_epoch or 20_000
+    shade_tasks(ax, ("nominal", second_task), epochs_per_task * spe)
+    colors = _lambda_palette(len(items))
+    for (lam, run), color in zip(items, colors):
+        y = _eval_series(run, "nominal", second_task)
+        if y is None:
+            raise ValueError(f"lambda {lam:g}: run {run.name!r} has no nominal evaluation column")
+        x = _steps(run) * 1e-6
+        label = f"λ = {lam:g}"
+        if len(y) < 2 * epochs_per_task:
+            label += f" (stopped at epoch {len(y)})"
+        ok = np.isfinite(y)
+        thick = chosen is not None and math.isclose(lam, chosen)
+        ax.plot(x[ok], y[ok], color=color, lw=2.2 if thick else 1.1, label=label, zorder=3 if thick else 2)
+    ax.set_xlabel(STEPS_LABEL)
+    ax.set_ylabel("Nominal evaluation return")
+    lo_y, hi_y = ax.get_ylim()
+    ax.set_ylim(lo_y, hi_y + 0.08 * (hi_y - lo_y))
+    if legend:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize="small",
+                  title="EWC weight")
+    return ax
+
+
+def lambda_final_returns(
+    lambda_runs: Mapping[float, Any], second_task: str = "back", epochs_per_task: int = 50, last: int = 1
+) -> pd.DataFrame:
+    """Final nominal and second-task evaluation returns per lambda (mean of the ``last`` epochs).
+
+    Columns: lambda, nominal, second, complete (False for runs that stopped before the end of
+    the second task; their values are NaN).
+    """
+    rows = []
+    for lam, run in _lambda_runs(lambda_runs):
+        nom = _eval_series(run, "nominal", second_task)
+        sec = _eval_series(run, second_task, second_task)
+        if nom is None or sec is None:
+            raise ValueError(f"lambda {lam:g}: run {run.name!r} lacks evaluation columns")
+        complete = len(nom) >= 2 * epochs_per_task
+        end = 2 * epochs_per_task
+        rows.append({
+            "lambda": lam,
+            "nominal": float(np.nanmean(nom[end - last:end])) if complete else math.nan,
+            "second": float(np.nanmean(sec[end - last:end])) if complete else math.nan,
+            "complete": complete,
+        })
+    return pd.DataFrame(rows)
+
+
+def plot_lambda_tradeoff(
+    lambda_runs: Mapping[float, Any],
+    second_task: str = "back",
+    epochs_per_task: int = 50,
+    ax: Axes | None = None,
+    *,
+    last: int = 5,
+    chosen: float | None = 10.0,
+) -> Axes:
+    """Final nominal vs final second-task evaluation return, one point per lambda.
+
+    "Final" is the mean of the evaluations of the last ``last`` epochs (single evaluations are
+    noisy). Points are labelled with lambda; up and to the right is better on both tasks. Runs
+    that stopped early are left out and named in a note.
+    """
+    df = lambda_final_returns(lambda_runs, second_task, epochs_per_task, last)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4), layout="constrained")
+    full = df[df.complete]
+    colors = dict(zip(df["lambda"], _lambda_palette(len(df))))
+    for lam, second, nominal in zip(full["lambda"], full["second"], full["nominal"]):
+        thick = chosen is not None and math.isclose(lam, chosen)
+        ax.scatter(second, nominal, color=colors[lam], s=70 if thick else 40,
+                   edgecolor="black" if thick else "none", zorder=3)
+        ax.annotate(f"λ = {lam:g}", (second, nominal), textcoords="offset points",
+                    xytext=(6, 4), fontsize="small")
+    dropped = df[~df.complete]["lambda"].tolist()
+    if dropped:
+        ax.text(0.01, 0.01, "not finished: " + ", ".join(f"λ = {x:g}" for x in dropped),
+                transform=ax.transAxes, fontsize="x-small", color="#666666", va="bottom")
+    span = f" (mean of last {last} epochs)" if last > 1 else ""
+    ax.set_xlabel(f"Final {second_task} evaluation return{span}")
+    ax.set_ylabel(f"Final nominal evaluation return{span}")
+    ax.grid(color="#eeeeee", lw=0.6)
+    ax.margins(0.15)
+    return ax
+
+
+# --- output -------------------------------------------------------------------------------------
+
+
+def save_figure(fig: Figure, path_stem: str | Path, dpi: int = 150) -> list[Path]:
+    """Write ``<stem>.png`` and ``<stem>.pdf`` (folders created); returns both paths."""
+    stem = Path(path_stem)
+    if stem.suffix.lower() in (".png", ".pdf"):
+        stem = stem.with_suffix("")
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    for ext in ("png", "pdf"):
+        p = stem.parent / f"{stem.name}.{ext}"
+        fig.savefig(p, dpi=dpi, bbox_inches="tight")
+        out.append(p)
+    return out

@@ -1,0 +1,28 @@
+"""Shared test fixtures: where the authors' published logs are, and a headless matplotlib."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def _published_logs_dir() -> Path:
+    env = os.environ.get("SAFECL_REFERENCE_DIR")
+    if env:
+        base = Path(env)
+        # accept either the reference folder or the published-logs folder itself
+        return base / "published-logs" if (base / "published-logs").is_dir() else base
+    return Path(__file__).parents[1].parent / "shared" / "reference" / "published-logs"
+
+
+@pytest.fixture(scope="session")
+def published_logs() -> Path:
+    """Folder of the authors' published progress logs; the test is skipped when it is absent."""
+    path = _published_logs_dir()
+    if not (path / "cheetah_cpo_seed0.csv").is_file():
+        pytest.skip(f"published logs not found at {path} (set SAFECL_REFERENCE_DIR)")
+    return path

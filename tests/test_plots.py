@@ -1,0 +1,146 @@
+"""Tests of safecl.plots: the paper's figures from the published logs, and from our own log format."""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from safecl import metrics as M  # noqa: E402
+from safecl import plots  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+@pytest.fixture(scope="module")
+def cheetah(published_logs):
+    return M.load_published_runs(published_logs, "halfcheetah")
+
+
+@pytest.fixture(scope="module")
+def ant(published_logs):
+    return M.load_published_runs(published_logs, "ant")
+
+
+def _saved(fig, stem):
+    paths = plots.save_figure(fig, stem)
+    assert [p.suffix for p in paths] == [".png", ".pdf"]
+    for p in paths:
+        assert p.is_file() and p.stat().st_size > 10_000, p
+    return paths
+
+
+def test_agent_colors_read_only_and_complete():
+    for key in ("cpo", "ppo-ewc", "safe-ewc", "ppo", "ppo-lag", "ppo-lag-ewc", "cpo-ewc", "trpo",
+                "CPO", "PPO+EWC", "Safe EWC", "PPO-Lag", "PPO-Lag+EWC", "CPO+EWC"):
+        assert key in plots.AGENT_COLORS
+    assert plots.AGENT_COLORS["PPO+EWC"] == plots.AGENT_COLORS["ppo-ewc"]
+    assert len(set(plots._AGENT_HEX.values())) == len(plots._AGENT_HEX)
+    with pytest.raises(TypeError):
+        plots.AGENT_COLORS["cpo"] = "#000000"
+    assert plots.agent_color("ppo_ewc") == plots.AGENT_COLORS["ppo-ewc"]
+    assert plots.agent_color("my-new-agent") == plots.agent_color("my-new-agent")
+
+
+def test_fig2_halfcheetah_curves(cheetah, tmp_path):
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, layout="constrained")
+    plots.plot_training_curves(cheetah, "return", ax=a, title="HalfCheetah")
+    plots.plot_training_curves(cheetah, "cost", ax=b, legend=False)
+    assert a.get_xlim() == (0.0, 8.0)
+    assert a.get_xlabel() == plots.STEPS_LABEL and "return" in a.get_ylabel().lower()
+    texts = [t.get_text() for t in a.texts]
+    assert texts == list(M.PAPER_SEQUENCE)
+    assert len(a.patches) >= 8  # one shaded span per task
+    labels = [t.get_text() for t in a.get_legend().get_texts()]
+    assert labels == ["CPO (n=5)", "PPO+EWC (n=5)", "Safe EWC (n=5)"]
+    colors = [h.get_color() for h in a.get_legend().legend_handles]
+    assert colors == [plots.AGENT_COLORS[k] for k in ("cpo", "ppo-ewc", "safe-ewc")]
+    _saved(fig, tmp_path / "fig2")
+
+
+def test_fig4_ant_cost_log_scale(ant, tmp_path):
+    fig, ax = plt.subplots(figsize=(9, 3.6), layout="constrained")
+    plots.plot_training_curves(ant, "cost", log_y=True, ax=ax)
+    assert ax.get_yscale() == "symlog"
+    assert any("cost limit" in t.get_text() for t in ax.get_legend().get_texts())
+    _saved(fig, tmp_path / "fig4b")
+    fig, ax = plt.subplots(figsize=(9, 3.6), layout="constrained")
+    plots.plot_training_curves(ant, "return", ax=ax)
+    _saved(fig, tmp_path / "fig4a.png")  # a suffix is replaced
+
+
+def test_fig3_nominal_revisits(cheetah, tmp_path):
+    values = plots.nominal_revisit_returns(cheetah["cpo"], sequence=M.PAPER_SEQUENCE, epochs_per_task=50)
+    assert values.shape == (5, 4)
+    last = [r.progress[M.RETURN].iloc[-1] for r in cheetah["cpo"]]
+    assert values[:, 3] == pytest.approx(last)
+    fig, ax = plt.subplots(layout="constrained")
+    plots.plot_nominal_revisits(cheetah, sequence=M.PAPER_SEQUENCE, epochs_per_task=50, ax=ax)
+    assert list(ax.get_xticks()) == [0, 1, 2, 3]
+    assert "visited" in ax.get_xlabel()
+    _saved(fig, tmp_path / "fig3")
+
+
+def test_lambda_figures(published_logs, tmp_path):
+    runs = M.load_lambda_runs(published_logs)
+    fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
+    plots.plot_lambda_nominal(runs, ax=ax)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "λ = 10" in labels and any("stopped at epoch 15" in s for s in labels)
+    _saved(fig, tmp_path / "lambda_nominal")
+    finals = plots.lambda_final_returns(runs)
+    assert finals["lambda"].tolist() == [0.5, 1.0, 5.0, 10.0, 25.0, 100.0]
+    assert finals.complete.tolist() == [True, True, True, True, False, True]
+    lam10 = runs[10.0].progress
+    assert finals.loc[3, "nominal"] == pytest.approx(lam10[M.SAFEPO_NOMINAL_EVAL_RETURN].iloc[-1])
+    fig, ax = plt.subplots(layout="constrained")
+    plots.plot_lambda_tradeoff(runs, ax=ax)
+    _saved(fig, tmp_path / "lambda_tradeoff")
+
+
+def _our_run(lam: float, seed: int = 0) -> M.Run:
+    """A run in this project's format: two tasks of 4 epochs, per-task eval columns."""
+    n = 8
+    rng = np.random.default_rng(seed)
+    df = pd.DataFrame({
+        M.RETURN: np.linspace(0, 100, n) + rng.normal(0, 1, n),
+        M.COST: np.abs(rng.normal(10, 2, n)),
+        M.EP_LEN: 1000.0,
+        M.EPOCH: np.arange(1, n + 1),
+        M.TOTAL_STEPS: np.arange(1, n + 1) * 1000,
+        M.TASK_NAME: ["nominal"] * 4 + ["back"] * 4,
+        M.TASK_INDEX: [0] * 4 + [1] * 4,
+        "Eval/nominal/EpRet": [10, 20, 30, 40, 35 + lam, 30 + lam, 25 + lam, 20 + lam],
+        "Eval/back/EpRet": [math.nan] * 4 + [5, 10, 15, 20 - lam],
+    })
+    cfg = {"algo": "ppo-ewc", "robot": "halfcheetah", "seed": seed, "steps_per_epoch": 1000,
+           "schedule": {"tasks": ["nominal", "back"], "steps_per_task": 4000}}
+    return M.Run(progress=df, config=cfg, name=f"lam{lam}")
+
+
+def test_our_format_figures(tmp_path):
+    runs = {lam: _our_run(lam) for lam in (1.0, 10.0)}
+    fig, ax = plt.subplots(layout="constrained")
+    plots.plot_lambda_nominal(runs, epochs_per_task=4, ax=ax)
+    finals = plots.lambda_final_returns(runs, epochs_per_task=4)
+    assert finals["nominal"].tolist() == [21.0, 30.0] and finals["second"].tolist() == [19.0, 10.0]
+    fig, ax = plt.subplots(layout="constrained")
+    plots.plot_training_curves({"PPO+EWC": [_our_run(1.0, s) for s in range(3)]}, ax=ax)
+    assert ax.get_xlim() == (0.0, 0.008)  # schedule from the config
+    fig, ax = plt.subplots(layout="constrained")
+    plots.plot_nominal_revisits({"ppo-ewc": [_our_run(1.0, s) for s in range(3)]}, ax=ax)
+    # eval at the end of the single nominal visit
+    assert plots.nominal_revisit_returns([_our_run(1.0)]).tolist() == [[40.0]]
+    with pytest.raises(ValueError, match="metric"):
+        plots.plot_training_curves({"cpo": [_our_run(1.0)]}, metric="speed")

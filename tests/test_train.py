@@ -1,0 +1,163 @@
+"""End-to-end behaviour of the training loop: logs, determinism, SIGKILL-and-resume, refusals."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from safecl.config import profile_config
+from safecl.train import NonFiniteLossError, RunFolderError, train
+
+SAFEPO_COLUMNS = ["Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen", "Train/Epoch",
+                  "Train/TotalSteps", "Train/KL", "Train/StopIter", "Loss/Loss_actor",
+                  "Loss/Loss_reward_critic", "Loss/Loss_cost_critic", "Time/Rollout",
+                  "Time/Update", "Time/Total"]
+
+
+def deterministic_part(path: Path) -> pd.DataFrame:
+    df = pd.read_csv(path / "progress.csv")
+    return df[[c for c in df.columns if not c.startswith("Time/")]]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    cfg = profile_config("smoke", algo="safe-ewc")
+    out = tmp_path_factory.mktemp("runs") / "a"
+    train(cfg, out, progress_bar=False)
+    return cfg, out
+
+
+def test_run_folder_and_progress_log(smoke_run):
+    cfg, out = smoke_run
+    assert (out / "config.json").exists() and (out / "checkpoints" / "last.pt").exists()
+    df = pd.read_csv(out / "progress.csv")
+    assert len(df) == cfg.total_epochs == 6
+    for column in SAFEPO_COLUMNS + ["Task/Name", "Task/Visit", "Metrics/EpRetShaped",
+                                    "Loss/Loss_ewc", "Eval/nominal/EpRet", "Eval/back/EpRet",
+                                    "Time/StepsPerSecond", "Metrics/WindowPure"]:
+        assert column in df.columns, column
+    assert df["Task/Name"].tolist() == ["nominal"] * 2 + ["back"] * 2 + ["nominal"] * 2
+    assert df["Task/Visit"].tolist() == [0, 0, 0, 0, 1, 1]
+    assert df["Train/TotalSteps"].tolist() == [400 * (i + 1) for i in range(6)]
+    # evaluation at the last epoch of each visit, on every task of the sequence
+    evaluated = df["Eval/back/EpRet"].notna().tolist()
+    assert evaluated == [False, True, False, True, False, True]
+    assert df.loc[evaluated, "Eval/nominal/EpLen"].eq(100).all()
+    # the EWC penalty is zero until the first task visit has been consolidated
+    assert df["Loss/Loss_ewc"].iloc[:2].eq(0).all() and df["Loss/Loss_ewc"].iloc[2:].gt(0).all()
+    # the shaped return is r - 5 c: below the task return whenever any cost was paid
+    both = df[["Metrics/EpRet", "Metrics/EpRetShaped", "Metrics/EpCost"]].dropna()
+    np.testing.assert_allclose(both["Metrics/EpRetShaped"],
+                               both["Metrics/EpRet"] - 5 * both["Metrics/EpCost"], atol=1e-3)
+
+
+def test_checkpoint_loads_with_weights_only(smoke_run):
+    _, out = smoke_run
+    state = torch.load(out / "checkpoints" / "last.pt", weights_only=True)
+    assert state["epoch"] == 6 and set(state["agent"]["ewc"]["memory"]) == {"nominal", "back"}
+
+
+def test_same_seed_twice_is_identical_and_another_seed_differs(smoke_run, tmp_path):
+    cfg, out = smoke_run
+    train(cfg, tmp_path / "b", progress_bar=False)
+    pd.testing.assert_frame_equal(deterministic_part(out), deterministic_part(tmp_path / "b"))
+    train(cfg.replace(seed=1), tmp_path / "c", progress_bar=False)
+    assert not deterministic_part(out).equals(deterministic_part(tmp_path / "c"))
+
+
+def test_refuses_finished_or_different_runs_and_overwrites_on_request(smoke_run, tmp_path):
+    cfg, out = smoke_run
+    with pytest.raises(RunFolderError, match="finished run"):
+        train(cfg, out, progress_bar=False)
+    with pytest.raises(RunFolderError, match="different run.*seed"):
+        train(cfg.replace(seed=5), out, progress_bar=False)
+    assert train(cfg, out, resume=True, progress_bar=False).finished  # a finished run is kept
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "notes.txt").write_text("mine")
+    with pytest.raises(RunFolderError, match="holds no run"):
+        train(cfg, tmp_path / "junk", progress_bar=False)
+    with pytest.raises(RunFolderError, match="not a run folder"):
+        train(cfg, tmp_path / "junk", overwrite=True, progress_bar=False)
+    assert (tmp_path / "junk" / "notes.txt").read_text() == "mine"
+
+
+def test_interrupted_run_resumes_to_the_same_log(smoke_run, tmp_path):
+    cfg, out = smoke_run
+    partial = tmp_path / "p"
+    result = train(cfg, partial, progress_bar=False, stop_after_epochs=3)
+    assert not result.finished and len(pd.read_csv(partial / "progress.csv")) == 3
+    with pytest.raises(RunFolderError, match="--resume"):
+        train(cfg, partial, progress_bar=False)
+    assert train(cfg, partial, resume=True, progress_bar=False).finished
+    pd.testing.assert_frame_equal(deterministic_part(out), deterministic_part(partial))
+
+
+@pytest.mark.slow
+def test_sigkill_at_any_moment_then_resume_matches_uninterrupted(tmp_path):
+    """A real process killed with SIGKILL mid-epoch, resumed with --resume (ppo-lag-ewc: EWC
+    memory and Lagrange state must both survive)."""
+    args = ["--robot", "halfcheetah", "--algo", "ppo-lag-ewc", "--seed", "2", "--profile", "smoke",
+            "--set", "steps_per_task=2400", "--set", "checkpoint_every=2", "--no-progress"]
+    cfg = profile_config("smoke", algo="ppo-lag-ewc", seed=2, steps_per_task=2400, checkpoint_every=2)
+    train(cfg, tmp_path / "full", progress_bar=False)
+
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "safecl.cli", "train", *args, "--out", str(killed)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    progress = killed / "progress.csv"
+    while time.time() < deadline:
+        if progress.exists() and len(progress.read_text().splitlines()) >= 1 + 7:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    rows = len(progress.read_text().splitlines()) - 1
+    assert 7 <= rows < cfg.total_epochs, "the kill must land mid-run"
+    resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    pd.testing.assert_frame_equal(deterministic_part(tmp_path / "full"), deterministic_part(killed))
+
+
+def test_non_finite_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tmp_path, monkeypatch):
+    from safecl.agents.ppo import PPO
+
+    original = PPO.policy_advantage
+    calls = {"n": 0}
+
+    def poisoned(self, batch):
+        calls["n"] += 1
+        adv, logs = original(self, batch)
+        return (adv * float("nan"), logs) if calls["n"] > 2 else (adv, logs)
+
+    monkeypatch.setattr(PPO, "policy_advantage", poisoned)
+    cfg = profile_config("smoke", algo="ppo")
+    with pytest.raises(NonFiniteLossError, match="non-finite.*last good checkpoint"):
+        train(cfg, tmp_path / "nan", progress_bar=False)
+    state = torch.load(tmp_path / "nan" / "checkpoints" / "last.pt", weights_only=True)
+    assert state["epoch"] == 2
+    assert all(torch.isfinite(p).all() for p in state["agent"]["model"].values())
+
+
+def test_cli_train_and_bad_config_exit_2(tmp_path, capsys):
+    from safecl.cli import main
+
+    assert main(["train", "--profile", "smoke", "--algo", "ppo-ewc", "--out", str(tmp_path / "r"),
+                 "--no-progress", "--set", "tasks=nominal,back"]) == 0
+    assert "finished after 4/4 epochs" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--profile", "smoke", "--algo", "sac", "--out", str(tmp_path / "s")])
+    assert exc.value.code == 2
+    assert "'algo'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--profile", "smoke", "--set", "ewc_lambda=-1", "--out", str(tmp_path / "s")])
+    assert exc.value.code == 2 and not (tmp_path / "s").exists()
