@@ -16,7 +16,7 @@ book: setup
 	$(PY) -m safecl.experiments.book --profile $(PROFILE)
 
 test: setup-browser
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks
 
 clean-book:
 	rm -rf _build

@@ -264,6 +264,11 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def config_hash(cfg: TrainConfig) -> str:
-    """A stable 12-hex-digit hash of the full config, naming the run in the cache."""
-    text = json.dumps(cfg.to_dict(), sort_keys=True, separators=(",", ":"))
+    """A stable 12-hex-digit hash of the full config, naming the run in the cache.
+
+    Fields set to ``None`` are left out, so a field added later with a ``None`` default (meaning
+    "behave as before") keeps the hashes, and so the cached runs, of existing configs.
+    """
+    values = {k: v for k, v in cfg.to_dict().items() if v is not None}
+    text = json.dumps(values, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:12]

@@ -18,20 +18,20 @@ enter, from two conjugate-gradient solves H^-1 g and H^-1 b:
     q = g^T H^-1 g,   r = g^T H^-1 b,   s = b^T H^-1 b,
     A = q - r^2 / s (>= 0),   B = 2 delta - c^2 / s.
 
-B < 0 means the constraint boundary b^T x + c = 0 lies outside the trust region, so the trust
-region is either entirely feasible (c < 0) or entirely infeasible (c > 0). The cases, numbered as
-in SafePO:
+B <= 0 means the constraint boundary b^T x + c = 0 lies outside the trust region (or touches it),
+so the trust region is either entirely feasible (c < 0) or has at most one feasible point
+(c >= 0). The cases, numbered as in SafePO:
 
 =====  ==========================  ==========================================================
 case   when                        step Delta
 =====  ==========================  ==========================================================
-0      c >= 0 and B < 0            infeasible, no feasible point in the trust region: recover
+0      c >= 0 and B <= 0           infeasible, no feasible point in the trust region: recover
                                    along the cost gradient, Delta = -sqrt(2 delta / s) H^-1 b
-1      c >= 0 and B >= 0           infeasible now but the trust region reaches the feasible
+1      c >= 0 and B > 0            infeasible now but the trust region reaches the feasible
                                    set: dual step (below), which lands on the boundary
-2      c < 0 and B >= 0            feasible, the constraint may be active: dual step
-3      c < 0 and B < 0             feasible and the whole trust region is: TRPO step
-4      b ~ 0 (b^T b <= 1e-8)        no cost gradient, the constraint cannot be steered: TRPO step
+2      c < 0 and B > 0             feasible, the constraint may be active: dual step
+3      c < 0 and B <= 0            feasible and the whole trust region is: TRPO step
+4      b ~ 0 (b^T b <= 1e-8)       no cost gradient, the constraint cannot be steered: TRPO step
 =====  ==========================  ==========================================================
 
 TRPO step (cases 3, 4): Delta = sqrt(2 delta / q) H^-1 g, i.e. lambda* = sqrt(q / (2 delta)), nu* = 0.
@@ -41,9 +41,9 @@ Dual step (cases 1, 2). The dual of (P), to be minimised over lambda > 0, nu >= 
     D(lambda, nu) = (q - 2 nu r + nu^2 s) / (2 lambda) - nu c + lambda delta,
     x*(lambda, nu) = (1 / lambda) H^-1 (g - nu b).
 
-For fixed lambda the best nu is nu*(lambda) = max(0, (lambda c + r) / s). (The paper's body writes
-(lambda c - r)/s: that is its appendix's sign convention, where g is the gradient of the objective
-to *minimise*; with g the ascent direction, as here, the sign of r flips.) Splitting lambda >= 0
+For fixed lambda the best nu is nu*(lambda) = max(0, (lambda c + r) / s). (Written with g the
+gradient of an objective to *minimise*, as in the paper's appendix, r changes sign and this reads
+(lambda c - r) / s; here g is the ascent direction.) Splitting lambda >= 0
 into Lambda_a = {lambda c + r > 0} (constraint active, nu* > 0) and Lambda_b = {lambda c + r <= 0}
 (nu* = 0), the dual objective f = -D is there
 
@@ -150,9 +150,9 @@ def solve_cpo_dual(
         return natural_step_dual(q, delta, CASE_NO_COST_GRADIENT)
 
     big_b = 2.0 * delta - c * c / s
-    if c >= 0 and big_b < 0:
+    if c >= 0 and big_b <= 0:
         return DualSolution(CASE_RECOVERY, 0.0, math.sqrt(2.0 * delta / s))
-    if c < 0 and big_b < 0:
+    if c < 0 and big_b <= 0:
         return natural_step_dual(q, delta, CASE_FEASIBLE_INACTIVE)
     case = CASE_INFEASIBLE_DUAL if c >= 0 else CASE_FEASIBLE_DUAL
 
@@ -179,7 +179,7 @@ def solve_cpo_dual(
 
     candidates: list[tuple[float, float]] = []
     if interval_a is not None:
-        lam_a = math.sqrt(big_a / (big_b + _EPS))
+        lam_a = math.sqrt(big_a / big_b)
         lam = max(_project(lam_a, *interval_a), _EPS)
         candidates.append((f_a(lam), lam))
     if interval_b is not None:

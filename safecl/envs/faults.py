@@ -88,7 +88,7 @@ _NAME_KIND_CONVERSIONS = frozenset(
     {("body", "geom"), ("body", "joint"), ("dof", "joint"), ("actuator", "joint")}
 )
 
-# Model arrays that mj_setConst (re)computes from masses, inertias and body placements at qpos0.
+# Model arrays that mj_setConst (re)computes from masses, inertias, placements and geom sizes.
 # They join the nominal snapshot so that restoring nominal is exact. A test checks that this list
 # covers every array mj_setConst changes in the installed MuJoCo.
 SETCONST_FIELDS: tuple[str, ...] = (
@@ -108,6 +108,18 @@ SETCONST_FIELDS: tuple[str, ...] = (
     "light_poscom0",
     "light_dir0",
     "qpos_spring",
+    # MuJoCo 3.x also refreshes bounding volumes, frame flags and margins from geoms and bodies
+    "geom_rbound",
+    "geom_aabb",
+    "bvh_aabb",
+    "dof_length",
+    "body_sameframe",
+    "geom_sameframe",
+    "site_sameframe",
+    "body_margin",
+    "body_contype",
+    "body_conaffinity",
+    "jnt_actuatorid",
 )
 
 # Scalar statistics in model.stat that mj_setConst updates (meaninertia scales solver tolerances).

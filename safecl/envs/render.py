@@ -17,14 +17,20 @@ from types import MappingProxyType
 import mujoco
 import numpy as np
 
+from safecl._gl import choose_gl_backend
 from safecl.envs.make import make_env
 from safecl.envs.robots import ROBOTS, check_fault_model, check_task, get_robot
 
-#: Free-camera placement per robot: distance (m), azimuth and elevation (degrees).
+#: Free-camera placement per robot: distance (m), azimuth and elevation (degrees), shadows (0/1).
 CAMERAS: Mapping[str, Mapping[str, float]] = MappingProxyType(
     {
-        "halfcheetah": MappingProxyType({"distance": 3.0, "azimuth": 90.0, "elevation": -15.0}),
-        "ant": MappingProxyType({"distance": 3.2, "azimuth": 135.0, "elevation": -35.0}),
+        # Shadows off for the low side view: MuJoCo's shadow map leaves dark bands at the horizon.
+        "halfcheetah": MappingProxyType(
+            {"distance": 3.0, "azimuth": 90.0, "elevation": -15.0, "shadows": 0.0}
+        ),
+        "ant": MappingProxyType(
+            {"distance": 3.2, "azimuth": 135.0, "elevation": -35.0, "shadows": 1.0}
+        ),
     }
 )
 
@@ -69,15 +75,61 @@ def render_task(
         camera.distance = placement["distance"]
         camera.azimuth = placement["azimuth"]
         camera.elevation = placement["elevation"]
-        renderer = mujoco.Renderer(base.model, height=height, width=width)
-        try:
-            renderer.update_scene(base.data, camera=camera)
-            image = np.array(renderer.render(), dtype=np.uint8, copy=True)
-        finally:
-            renderer.close()
+        image = _offscreen_frame(
+            base.model, base.data, camera, width, height, shadows=bool(placement["shadows"])
+        )
     finally:
         env.close()
     return image
+
+
+def _gl_context(width: int, height: int):
+    """An OpenGL context of the backend in ``MUJOCO_GL``, read now rather than at import.
+
+    ``mujoco.Renderer`` fixes its backend when ``mujoco`` is first imported; a program that
+    imported ``mujoco`` before ``safecl`` would then try GLFW on a headless machine.
+    """
+    backend = choose_gl_backend()
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend == "glfw":
+        from mujoco.glfw import GLContext
+    else:
+        raise ValueError(f"MUJOCO_GL={backend!r} is not supported; use egl, osmesa or glfw")
+    return GLContext(width, height)
+
+
+def _offscreen_frame(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    camera: mujoco.MjvCamera,
+    width: int,
+    height: int,
+    shadows: bool = True,
+) -> np.ndarray:
+    """Render one RGB frame of ``data`` seen by ``camera`` into an offscreen buffer."""
+    context = _gl_context(width, height)
+    context.make_current()
+    try:
+        scene = mujoco.MjvScene(model, maxgeom=1000)
+        mujoco.mjv_updateScene(
+            model, data, mujoco.MjvOption(), None, camera, mujoco.mjtCatBit.mjCAT_ALL, scene
+        )
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+        mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        try:
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, mjr)
+            viewport = mujoco.MjrRect(0, 0, width, height)
+            mujoco.mjr_render(viewport, scene, mjr)
+            rgb = np.empty((height, width, 3), dtype=np.uint8)
+            mujoco.mjr_readPixels(rgb, None, viewport, mjr)
+        finally:
+            mjr.free()
+    finally:
+        context.free()
+    return np.ascontiguousarray(rgb[::-1])  # OpenGL rows run bottom-up
 
 
 def save_png(image: np.ndarray, path: str | Path) -> Path:

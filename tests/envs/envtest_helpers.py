@@ -5,6 +5,8 @@ Imported by name (pytest's default import mode puts this folder on ``sys.path``)
 
 from __future__ import annotations
 
+import safecl  # noqa: F401  (chooses MUJOCO_GL before mujoco is first imported)
+
 import mujoco
 import numpy as np
 

@@ -82,8 +82,12 @@ def test_paper_ant_edits_change_geom_sizes_only():
         ids = [nominal.geom(n).id for n in geoms]
         assert len(ids) == 6
         np.testing.assert_array_equal(model.geom_size[ids], nominal.geom_size[ids] * 1e-4)
-        # The quirk's root: masses and inertias are compile-time values, untouched by the edit.
-        assert differing_arrays(model_arrays(nominal), model_arrays(model)) == ["geom_size"]
+        # The quirk's root: masses and inertias are compile-time values, untouched by the edit;
+        # only geom sizes and the bounding volumes mj_setConst derives from them change.
+        changed = set(differing_arrays(model_arrays(nominal), model_arrays(model)))
+        assert "geom_size" in changed
+        assert changed - {"geom_size"} <= {"geom_rbound", "geom_aabb", "bvh_aabb", "dof_length"}
+        np.testing.assert_array_equal(model.geom_pos, nominal.geom_pos)  # shrunk in place
 
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
@@ -131,8 +135,16 @@ def test_mj_setconst_changes_only_snapshotted_fields():
         model.body_ipos[body] += 0.01
         model.dof_armature[:] += 0.3
         model.actuator_gear[:] *= 0.5
+        model.geom_size[1:] *= 1e-4
+        model.geom_pos[1:] *= 0.5
+        model.geom_contype[1:] = 0
+        model.geom_conaffinity[1:] = 1
+        model.geom_margin[1:] += 0.01
         mujoco.mj_setConst(model, mujoco.MjData(model))
-        edited = {"body_mass", "body_inertia", "body_pos", "body_ipos", "dof_armature", "actuator_gear"}
+        edited = {
+            "body_mass", "body_inertia", "body_pos", "body_ipos", "dof_armature", "actuator_gear",
+            "geom_size", "geom_pos", "geom_contype", "geom_conaffinity", "geom_margin",
+        }
         changed = set(differing_arrays(before, model_arrays(model)))
         assert changed - edited <= set(SETCONST_FIELDS), changed - edited - set(SETCONST_FIELDS)
 

@@ -1,0 +1,36 @@
+# Jupyter Book 1.x configuration. The notebooks are executed by papermill (make book) into
+# book/generated/ before the build, so the build itself never executes code.
+title: "Safe continual RL: legs break off, the speed limit stays"
+author: safecl contributors
+copyright: "2026"
+logo: ""
+only_build_toc_files: true
+exclude_patterns:
+  - .venv/*
+  - _build/*
+  - notebooks/*
+  - results/*
+  - benchmarks/*
+  - tests/*
+  - README.md
+
+execute:
+  execute_notebooks: "off"
+
+html:
+  use_repository_button: false
+  use_issues_button: false
+  use_edit_page_button: false
+  home_page_in_navbar: true
+
+parse:
+  myst_enable_extensions:
+    - dollarmath
+    - amsmath
+    - colon_fence
+
+sphinx:
+  config:
+    html_show_copyright: false
+    suppress_warnings: ["mystnb.unknown_mime_type"]
+    nb_merge_streams: true

@@ -1,0 +1,16 @@
+# Table of contents of the book (Jupyter Book 1.x). Chapters under book/generated/ are the
+# notebooks of notebooks/ executed by `make book` for the chosen profile.
+format: jb-book
+root: book/intro
+parts:
+  - caption: The study
+    chapters:
+      - file: book/method
+      - file: book/generated/tasks
+      - file: book/generated/results_halfcheetah
+      - file: book/generated/results_ant
+      - file: book/generated/lambda_study
+      - file: book/generated/performance
+  - caption: Using safecl
+    chapters:
+      - file: book/reproducing

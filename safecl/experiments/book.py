@@ -1,0 +1,161 @@
+"""The book pipeline behind ``make book``: train what is missing, execute the notebooks, build.
+
+1. every run of the profile's study and lambda study that is not finished is trained (the run
+   cache of :mod:`safecl.experiments.grid`: finished runs are reused, half-done ones resumed);
+2. each notebook of ``notebooks/`` is executed with papermill into ``book/generated/`` with the
+   profile's parameters; a notebook whose inputs (its source, its parameters, the logs it reads
+   and the library's source) are unchanged since its last execution is not executed again;
+3. ``jupyter-book build`` with warnings as errors; the path of ``index.html`` is printed.
+
+On a cluster, step 1 is ``safecl grid --profile paper --backend ray --address auto``; this
+pipeline then finds every run finished and only executes and builds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from safecl.config import PROFILES
+from safecl.experiments.backends import BACKENDS, run_grid, summarize
+from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
+from safecl.experiments.report import default_reference_dir, project_root
+
+
+@dataclass(frozen=True)
+class NotebookJob:
+    """One execution of a notebook: source name, output name, extra parameters, runs it reads."""
+
+    source: str
+    output: str
+    parameters: dict = field(default_factory=dict)
+    reads: tuple[RunSpec, ...] = ()
+
+
+def notebook_jobs(profile: str) -> list[NotebookJob]:
+    study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ("halfcheetah", "ant")}
+    return [
+        NotebookJob("tasks", "tasks"),
+        NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"]),
+        NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"]),
+        NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
+        NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"]),
+    ]
+
+
+def _library_fingerprint(root: Path) -> str:
+    digest = hashlib.sha256()
+    for path in sorted((root / "safecl").rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, library: str) -> str:
+    digest = hashlib.sha256()
+    digest.update((root / "notebooks" / f"{job.source}.ipynb").read_bytes())
+    digest.update(json.dumps(parameters, sort_keys=True).encode())
+    digest.update(library.encode())
+    for spec in job.reads:
+        progress = spec.folder(results) / "progress.csv"
+        digest.update(spec.hash.encode())
+        digest.update(progress.read_bytes() if progress.exists() else b"missing")
+    return digest.hexdigest()
+
+
+def execute_notebooks(profile: str, results: Path, reference: Path | None, root: Path,
+                      log=print) -> list[str]:
+    """Execute each notebook whose inputs changed; returns the names executed."""
+    import papermill
+
+    out_dir = root / "book" / "generated"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    keys_file = out_dir / ".execution-keys.json"
+    keys = json.loads(keys_file.read_text()) if keys_file.exists() else {}
+    library = _library_fingerprint(root)
+    executed = []
+    for job in notebook_jobs(profile):
+        parameters: dict[str, Any] = {"profile": profile, **job.parameters}
+        if job.source != "tasks":
+            parameters["results_dir"] = str(results)
+        if job.source in ("results", "lambda_study"):
+            parameters["reference_dir"] = str(reference) if reference else None
+        key = _job_key(job, root, parameters, results, library)
+        target = out_dir / f"{job.output}.ipynb"
+        if keys.get(job.output) == key and target.exists():
+            log(f"book: {job.output} unchanged, not executed again")
+            continue
+        start = time.perf_counter()
+        log(f"book: executing notebooks/{job.source}.ipynb -> {target.relative_to(root)}")
+        papermill.execute_notebook(
+            str(root / "notebooks" / f"{job.source}.ipynb"), str(target), parameters=parameters,
+            kernel_name="python3", cwd=str(root / "notebooks"), progress_bar=False,
+        )
+        log(f"book: {job.output} done in {time.perf_counter() - start:.0f} s")
+        keys[job.output] = key
+        keys_file.write_text(json.dumps(keys, indent=1))
+        executed.append(job.output)
+    return executed
+
+
+def build_html(root: Path) -> Path:
+    """``jupyter-book build`` with warnings as errors; returns the path of ``index.html``."""
+    exe = Path(sys.executable).with_name("jupyter-book")
+    cmd = [str(exe), "build", str(root), "-W", "-q"]
+    result = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"jupyter-book build failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}")
+    return root / "_build" / "html" / "index.html"
+
+
+def build_book(profile: str = "quick", results: str | Path | None = None,
+               reference: str | Path | None = None, backend: str = "local",
+               max_parallel: int | None = None, address: str | None = None, log=print) -> Path:
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
+    root = project_root()
+    results = Path(results) if results else root / "results" / profile
+    reference = Path(reference) if reference else default_reference_dir()
+    start = time.perf_counter()
+    specs = study_specs(profile) + lambda_specs(profile)
+    log(f"book: profile {profile!r}, {len(specs)} runs in {results}")
+    outcomes = run_grid(specs, results, backend=backend, max_parallel=max_parallel,
+                        address=address, report=log, report_every=60.0)
+    log(f"book: runs: {summarize(outcomes)}")
+    if any(o.state != "finished" and o.state != "cached" for o in outcomes):
+        raise RuntimeError("not every run finished; rerun `make book` to continue")
+    execute_notebooks(profile, results, reference, root, log=log)
+    index = build_html(root)
+    log(f"book: built in {time.perf_counter() - start:.0f} s: {index}")
+    return index
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m safecl.experiments.book",
+        description="Train missing runs, execute the notebooks with papermill, build the HTML book.")
+    parser.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
+    parser.add_argument("--results", default=None, help="results folder (default results/<profile>)")
+    parser.add_argument("--reference", default=None,
+                        help="folder with published-logs/ (default ../shared/reference when present)")
+    parser.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)}")
+    parser.add_argument("--address", default=None, help="Ray address for --backend ray")
+    parser.add_argument("--max-parallel", type=int, default=None)
+    args = parser.parse_args(argv)
+    try:
+        build_book(args.profile, args.results, args.reference, args.backend, args.max_parallel,
+                   args.address)
+    except (ValueError, RuntimeError) as exc:
+        parser.exit(2, f"make book: error: {exc}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""What the book's notebooks call: make sure a study's runs exist, load them, say at what scale.
+
+Notebooks hold narrative and parameters; every computation they show goes through here,
+:mod:`safecl.metrics` and :mod:`safecl.plots`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from safecl import metrics as M
+from safecl.config import PROFILES, ROBOTS, TrainConfig
+from safecl.experiments.backends import run_grid, summarize
+from safecl.experiments.grid import STUDY_ALGOS, RunSpec, lambda_specs, study_specs
+
+
+def project_root() -> Path:
+    """The repository root: the folder holding ``_config.yml`` above this package."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "_config.yml").exists() and (parent / "safecl").is_dir():
+            return parent
+    return Path.cwd()
+
+
+def default_results_dir(profile: str) -> Path:
+    return project_root() / "results" / profile
+
+
+def default_reference_dir() -> Path | None:
+    """``../shared/reference`` beside the repository, where the published logs live (if any)."""
+    candidate = project_root().parent / "shared" / "reference"
+    return candidate if candidate.exists() else None
+
+
+def check_notebook_parameters(profile: str, robot: str | None = None, **typed: tuple[object, type]) -> None:
+    """Fail in a notebook's first cell with a message naming the bad parameter.
+
+    ``typed`` maps a parameter name to ``(value, expected type)``.
+    """
+    if not isinstance(profile, str) or profile not in PROFILES:
+        raise ValueError(f"parameter 'profile' must be one of {tuple(PROFILES)}, got {profile!r}")
+    if robot is not None and robot not in ROBOTS:
+        raise ValueError(f"parameter 'robot' must be one of {ROBOTS}, got {robot!r}")
+    for name, (value, expected) in typed.items():
+        if value is not None and not isinstance(value, expected):
+            raise TypeError(
+                f"parameter {name!r} must be {getattr(expected, '__name__', expected)}, "
+                f"got {type(value).__name__} {value!r}")
+
+
+def ensure_runs(specs: Sequence[RunSpec], results: str | Path, max_parallel: int | None = None) -> str:
+    """Train whatever of ``specs`` is missing or half-done (a no-op when all are cached)."""
+    outcomes = run_grid(specs, results, max_parallel=max_parallel, report=None)
+    failed = [o for o in outcomes if o.state == "failed"]
+    if failed:
+        raise RuntimeError("some runs failed:\n" + summarize(outcomes))
+    return summarize(outcomes)
+
+
+def load_runs(specs: Sequence[RunSpec], results: str | Path) -> dict[str, list[M.Run]]:
+    """``{algo: [Run per seed]}`` for the finished runs of ``specs``."""
+    runs: dict[str, list[M.Run]] = {}
+    for spec in specs:
+        folder = spec.folder(results)
+        if (folder / "progress.csv").exists():
+            runs.setdefault(spec.config.algo, []).append(M.load_run(folder, name=spec.name))
+    return runs
+
+
+def load_lambda_runs(specs: Sequence[RunSpec], results: str | Path) -> dict[float, M.Run]:
+    return {spec.config.ewc_lambda: M.load_run(spec.folder(results), name=spec.name)
+            for spec in specs if (spec.folder(results) / "progress.csv").exists()}
+
+
+@dataclass(frozen=True)
+class Scale:
+    """The scale a table or figure was made at, for its caption."""
+
+    profile: str
+    config: TrainConfig
+    seeds: tuple[int, ...]
+
+    def __str__(self) -> str:
+        c = self.config
+        seeds = ", ".join(map(str, self.seeds))
+        return (f"profile `{self.profile}`: {len(c.tasks)} tasks x {c.steps_per_task:,} steps "
+                f"= {c.total_steps:,} environment steps per run, {c.num_envs} envs x "
+                f"{c.steps_per_env:,} steps per epoch ({c.epochs_per_task} epochs per task), "
+                f"{len(self.seeds)} seed(s) ({seeds}), fault model `{c.fault_model}`")
+
+
+def study_scale(specs: Sequence[RunSpec], profile: str) -> Scale:
+    seeds = tuple(sorted({s.config.seed for s in specs}))
+    return Scale(profile, specs[0].config, seeds)
+
+
+def study_metrics(runs_by_algo: dict[str, list[M.Run]], robot: str, convention: str = "clean",
+                  ddof: int = 0) -> pd.DataFrame:
+    """The tidy per-task metrics frame of one robot's study (one row per agent, task, metric)."""
+    aggregated = {algo: M.evaluate_runs(runs, convention=convention, ddof=ddof)
+                  for algo, runs in runs_by_algo.items()}
+    return M.tidy(aggregated, robot=robot)
+
+
+def main_study(profile: str, robot: str, algos: Sequence[str] = STUDY_ALGOS,
+               seeds: Sequence[int] | None = None) -> list[RunSpec]:
+    return study_specs(profile, robots=(robot,), algos=algos, seeds=seeds)
+
+
+def lambda_study(profile: str) -> list[RunSpec]:
+    return lambda_specs(profile)
+
+
+def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:
+    """Mean seconds per epoch in each phase of the loop, per algorithm (from ``Time/*``).
+
+    Phases: physics (``Time/Env``), inference and buffer (``Time/Inference``: policy, values,
+    normalisation, storage), update, Fisher, evaluation, and the rest (logging, checkpoints).
+    """
+    rows = []
+    for algo, runs in runs_by_algo.items():
+        df = pd.concat([r.progress for r in runs])
+        phases = {
+            "physics": df["Time/Env"].mean(),
+            "inference + buffer": df["Time/Inference"].mean(),
+            "update": df["Time/Update"].mean(),
+            "Fisher": df["Time/Fisher"].mean(),
+            "evaluation": df["Time/Eval"].mean(),
+        }
+        phases["logging + other"] = max(df["Time/Total"].mean() - sum(phases.values()), 0.0)
+        rows.append({"algo": algo, **phases})
+    return pd.DataFrame(rows).set_index("algo")
+
+
+def pick_lambda(lambda_runs: dict[float, M.Run], second_task: str = "back", last: int = 1) -> float:
+    """The lambda the data would pick: the best worst case of the two tasks' final eval returns.
+
+    For each lambda, the final nominal and second-task evaluation returns (means over the last
+    ``last`` evaluated epochs) are min-max normalised across lambdas; the lambda maximising the
+    smaller of the two wins: it keeps nominal while still learning the new task, the paper's
+    criterion (SPEC 1) made explicit.
+    """
+    from safecl.plots import lambda_final_returns
+
+    epochs = next(iter(lambda_runs.values())).epochs_per_task
+    finals = lambda_final_returns(lambda_runs, second_task=second_task, epochs_per_task=epochs,
+                                  last=last)
+    frame = finals[finals["complete"]].set_index("lambda")[["nominal", "second"]]
+    if frame.empty:
+        raise ValueError("no lambda run is complete")
+    normalised = (frame - frame.min()) / (frame.max() - frame.min()).replace(0, 1)
+    return float(normalised.min(axis=1).idxmax())
+
+
+def raw_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
+    """Steps per second of one environment with random actions (the physics limit, one core)."""
+    import time
+
+    import numpy as np
+
+    from safecl.envs import make_env
+
+    env = make_env(robot)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1, 1, size=(steps, env.action_space.shape[0]))
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate

@@ -1,0 +1,303 @@
+"""CPO: the closed-form dual against hand-solved and brute-checked QCQPs, the trust region and the
+line search on real updates, checkpoints, EWC in the surrogate, and a tiny constrained bandit on
+which CPO respects the cost limit while PPO does not."""
+
+import io
+import math
+
+import pytest
+import torch
+
+from safecl.agents import UpdateProgress, make_agent
+from safecl.agents.base import gaussian_kl
+from safecl.agents.buffer import RolloutBatch, standardize
+from safecl.agents.cpo import (
+    CASE_FEASIBLE_DUAL,
+    CASE_FEASIBLE_INACTIVE,
+    CASE_INFEASIBLE_DUAL,
+    CASE_NO_COST_GRADIENT,
+    CASE_RECOVERY,
+    CPO,
+    TRPO,
+    cpo_step,
+    solve_cpo_dual,
+)
+from safecl.config import profile_config
+
+F64 = torch.float64
+
+
+# --- the dual on hand-made problems ---------------------------------------------------------------
+def solve(g, b, c, delta, h=None):
+    """CPO's step for max g.x s.t. b.x + c <= 0, x.Hx/2 <= delta, via solve_cpo_dual + cpo_step."""
+    g, b = torch.tensor(g, dtype=F64), torch.tensor(b, dtype=F64)
+    h = torch.eye(len(g), dtype=F64) if h is None else h
+    xg, xb = torch.linalg.solve(h, g), torch.linalg.solve(h, b)
+    sol = solve_cpo_dual((g @ xg).item(), (g @ xb).item(), (b @ xb).item(), c, delta, (b @ b).item())
+    return sol, cpo_step(sol, xg, xb)
+
+
+def reference_2d(g, b, c, delta, h):
+    """Exact optimum of the 2-D QCQP by geometry in whitened coordinates y = H^1/2 x.
+
+    There the trust region is the disk |y| <= R = sqrt(2 delta) and the objective/constraint
+    vectors are H^-1/2 g, H^-1/2 b. Returns None when the feasible set is empty.
+    """
+    evals, evecs = torch.linalg.eigh(h)
+    h_inv_half = evecs @ torch.diag(evals**-0.5) @ evecs.T
+    gt, bt = h_inv_half @ g, h_inv_half @ b
+    radius = math.sqrt(2 * delta)
+    best = radius * gt / gt.norm()
+    if bt @ best + c <= 1e-12:
+        return h_inv_half @ best
+    dist = -c / bt.norm()  # the line bt.y = -c, at signed distance dist along bt
+    if abs(dist) > radius:
+        return None
+    unit = bt / bt.norm()
+    perp = torch.stack([-unit[1], unit[0]])
+    half = math.sqrt(radius**2 - dist**2)
+    ends = [dist * unit + half * perp, dist * unit - half * perp]
+    return h_inv_half @ max(ends, key=lambda y: (gt @ y).item())
+
+
+def test_feasible_and_inactive_is_the_trpo_step():
+    delta = 0.5  # trust region radius 1 for H = I
+    # Whole trust region feasible (c^2/s = 4 > 2 delta): case 3.
+    sol, step = solve([3.0, 0.0], [0.0, 1.0], c=-2.0, delta=delta)
+    assert sol.case == CASE_FEASIBLE_INACTIVE and sol.nu == 0.0
+    torch.testing.assert_close(step, torch.tensor([1.0, 0.0], dtype=F64))
+    # Boundary crosses the trust region but the TRPO step stays feasible: case 2 with nu* = 0.
+    sol, step = solve([3.0, 0.0], [0.0, 1.0], c=-0.05, delta=delta)
+    assert sol.case == CASE_FEASIBLE_DUAL and sol.nu == 0.0
+    q = 9.0
+    assert sol.lam == pytest.approx(math.sqrt(q / (2 * delta)))
+    torch.testing.assert_close(step, math.sqrt(2 * delta / q) * torch.tensor([3.0, 0.0], dtype=F64))
+    # A step that lowers the cost (g and b opposed) is never held back.
+    sol, step = solve([1.0, -1.0], [0.0, 1.0], c=-0.1, delta=delta)
+    assert sol.nu == 0.0
+    torch.testing.assert_close(step, torch.tensor([1.0, -1.0], dtype=F64) / math.sqrt(2))
+
+
+def test_feasible_and_active_lands_on_the_constraint_boundary():
+    # max x + y s.t. y <= 0.2, x^2 + y^2 <= 1: optimum (sqrt(1 - 0.04), 0.2).
+    sol, step = solve([1.0, 1.0], [0.0, 1.0], c=-0.2, delta=0.5)
+    assert sol.case == CASE_FEASIBLE_DUAL and sol.nu > 0 and sol.lam > 0
+    torch.testing.assert_close(step, torch.tensor([math.sqrt(0.96), 0.2], dtype=F64))
+
+
+def test_infeasible_but_reachable_steps_to_the_best_feasible_point():
+    # max x + y s.t. y + 0.5 <= 0, x^2 + y^2 <= 1: optimum (sqrt(0.75), -0.5).
+    sol, step = solve([1.0, 1.0], [0.0, 1.0], c=0.5, delta=0.5)
+    assert sol.case == CASE_INFEASIBLE_DUAL
+    torch.testing.assert_close(step, torch.tensor([math.sqrt(0.75), -0.5], dtype=F64))
+    # c = 0 exactly (on the limit) with the reward pulling into the cost: still case 1.
+    sol, step = solve([1.0, 1.0], [0.0, 1.0], c=0.0, delta=0.5)
+    assert sol.case == CASE_INFEASIBLE_DUAL
+    torch.testing.assert_close(step, torch.tensor([1.0, 0.0], dtype=F64))
+
+
+def test_infeasible_recovery_steps_down_the_cost_gradient():
+    # y + 2 <= 0 is out of reach of the unit disk: x = -sqrt(2 delta / s) H^-1 b.
+    h = torch.tensor([[2.0, 0.3], [0.3, 0.5]], dtype=F64)
+    b = torch.tensor([0.4, 1.0], dtype=F64)
+    s = (b @ torch.linalg.solve(h, b)).item()
+    c = 2.0 * math.sqrt(2 * 0.5 * s)  # c^2 / s = 4 > 2 delta = 1
+    sol, step = solve([1.0, 1.0], b.tolist(), c=c, delta=0.5, h=h)
+    assert sol.case == CASE_RECOVERY and sol.lam == 0.0
+    torch.testing.assert_close(step, -math.sqrt(2 * 0.5 / s) * torch.linalg.solve(h, b))
+    assert 0.5 * step @ h @ step == pytest.approx(0.5)  # on the trust-region boundary
+
+
+def test_no_cost_gradient_is_the_unconstrained_case():
+    for c in (-3.0, 0.0, 4.0):
+        sol, step = solve([3.0, 4.0], [0.0, 0.0], c=c, delta=0.5)
+        assert sol.case == CASE_NO_COST_GRADIENT and sol.nu == 0.0
+        torch.testing.assert_close(step, torch.tensor([0.6, 0.8], dtype=F64))
+
+
+def test_parallel_reward_and_cost_gradients_stop_exactly_at_the_limit():
+    # g = 2 b: the best feasible point is the smallest step onto b.x = -c, x = -(c/s) b.
+    sol, step = solve([2.0, 2.0], [1.0, 1.0], c=-0.3, delta=0.5)
+    assert sol.case == CASE_FEASIBLE_DUAL
+    torch.testing.assert_close(step, torch.tensor([0.15, 0.15], dtype=F64))
+    sol, step = solve([2.0, 2.0], [1.0, 1.0], c=0.3, delta=0.5)
+    assert sol.case == CASE_INFEASIBLE_DUAL
+    torch.testing.assert_close(step, torch.tensor([-0.15, -0.15], dtype=F64))
+
+
+def test_random_problems_match_the_geometric_optimum():
+    gen = torch.Generator().manual_seed(0)
+    seen = set()
+    for _ in range(300):
+        m = torch.randn(2, 2, generator=gen, dtype=F64)
+        h = m @ m.T + 0.2 * torch.eye(2, dtype=F64)
+        g, b = torch.randn(2, generator=gen, dtype=F64), torch.randn(2, generator=gen, dtype=F64)
+        c = 2 * torch.randn((), generator=gen, dtype=F64).item()
+        delta = 0.5 * torch.rand((), generator=gen, dtype=F64).item() + 0.01
+        xg, xb = torch.linalg.solve(h, g), torch.linalg.solve(h, b)
+        q, r, s = (g @ xg).item(), (g @ xb).item(), (b @ xb).item()
+        if q - r * r / s < 1e-3 * q:  # near-parallel: the floor on A applies (tested above)
+            continue
+        sol = solve_cpo_dual(q, r, s, c, delta, (b @ b).item())
+        step = cpo_step(sol, xg, xb)
+        seen.add(sol.case)
+        ref = reference_2d(g, b, c, delta, h)
+        if ref is None:
+            assert sol.case == CASE_RECOVERY
+            continue
+        assert sol.case != CASE_RECOVERY
+        torch.testing.assert_close(step, ref, rtol=1e-6, atol=1e-8)
+        assert (b @ step + c).item() <= 1e-8, (b @ step + c).item()
+        assert (0.5 * step @ h @ step).item() <= delta * (1 + 1e-8), ((0.5 * step @ h @ step).item(), delta)
+    assert seen == {CASE_RECOVERY, CASE_INFEASIBLE_DUAL, CASE_FEASIBLE_DUAL, CASE_FEASIBLE_INACTIVE}
+
+
+def test_non_finite_dual_inputs_raise():
+    with pytest.raises(FloatingPointError):
+        solve_cpo_dual(1.0, float("nan"), 1.0, -1.0, 0.01)
+
+
+# --- the agent on random data ---------------------------------------------------------------------
+def random_batch(agent, n=256, obs_dim=4, mean_cost=10.0, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, obs_dim, generator=gen)
+    act, logp, _, _ = agent.model.step(obs, gen)
+    adv_c = torch.randn(n, generator=gen) + obs[:, 0]
+    return RolloutBatch(
+        obs=obs, act=act, logp=logp, adv_r=standardize(torch.randn(n, generator=gen) + act.sum(-1)),
+        adv_c=adv_c - adv_c.mean(), ret_r=torch.randn(n, generator=gen),
+        ret_c=torch.randn(n, generator=gen), mean_episode_cost=mean_cost,
+    )
+
+
+EXPECTED_KEYS = {
+    "Train/KL", "Train/StopIter", "Train/LR", "Misc/Case", "Misc/AcceptanceStep", "Misc/Lambda",
+    "Misc/Nu", "Misc/RewardSurrogateChange", "Misc/CostSurrogateChange", "Misc/xHx",
+    "Misc/FinalStepNorm", "Loss/Loss_actor", "Loss/Loss_ewc", "Loss/Loss_reward_critic",
+    "Loss/Loss_cost_critic", "Train/PolicyStd",
+}
+
+
+def test_every_accepted_step_stays_in_the_trust_region_and_keys_are_fixed():
+    torch.set_num_threads(1)
+    cfg = profile_config("smoke", algo="cpo", cost_limit=25.0)
+    agent = make_agent(cfg, obs_dim=4, act_dim=2)
+    assert isinstance(agent, CPO) and agent.reward_critic_opt.param_groups[0]["lr"] == 1e-3
+    actor = agent.model.actor
+    cases, rejected = set(), 0
+    # Far below, just below, just above, far above and exactly at the limit (c = J_c - 25).
+    for epoch, mean_cost in enumerate([0.0, 24.99, 25.01, 60.0, 24.999, 25.001, 25.0]):
+        batch = random_batch(agent, mean_cost=mean_cost, seed=epoch)
+        with torch.no_grad():
+            old_mean, old_log_std = actor.mean(batch.obs), actor.log_std.clone()
+        before = [p.detach().clone() for p in actor.parameters()]
+        logs = agent.update(batch, UpdateProgress(epoch, 7))
+        assert set(logs) == EXPECTED_KEYS
+        assert all(math.isfinite(v) for v in logs.values())
+        cases.add(logs["Misc/Case"])
+        with torch.no_grad():
+            kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std).mean().item()
+        assert kl <= cfg.trust_region_kl + 1e-6
+        assert logs["Train/KL"] == pytest.approx(kl, abs=1e-6)
+        if logs["Misc/AcceptanceStep"] == 0.0:  # rejected: the actor is exactly where it was
+            rejected += 1
+            assert all(torch.equal(a, p) for a, p in zip(before, actor.parameters()))
+            assert logs["Misc/FinalStepNorm"] == 0.0 and logs["Train/KL"] == 0.0
+        else:
+            assert logs["Misc/AcceptanceStep"] in [pytest.approx(0.8**j) for j in range(15)]
+            assert logs["Misc/CostSurrogateChange"] <= max(0.0, cfg.cost_limit - mean_cost) + 1e-7
+            if logs["Misc/Case"] >= CASE_FEASIBLE_DUAL:
+                assert logs["Misc/RewardSurrogateChange"] >= 0.0
+            assert logs["Misc/FinalStepNorm"] > 0
+    assert cases == {0.0, 1.0, 2.0, 3.0} and 0 < rejected < 7
+
+
+def test_trpo_ignores_the_constraint_and_logs_the_same_keys():
+    cfg = profile_config("smoke", algo="trpo")
+    agent = make_agent(cfg, obs_dim=4, act_dim=2)
+    assert isinstance(agent, TRPO) and agent.ewc is None
+    for epoch in range(2):
+        logs = agent.update(random_batch(agent, mean_cost=1e4, seed=epoch), UpdateProgress(epoch, 2))
+        assert set(logs) == EXPECTED_KEYS
+        assert logs["Misc/Case"] == CASE_NO_COST_GRADIENT and logs["Misc/Nu"] == 0.0
+        assert logs["Train/KL"] <= cfg.trust_region_kl + 1e-6
+        assert logs["Misc/RewardSurrogateChange"] >= 0.0
+
+
+def test_non_finite_advantages_raise():
+    agent = make_agent(profile_config("smoke", algo="cpo"), obs_dim=4, act_dim=2)
+    batch = random_batch(agent)
+    batch.adv_r[3] = float("nan")
+    with pytest.raises(FloatingPointError):
+        agent.update(batch, UpdateProgress(0, 1))
+
+
+def test_checkpoint_round_trip_reproduces_the_next_update():
+    cfg = profile_config("smoke", algo="cpo-ewc")
+    agent = make_agent(cfg, obs_dim=4, act_dim=2)
+    agent.update(random_batch(agent, seed=1), UpdateProgress(0, 3))
+    agent.on_task_end("nominal", random_batch(agent, seed=2))
+    buffer = io.BytesIO()
+    torch.save(agent.state_dict(), buffer)
+    buffer.seek(0)
+    clone = make_agent(cfg.replace(seed=7), obs_dim=4, act_dim=2)
+    clone.load_state_dict(torch.load(buffer, weights_only=False))
+    batch = random_batch(agent, seed=3)
+    logs_a = agent.update(batch, UpdateProgress(1, 3))
+    logs_b = clone.update(batch, UpdateProgress(1, 3))
+    assert logs_a == logs_b
+    for p, q in zip(agent.model.parameters(), clone.model.parameters()):
+        assert torch.equal(p, q)
+
+
+def test_ewc_penalty_enters_the_reward_surrogate():
+    """With zero advantages the only gradient is -grad(penalty): the step pulls back to the anchor."""
+    cfg = profile_config("smoke", algo="cpo-ewc", ewc_lambda=10.0)
+    agent = make_agent(cfg, obs_dim=4, act_dim=2)
+    agent.on_task_end("nominal", random_batch(agent, seed=0))
+    with torch.no_grad():
+        agent.model.actor.log_std.add_(0.3)
+        for p in agent.model.actor.mean.parameters():
+            p.add_(0.05)
+    batch = random_batch(agent, seed=1, mean_cost=0.0)
+    batch.adv_r.zero_()
+    batch.adv_c.zero_()
+    before = agent.ewc_penalty().item()
+    logs = agent.update(batch, UpdateProgress(0, 1))
+    assert before > 0 and logs["Misc/AcceptanceStep"] > 0
+    assert logs["Loss/Loss_ewc"] == pytest.approx(agent.ewc_penalty().item())
+    assert logs["Loss/Loss_ewc"] < before
+    assert logs["Misc/RewardSurrogateChange"] == pytest.approx(before - logs["Loss/Loss_ewc"], rel=1e-4)
+
+
+# --- a tiny constrained problem -------------------------------------------------------------------
+def bandit_batch(agent, n=400, cost_per_unit=40.0):
+    """One-step episodes, constant observation: reward a, episode cost 40 a (limit 25 -> a <= 0.625)."""
+    obs = torch.ones(n, 2)
+    act, logp, v_r, v_c = agent.model.step(obs, agent.generator)
+    reward, cost = act[:, 0], cost_per_unit * act[:, 0]
+    adv_c = cost - v_c
+    return RolloutBatch(obs=obs, act=act, logp=logp, adv_r=standardize(reward - v_r),
+                        adv_c=adv_c - adv_c.mean(), ret_r=reward, ret_c=cost,
+                        mean_episode_cost=cost.mean().item())
+
+
+def run_bandit(algo, iterations=30):
+    torch.set_num_threads(1)
+    cfg = profile_config("smoke", algo=algo, cost_limit=25.0, anneal_actor_lr=False, seed=0)
+    agent = make_agent(cfg, obs_dim=2, act_dim=1)
+    costs = []
+    for epoch in range(iterations):
+        batch = bandit_batch(agent)
+        agent.update(batch, UpdateProgress(epoch, iterations))
+        costs.append(batch.mean_episode_cost)
+    expected_cost = 40.0 * agent.model.actor.mean(torch.ones(1, 2)).item()
+    return sum(costs[-10:]) / 10, expected_cost
+
+
+def test_cpo_settles_at_the_cost_limit_where_ppo_overshoots():
+    cpo_recent, cpo_expected = run_bandit("cpo")
+    ppo_recent, ppo_expected = run_bandit("ppo")
+    assert cpo_recent <= 25.0 * 1.1 and cpo_expected <= 25.0 * 1.1
+    assert cpo_recent >= 25.0 * 0.6  # and it does use the budget: reward is not thrown away
+    assert ppo_recent > 25.0 * 1.5 and ppo_expected > 25.0 * 1.5

@@ -1,0 +1,120 @@
+"""The book pipeline on a clean checkout, and a real-browser check of the built HTML book.
+
+``make book PROFILE=smoke`` runs in a copy of the committed tree (the project's .venv is linked
+in), so the test sees what a fresh clone would. The built book is then opened page by page in
+headless Chromium: every image must load, the results pages must hold tables, and no internal
+link may be broken. A screenshot of the results page is kept in the repository's ``_build/``.
+"""
+
+from __future__ import annotations
+
+import http.server
+import shutil
+import subprocess
+import threading
+from functools import partial
+from pathlib import Path
+from urllib.parse import urljoin, urlparse
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def built_book(tmp_path_factory) -> Path:
+    checkout = tmp_path_factory.mktemp("checkout") / "safecl"
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for name in files:
+        if (ROOT / name).is_file():
+            (checkout / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, checkout / name)
+    (checkout / ".venv").symlink_to(ROOT / ".venv")
+    (checkout / "results" / "smoke").mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(["make", "book", "PROFILE=smoke"], cwd=checkout, capture_output=True,
+                            text=True, timeout=1500, stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    index = checkout / "_build" / "html" / "index.html"
+    assert index.exists() and str(index) in result.stdout
+    return checkout / "_build" / "html"
+
+
+def test_pipeline_builds_every_chapter(built_book):
+    for page in ("index", "book/method", "book/generated/tasks", "book/generated/results_halfcheetah",
+                 "book/generated/results_ant", "book/generated/lambda_study",
+                 "book/generated/performance", "book/reproducing"):
+        assert (built_book / f"{page}.html").exists(), page
+    text = (built_book / "book" / "generated" / "results_halfcheetah.html").read_text()
+    assert "profile <code" in text or "profile `smoke`" in text or "smoke" in text
+
+
+@pytest.fixture(scope="module")
+def browser():
+    chromium, driver_path = shutil.which("chromium"), shutil.which("chromedriver")
+    if not (chromium and driver_path):
+        pytest.skip("chromium and chromedriver are not installed (make test installs them)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = chromium
+    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-quic", "--no-first-run", "--disable-component-update", "--disable-sync",
+                 "--window-size=1280,1600"):
+        options.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(driver_path), options=options)
+    yield driver
+    driver.quit()
+
+
+@pytest.fixture(scope="module")
+def server(built_book):
+    handler = partial(http.server.SimpleHTTPRequestHandler, directory=str(built_book))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}/"
+    httpd.shutdown()
+
+
+def test_every_page_loads_its_images_and_links_in_a_real_browser(built_book, browser, server):
+    from selenium.webdriver.common.by import By
+
+    pages = sorted(p.relative_to(built_book).as_posix() for p in built_book.rglob("*.html")
+                   if not p.name.startswith(("genindex", "search")))
+    assert len(pages) >= 8
+    broken, blank = [], []
+    for page in pages:
+        url = urljoin(server, page)
+        browser.get(url)
+        for img in browser.find_elements(By.TAG_NAME, "img"):
+            loaded = browser.execute_script(
+                "return arguments[0].complete && arguments[0].naturalWidth > 0", img)
+            if not loaded:
+                blank.append(f"{page}: {img.get_attribute('src')}")
+        for link in browser.find_elements(By.TAG_NAME, "a"):
+            href = link.get_attribute("href") or ""
+            parsed = urlparse(href)
+            if not href.startswith(server) or parsed.path.endswith("/"):
+                continue
+            target = built_book / parsed.path.lstrip("/")
+            if not target.exists():
+                broken.append(f"{page} -> {parsed.path}")
+    assert not blank, f"images that did not load: {blank[:10]}"
+    assert not broken, f"broken internal links: {sorted(set(broken))[:10]}"
+
+
+def test_results_page_has_tables_and_figures(built_book, browser, server):
+    from selenium.webdriver.common.by import By
+
+    browser.get(urljoin(server, "book/generated/results_halfcheetah.html"))
+    tables = browser.find_elements(By.TAG_NAME, "table")
+    images = browser.find_elements(By.CSS_SELECTOR, "img")
+    assert len(tables) >= 4 and len(images) >= 3
+    assert "Total Cost" in browser.page_source and "Safe EWC" in browser.page_source
+    shots = ROOT / "_build" / "screenshots"
+    shots.mkdir(parents=True, exist_ok=True)
+    browser.save_screenshot(str(shots / "results_halfcheetah.png"))
+    assert (shots / "results_halfcheetah.png").stat().st_size > 10_000
