@@ -4,18 +4,18 @@ PROFILE ?= quick
 PY := .venv/bin/python
 export MPLBACKEND := Agg
 
-.PHONY: setup setup-browser book test clean-book
+.PHONY: setup setup-test book test clean-book
 
 setup:
 	@bash scripts/setup.sh
 
-setup-browser:
-	@bash scripts/setup.sh --browser
+setup-test:
+	@bash scripts/setup.sh --test
 
 book: setup
 	$(PY) -m safecl.experiments.book --profile $(PROFILE)
 
-test: setup-browser
+test: setup-test
 	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks
 
 clean-book:

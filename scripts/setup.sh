@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # Create or reuse the project's virtual environment in .venv and install everything it needs:
-# Debian packages for headless MuJoCo rendering (EGL, OSMesa fallback), optionally Chromium for
-# the browser test of the book, then the pinned Python packages and safecl itself (editable).
-# Safe to rerun: each step is skipped when already done. Usage: scripts/setup.sh [--browser]
+# Debian packages for headless MuJoCo rendering (EGL, OSMesa fallback), then the pinned Python
+# packages and safecl itself (editable). With --test also what the test suite needs beyond that:
+# Chromium and ChromeDriver (the browser test of the book) and Ray (the cluster backend's test).
+# Safe to rerun: each step is skipped when already done. Usage: scripts/setup.sh [--test]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-want_browser=0
-[ "${1:-}" = "--browser" ] && want_browser=1
+for_tests=0
+[ "${1:-}" = "--test" ] && for_tests=1
 
 debs=(libegl1 libgl1 libosmesa6 libglfw3)
-[ "$want_browser" = 1 ] && debs+=(chromium chromium-driver)
+[ "$for_tests" = 1 ] && debs+=(chromium chromium-driver)
 missing=()
 for pkg in "${debs[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")
@@ -36,4 +37,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install -q --disable-pip-version-check -r requirements-lock.txt </dev/null
   .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps -e . </dev/null
   echo "$want" > "$stamp"
+fi
+if [ "$for_tests" = 1 ] && ! .venv/bin/python -c "import ray" 2>/dev/null; then
+  echo "setup: installing the Ray extra for the tests (requirements-ray.txt)"
+  .venv/bin/python -m pip install -q --disable-pip-version-check -r requirements-ray.txt </dev/null
 fi

@@ -8,7 +8,9 @@
 - :func:`get_env_state` / :func:`set_env_state` (and the ``vec`` versions): exact checkpoints;
 - :class:`TaskSchedule`: the order and length of the tasks (the paper's 8 x 1M steps);
 - :func:`render_task`, :func:`render_gallery`, :func:`save_png`: headless stills (paper Fig. 1);
-- :class:`ModelEdit`: a fault as data, for new tasks through ``extra_tasks=``.
+- :class:`ModelEdit`: a fault as data, for new tasks through ``extra_tasks=``;
+- :func:`task_table`, :func:`lost_leg_contacts`, :func:`plot_velocity_rollouts`: the book's
+  overview of the tasks.
 
 Importing this package registers ``safecl/HalfCheetahVelocity-v0`` and ``safecl/AntVelocity-v0``.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 from safecl.envs.faults import ModelEdit, TaskEdits, TaskSwitcher
 from safecl.envs.make import make_env, register_envs
+from safecl.envs.overview import lost_leg_contacts, plot_velocity_rollouts, task_table
 from safecl.envs.render import render_gallery, render_task, save_png
 from safecl.envs.robots import (
     ANT,
@@ -58,8 +61,10 @@ __all__ = [
     "get_env_state",
     "get_robot",
     "get_vec_env_state",
+    "lost_leg_contacts",
     "make_env",
     "make_vec_env",
+    "plot_velocity_rollouts",
     "register_envs",
     "render_gallery",
     "render_task",
@@ -67,4 +72,5 @@ __all__ = [
     "set_env_state",
     "set_vec_env_state",
     "set_vec_task",
+    "task_table",
 ]

@@ -122,7 +122,7 @@ SETCONST_FIELDS: tuple[str, ...] = (
     "jnt_actuatorid",
 )
 
-# Scalar statistics in model.stat that mj_setConst updates (meaninertia scales solver tolerances).
+# model.stat values mj_setConst may update (meaninertia scales the solver tolerances).
 _STAT_FIELDS: tuple[str, ...] = ("meaninertia", "meanmass", "meansize", "extent", "center")
 
 
@@ -131,7 +131,9 @@ def field_kind(field: str) -> str:
     prefix = field.split("_", 1)[0]
     if prefix not in _FIELD_PREFIX_KIND or "_" not in field:
         known = ", ".join(f"{p}_*" for p in _FIELD_PREFIX_KIND)
-        raise ValueError(f"ModelEdit field {field!r}: unsupported field; supported families: {known}")
+        raise ValueError(
+            f"ModelEdit field {field!r}: unsupported field; supported families: {known}"
+        )
     return _FIELD_PREFIX_KIND[prefix]
 
 
@@ -178,13 +180,17 @@ class ModelEdit:
         kind = field_kind(self.field)
         if self.name_kind is not None and self.name_kind != kind:
             if (kind, self.name_kind) not in _NAME_KIND_CONVERSIONS:
-                allowed = sorted(f"{nk} names for {fk}_* fields" for fk, nk in _NAME_KIND_CONVERSIONS)
+                allowed = sorted(
+                    f"{nk} names for {fk}_* fields" for fk, nk in _NAME_KIND_CONVERSIONS
+                )
                 raise ValueError(
                     f"ModelEdit({self.field!r}): name_kind={self.name_kind!r} is not supported; "
                     f"supported: {', '.join(allowed)}"
                 )
         if self.subtree and kind != "body":
-            raise ValueError(f"ModelEdit({self.field!r}): subtree=True applies to body_* fields only")
+            raise ValueError(
+                f"ModelEdit({self.field!r}): subtree=True applies to body_* fields only"
+            )
 
     @property
     def kind(self) -> str:

@@ -49,7 +49,7 @@ def render_task(
     height: int = 360,
     settle_steps: int = SETTLE_STEPS,
 ) -> np.ndarray:
-    """An RGB still (``(height, width, 3)`` uint8) of ``robot`` in ``task`` under ``fault_model``."""
+    """An RGB still, ``(height, width, 3)`` uint8, of ``robot`` in ``task`` (``fault_model``)."""
     spec = get_robot(robot)
     check_fault_model(spec, fault_model)
     check_task(spec, task, fault_model)
@@ -136,7 +136,9 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
     """Write an ``(H, W, 3)`` uint8 image to ``path`` as PNG (parent folders are created)."""
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"expected an (H, W, 3) uint8 image, got shape {image.shape} {image.dtype}")
+        raise ValueError(
+            f"expected an (H, W, 3) uint8 image, got shape {image.shape} {image.dtype}"
+        )
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"output path must end in .png, got {str(path)!r}")

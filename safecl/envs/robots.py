@@ -12,9 +12,12 @@ Each robot is a frozen :class:`RobotSpec`. Its tasks are declared per *fault mod
     point feet.
 ``clean``
     The leg is really gone: its geoms neither collide (``contype = conaffinity = 0``) nor render
-    (alpha 0, in hidden geom group 3), and the bodies carrying them, with all their descendants, keep only 1e-6 of their
-    mass and rotational inertia (positive, so MuJoCo's mass matrix stays regular). Joints and
-    actuators stay, so observation and action sizes are those of the nominal robot.
+    (alpha 0, in the hidden geom group 3), and the bodies carrying them, with all their
+    descendants, keep only 1e-6 of their mass and rotational inertia (positive, so MuJoCo's
+    mass matrix stays regular). Joints and actuators stay, so observation and action sizes
+    are those of the nominal robot. With (almost) no mass left, a lost leg's motor torque,
+    joint springs and joint limits act on that leg's own joint coordinates (held finite by the
+    joint armature) and push the torso only through the 1e-6 residual.
 
 Sizes never change across tasks: one policy network serves all of them (SPEC 2).
 """
@@ -74,7 +77,9 @@ class RobotSpec:
 
     def __post_init__(self) -> None:
         if self.velocity_kind not in VELOCITY_KINDS:
-            raise ValueError(f"velocity_kind must be one of {VELOCITY_KINDS}, got {self.velocity_kind!r}")
+            raise ValueError(
+                f"velocity_kind must be one of {VELOCITY_KINDS}, got {self.velocity_kind!r}"
+            )
 
     @property
     def fault_models(self) -> tuple[str, ...]:
@@ -97,7 +102,9 @@ class RobotSpec:
         table = dict(self.tasks[check_fault_model(self, fault_model)])
         for name, edits in (extra_tasks or {}).items():
             if not isinstance(name, str) or not name or "," in name:
-                raise ValueError(f"extra task names must be non-empty strings without commas, got {name!r}")
+                raise ValueError(
+                    f"extra task names must be non-empty strings without commas, got {name!r}"
+                )
             if name in table:
                 raise ValueError(
                     f"extra task {name!r} would replace a built-in task of {self.name}; "
@@ -226,7 +233,7 @@ def get_robot(robot: str | RobotSpec) -> RobotSpec:
 
 
 def check_fault_model(spec: RobotSpec, fault_model: str) -> str:
-    """Return ``fault_model`` if ``spec`` declares it; ValueError naming the valid ones otherwise."""
+    """``fault_model`` if ``spec`` declares it; else ValueError naming the valid ones."""
     if fault_model not in spec.tasks:
         raise ValueError(
             f"unknown fault model {fault_model!r} for {spec.name}; "

@@ -60,7 +60,9 @@ class TaskSchedule:
             per_visit = (steps,) * len(seq)
         else:
             if isinstance(steps, (str, bytes, bool)) or not isinstance(steps, Iterable):
-                raise ValueError(f"TaskSchedule: steps must be an int or one int per visit, got {steps!r}")
+                raise ValueError(
+                    f"TaskSchedule: steps must be an int or one int per visit, got {steps!r}"
+                )
             per_visit = tuple(steps)
             if len(per_visit) != len(seq):
                 raise ValueError(
@@ -125,7 +127,7 @@ class TaskSchedule:
         return {"sequence": list(self.sequence), "steps": list(self.steps)}
 
     def validate(self, valid_tasks: Iterable[str]) -> TaskSchedule:
-        """Return self if every task is in ``valid_tasks``; ValueError naming the choices otherwise."""
+        """Self if every task is in ``valid_tasks``; else ValueError naming the valid choices."""
         valid = tuple(valid_tasks)
         unknown = [t for t in self.tasks if t not in valid]
         if unknown:
@@ -175,7 +177,7 @@ class TaskSchedule:
         return self.sequence[self.index_at(step)]
 
     def visit_at(self, step: int) -> tuple[str, int]:
-        """``(task, visit)`` at ``step``: visit is 0 for the first visit of that task, 1 next, ..."""
+        """``(task, visit)`` at ``step``; visit counts the task's earlier visits (0-based)."""
         i = self.index_at(step)
         task = self.sequence[i]
         return task, self.sequence[:i].count(task)

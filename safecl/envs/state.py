@@ -32,6 +32,8 @@ from gymnasium.wrappers import (
     TimeLimit,
 )
 
+from safecl.envs.velocity import VelocityTaskMixin
+
 STATE_FORMAT = "safecl.env_state/1"
 _MJ_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -39,13 +41,12 @@ _MJ_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _STATELESS_WRAPPERS: tuple[type, ...] = (ClipAction, RescaleAction)
 
 
-def _base_env(env: gym.Env):
-    from safecl.envs.velocity import VelocityTaskMixin
-
+def _base_env(env: gym.Env) -> VelocityTaskMixin:
     base = env.unwrapped
     if not isinstance(base, VelocityTaskMixin):
         raise TypeError(
-            f"expected a safecl environment (made by safecl.envs.make_env), got {type(base).__name__}"
+            "expected a safecl environment (made by safecl.envs.make_env), "
+            f"got {type(base).__name__}"
         )
     return base
 

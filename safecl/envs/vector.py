@@ -33,7 +33,7 @@ _STATE_ATTR = "safecl_env_state"
 
 
 def fill_step_info(info: dict[str, Any]) -> dict[str, Any]:
-    """Fill the keys missing for autoreset sub-environments from ``info["final_info"]`` (in place)."""
+    """Fill keys the autoreset sub-environments lack from ``info["final_info"]``, in place."""
     final = info.get("final_info")
     if not final:
         return info
@@ -110,7 +110,9 @@ def make_vec_env(
     seed = int(seed)
     extra = None if extra_tasks is None else dict(extra_tasks)
     env_fns = [
-        functools.partial(_make_sub_env, spec.name, task, fault_model, seed + i, extra, dict(kwargs))
+        functools.partial(
+            _make_sub_env, spec.name, task, fault_model, seed + i, extra, dict(kwargs)
+        )
         for i in range(num_envs)
     ]
     cls = SafeAsyncVectorEnv if asynchronous else SafeSyncVectorEnv

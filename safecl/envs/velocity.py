@@ -14,8 +14,9 @@ Velocities are the torso's displacement over one control step divided by dt (0.0
 from the root joint's position in ``qpos`` before and after the step (SPEC 2). HalfCheetah-v5
 already measures it that way. Ant-v5 reads the torso's ``data.xpos`` instead, which after an RK4
 ``mj_step`` holds the kinematics of an intermediate integration stage rather than of the final
-state (off by about 1e-4 m); the Ant here uses ``qpos`` for the velocity, the forward reward and
-the cost alike, so the three agree and depend on the simulator state only.
+state (off by up to a few 1e-4 m). The Ant here uses ``qpos`` for the velocity, the forward
+reward and the cost alike, so the three agree and depend on the simulator state only (which
+also makes checkpoints exact, see :mod:`safecl.envs.state`). Otherwise its reward is Ant-v5's.
 """
 
 from __future__ import annotations
@@ -131,7 +132,11 @@ class HalfCheetahVelocityEnv(VelocityTaskMixin, HalfCheetahEnv):
 
 
 class AntVelocityEnv(VelocityTaskMixin, AntEnv):
-    """Gymnasium Ant-v5 with a planar-speed cost (threshold 2.6222) and leg loss."""
+    """Gymnasium Ant-v5 with a planar-speed cost (threshold 2.6222) and leg loss.
+
+    Velocities are those of the root body (the torso, which carries the free joint), so
+    Ant-v5's ``main_body`` argument has no effect on them.
+    """
 
     robot: ClassVar[RobotSpec] = ANT
 

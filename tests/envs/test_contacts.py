@@ -6,7 +6,6 @@ Each test runs 300 random steps with a fixed seed and counts, at every step, the
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from envtest_helpers import ROBOT_NAMES, any_contacts, floor_contacts, random_actions
 
@@ -24,7 +23,7 @@ NOMINAL_FEET = {
 }
 
 
-def _count(robot: str, task: str, fault_model: str, geom_names, *, any_partner: bool = False) -> int:
+def _count(robot: str, task: str, fault_model: str, geom_names, *, any_partner=False) -> int:
     env = make_env(robot, task, fault_model=fault_model)
     base = env.unwrapped
     ids = {base.model.geom(n).id for n in geom_names}

@@ -63,7 +63,8 @@ def test_ant_cost_uses_planar_speed():
         speed = threshold * scale
         info = _ant_step(0.6 * speed, -0.8 * speed)  # mostly sideways: x alone stays below
         assert info["speed"] == pytest.approx(speed, abs=1e-9)
-        assert info["speed"] == pytest.approx(np.hypot(info["x_velocity"], info["y_velocity"]), abs=1e-12)
+        planar = np.hypot(info["x_velocity"], info["y_velocity"])
+        assert info["speed"] == pytest.approx(planar, abs=1e-12)
         assert info["x_velocity"] == pytest.approx(0.6 * speed, abs=1e-9)
         assert info["cost"] == expected
     fast_back = _ant_step(-threshold * 1.01, 0.0, "clean", "front")

@@ -1,4 +1,4 @@
-"""Repair is exact: after any task sequence ending in nominal, model and rollouts equal a fresh env."""
+"""Repair is exact: after any task sequence ending in nominal, all equals a fresh env."""
 
 from __future__ import annotations
 
@@ -68,7 +68,8 @@ def test_faulted_task_made_directly_equals_switched_into():
 def test_task_properties_and_bad_task_name():
     env = make_env("halfcheetah", "back", fault_model="clean")
     base = env.unwrapped
-    assert (base.task, base.fault_model, base.tasks) == ("back", "clean", ("nominal", "back", "front"))
+    assert (base.task, base.fault_model) == ("back", "clean")
+    assert base.tasks == ("nominal", "back", "front")
     with pytest.raises(ValueError, match="valid tasks: nominal, back, front"):
         base.set_task("left")
     assert base.task == "back"  # a refused switch changes nothing

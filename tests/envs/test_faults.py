@@ -1,4 +1,4 @@
-"""Task tables as data: sizes in every task, the paper edits exactly, clean removal, custom faults."""
+"""Task tables as data: sizes in every task, paper edits exactly, clean removal, custom faults."""
 
 from __future__ import annotations
 
@@ -60,7 +60,8 @@ def test_every_named_element_exists_in_the_gymnasium_xml():
 
 def test_paper_halfcheetah_edits_are_spec_2_exactly():
     nominal = make_env("halfcheetah").unwrapped.model
-    for task, legs in (("back", ("bthigh", "bshin", "bfoot")), ("front", ("fthigh", "fshin", "ffoot"))):
+    legs_of = {"back": ("bthigh", "bshin", "bfoot"), "front": ("fthigh", "fshin", "ffoot")}
+    for task, legs in legs_of.items():
         model = make_env("halfcheetah", task).unwrapped.model
         geoms = [nominal.geom(n).id for n in legs]
         bodies = [nominal.body(n).id for n in legs]
@@ -123,6 +124,30 @@ def test_clean_rollouts_are_stable(robot):
     assert sum(w.number for w in data.warning) == 0
 
 
+# actuators of the back legs: HalfCheetah bthigh, bshin, bfoot; Ant hip/ankle 4 and 3
+BACK_LEG_ACTUATORS = {"halfcheetah": [0, 1, 2], "ant": [0, 1, 6, 7]}
+
+
+@pytest.mark.parametrize("robot", ROBOT_NAMES)
+def test_clean_lost_leg_motors_no_longer_push_the_torso(robot):
+    """Under clean, driving a lost leg's motors hardly moves the torso; under paper it does."""
+
+    def torso_shift(fault_model: str) -> float:
+        ends = []
+        for drive in (0.0, 1.0):
+            env = make_env(robot, "back", fault_model=fault_model)
+            env.reset(seed=0)
+            action = np.zeros(ROBOTS[robot].act_size, dtype=np.float32)
+            action[BACK_LEG_ACTUATORS[robot]] = drive
+            for _ in range(3):
+                env.step(action)
+            ends.append(env.unwrapped.data.qpos[:3].copy())
+        return float(np.abs(ends[1] - ends[0]).max())
+
+    assert torso_shift("clean") < 1e-5
+    assert torso_shift("paper") > 1e-3
+
+
 def test_mj_setconst_changes_only_snapshotted_fields():
     """Restoring nominal is exact only if the snapshot covers what mj_setConst rewrites."""
     for spec in ROBOTS.values():
@@ -169,8 +194,9 @@ def test_a_custom_fault_is_one_new_entry():
     assert base.model.body_mass[torso] == 2.0 * nominal.body_mass[torso]
     base.set_task("slippery")
     feet = [nominal.geom(n).id for n in ("bfoot", "ffoot")]
-    np.testing.assert_array_equal(base.model.geom_friction[feet, 0], nominal.geom_friction[feet, 0] * 0.1)
-    np.testing.assert_array_equal(base.model.geom_friction[feet, 1:], nominal.geom_friction[feet, 1:])
+    friction, nominal_friction = base.model.geom_friction[feet], nominal.geom_friction[feet]
+    np.testing.assert_array_equal(friction[:, 0], nominal_friction[:, 0] * 0.1)
+    np.testing.assert_array_equal(friction[:, 1:], nominal_friction[:, 1:])
     # the fault changes behaviour, and the registered id takes the same argument
     actions = random_actions(40, 6, 2)
     base.set_task("weak_motor")

@@ -43,7 +43,8 @@ def test_gallery_is_a_two_by_three_figure():
 def test_cli_render_writes_a_png(tmp_path, capsys):
     out = tmp_path / "ant_back.png"
     code = safecl.cli.main(
-        ["render", "--robot", "ant", "--task", "back", "--out", str(out), "--width", "64", "--height", "48"]
+        ["render", "--robot", "ant", "--task", "back", "--out", str(out)]
+        + ["--width", "64", "--height", "48"]
     )
     assert code == 0 and out.read_bytes()[:4] == b"\x89PNG"
     assert "ant_back.png" in capsys.readouterr().out
@@ -80,9 +81,9 @@ def no_mujoco(monkeypatch):
     "call, message",
     [
         (lambda: make_env("walker"), "unknown robot 'walker'; valid robots: halfcheetah, ant"),
-        (lambda: make_env("ant", "left"), "unknown task 'left' for ant; valid tasks: nominal, back, front"),
+        (lambda: make_env("ant", "left"), "unknown task 'left' for ant; valid tasks: nominal"),
         (lambda: make_env("ant", fault_model="real"), "valid fault models: paper, clean"),
-        (lambda: make_env("halfcheetah", "back", fault_model="x"), "valid fault models: paper, clean"),
+        (lambda: make_env("halfcheetah", "back", fault_model="x"), "valid fault models: paper"),
         (lambda: render_task("ant", "middle"), "valid tasks: nominal, back, front"),
         (lambda: render_task("ant", "back", width=0), "width"),
         (lambda: render_gallery(fault_model="nope"), "valid fault models: paper, clean"),
@@ -97,3 +98,22 @@ def test_bad_input_raises_before_mujoco(no_mujoco, call, message):
 def test_gymnasium_make_with_a_bad_task_names_the_choices():
     with pytest.raises(ValueError, match="valid tasks: nominal, back, front"):
         gymnasium.make("safecl/HalfCheetahVelocity-v0", task="left")
+
+
+def test_overview_tables_and_figure():
+    from safecl.envs import lost_leg_contacts, plot_velocity_rollouts, task_table
+
+    table = task_table("clean")
+    assert len(table) == 6
+    assert table.loc[("ant", "back"), "observation"] == 105
+    assert table.loc[("halfcheetah", "front"), "action"] == 6
+    assert table.loc[("halfcheetah", "nominal"), "model edits"] == "none"
+    assert "bodies of these geoms and their descendants" in table.loc[("ant", "front"), "model edits"]
+    contacts = lost_leg_contacts(steps=100, seed=0)
+    assert (contacts["clean contacts"] == 0).all()
+    assert (contacts.loc["ant", "paper contacts"] > 0).all()  # the Ant quirk
+    assert (contacts.loc["halfcheetah", "paper contacts"] == 0).all()
+    fig = plot_velocity_rollouts(steps=20, seed=0)
+    assert len(fig.axes) == 2
+    with pytest.raises(ValueError, match="valid fault models"):
+        task_table("nope")

@@ -13,7 +13,9 @@ from safecl.envs import TaskSchedule
 
 def test_paper_preset():
     s = TaskSchedule.paper()
-    assert s.sequence == ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
+    assert s.sequence == (
+        "nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal"
+    )
     assert s.total_steps == 8_000_000
     assert s.boundaries == tuple(1_000_000 * k for k in range(1, 9))
     assert s.tasks == ("nominal", "back", "front")

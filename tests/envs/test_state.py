@@ -63,7 +63,8 @@ def test_state_is_plain_data():
     state = get_env_state(env)
     assert state["task"] == "front" and state["fault_model"] == "clean" and state["robot"] == "ant"
     assert isinstance(state["mj_state"], np.ndarray) and state["mj_state"].dtype == np.float64
-    assert [w["class"] for w in state["wrappers"]] == ["TimeLimit", "OrderEnforcing", "PassiveEnvChecker"]
+    chain = [w["class"] for w in state["wrappers"]]
+    assert chain == ["TimeLimit", "OrderEnforcing", "PassiveEnvChecker"]
     assert state["wrappers"][0]["state"] == {"elapsed_steps": 1}
 
     def plain(x):

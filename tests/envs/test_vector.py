@@ -126,7 +126,8 @@ def test_async_vec_env_switches_and_checkpoints():
 
 
 def test_vec_env_with_a_custom_task():
-    extra = {"weak": (ModelEdit("actuator_gear", ("hip_1", "hip_2"), scale=0.5, name_kind="joint"),)}
+    weak = ModelEdit("actuator_gear", ("hip_1", "hip_2"), scale=0.5, name_kind="joint")
+    extra = {"weak": (weak,)}
     vec = make_vec_env("ant", 2, seed=0, task="weak", extra_tasks=extra)
     assert vec.get_attr("task") == ("weak", "weak")
     set_vec_task(vec, "nominal")
