@@ -7,6 +7,12 @@ logo: ""
 only_build_toc_files: true
 exclude_patterns:
   - .venv/*
+  - .pytest_cache/*
+  - .hypothesis/*
+  - .ci/*
+  - "*.egg-info/*"
+  - scripts/*
+  - safecl/*
   - _build/*
   - notebooks/*
   - results/*

@@ -254,6 +254,18 @@ def _comma_list(text: str) -> list[str]:
     return items
 
 
+# --- safecl bench -------------------------------------------------------------------------------
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure training throughput against the raw simulator rate")
+    p.set_defaults(func=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> None:
+    raise UsageError("bench is not implemented yet")
+
+
 # --- parser and entry point ---------------------------------------------------------------------
 
 
@@ -271,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_grid(sub)
     _add_render(sub)
     _add_metrics(sub)
+    _add_bench(sub)
     return parser
 
 

@@ -30,6 +30,10 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv with $($PYTHON --version)"
   "$PYTHON" -m venv .venv
 fi
+if [ -L .venv ]; then
+  # a linked environment (e.g. the pipeline test's copy of the tree): use it as it is
+  exit 0
+fi
 stamp=.venv/.safecl-installed
 want=$(cat requirements-lock.txt pyproject.toml | sha256sum | cut -c1-16)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
