@@ -31,20 +31,26 @@ from safecl.experiments.report import default_reference_dir, project_root
 
 @dataclass(frozen=True)
 class NotebookJob:
-    """One execution of a notebook: source name, output name, extra parameters, runs it reads."""
+    """One execution of a notebook: source name, output name, extra parameters, runs it reads.
+
+    ``title``, when given, replaces the notebook's first heading in the executed copy (the
+    results notebook runs once per robot and each page needs its own title).
+    """
 
     source: str
     output: str
     parameters: dict = field(default_factory=dict)
     reads: tuple[RunSpec, ...] = ()
+    title: str | None = None
 
 
 def notebook_jobs(profile: str) -> list[NotebookJob]:
     study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ("halfcheetah", "ant")}
     return [
         NotebookJob("tasks", "tasks"),
-        NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"]),
-        NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"]),
+        NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"],
+                    title="Results: HalfCheetah"),
+        NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"], title="Results: Ant"),
         NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"]),
     ]
@@ -61,13 +67,26 @@ def _library_fingerprint(root: Path) -> str:
 def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, library: str) -> str:
     digest = hashlib.sha256()
     digest.update((root / "notebooks" / f"{job.source}.ipynb").read_bytes())
-    digest.update(json.dumps(parameters, sort_keys=True).encode())
+    digest.update(json.dumps({"parameters": parameters, "title": job.title}, sort_keys=True).encode())
     digest.update(library.encode())
     for spec in job.reads:
         progress = spec.folder(results) / "progress.csv"
         digest.update(spec.hash.encode())
         digest.update(progress.read_bytes() if progress.exists() else b"missing")
     return digest.hexdigest()
+
+
+def _retitle(path: Path, title: str) -> None:
+    """Replace the first Markdown heading of an executed notebook with ``title``."""
+    import nbformat
+
+    notebook = nbformat.read(path, as_version=4)
+    for cell in notebook.cells:
+        if cell.cell_type == "markdown" and cell.source.startswith("# "):
+            _, _, rest = cell.source.partition("\n")
+            cell.source = f"# {title}\n{rest}"
+            break
+    nbformat.write(notebook, path)
 
 
 def execute_notebooks(profile: str, results: Path, reference: Path | None, root: Path,
@@ -98,6 +117,8 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
             str(root / "notebooks" / f"{job.source}.ipynb"), str(target), parameters=parameters,
             kernel_name="python3", cwd=str(root / "notebooks"), progress_bar=False,
         )
+        if job.title:
+            _retitle(target, job.title)
         log(f"book: {job.output} done in {time.perf_counter() - start:.0f} s")
         keys[job.output] = key
         keys_file.write_text(json.dumps(keys, indent=1))

@@ -88,10 +88,10 @@ class Scale:
     def __str__(self) -> str:
         c = self.config
         seeds = ", ".join(map(str, self.seeds))
-        return (f"profile `{self.profile}`: {len(c.tasks)} tasks x {c.steps_per_task:,} steps "
+        return (f"profile {self.profile}: {len(c.tasks)} tasks x {c.steps_per_task:,} steps "
                 f"= {c.total_steps:,} environment steps per run, {c.num_envs} envs x "
                 f"{c.steps_per_env:,} steps per epoch ({c.epochs_per_task} epochs per task), "
-                f"{len(self.seeds)} seed(s) ({seeds}), fault model `{c.fault_model}`")
+                f"{len(self.seeds)} seed(s) ({seeds}), fault model {c.fault_model}")
 
 
 def study_scale(specs: Sequence[RunSpec], profile: str) -> Scale:
