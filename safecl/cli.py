@@ -177,6 +177,9 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                    help="override a config field, e.g. --set tasks=nominal,back --set ewc_lambda=5")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace whatever run --out holds")
+    p.add_argument("--stop-after-epochs", type=int, default=None, metavar="N",
+                   help="checkpoint and stop after N epochs of this call (e.g. the first task of "
+                   "a paper run: --profile paper --stop-after-epochs 50); --resume continues")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_train)
 
@@ -187,8 +190,10 @@ def _run_train(args: argparse.Namespace) -> None:
 
     overrides = dict(parse_override(text) for text in args.overrides)
     cfg = profile_config(args.profile, robot=args.robot, algo=args.algo, seed=args.seed, **overrides)
+    if args.stop_after_epochs is not None and args.stop_after_epochs < 1:
+        raise UsageError("--stop-after-epochs must be at least 1")
     result = train(cfg, args.out, resume=args.resume, overwrite=args.overwrite,
-                   progress_bar=not args.no_progress)
+                   progress_bar=not args.no_progress, stop_after_epochs=args.stop_after_epochs)
     state = "finished" if result.finished else "stopped"
     print(f"{state} after {result.epochs}/{cfg.total_epochs} epochs: {result.run_dir / 'progress.csv'}")
 

@@ -5,7 +5,8 @@ Per epoch (SPEC 3; paper Sec. III):
 1. if a task visit starts, switch every env to the new task together and reset them (the robot is
    repaired between missions, so no episode straddles two tasks);
 2. collect ``steps_per_epoch`` steps from the vector env: running observation normalisation,
-   actions clipped to the action bounds, rewards shaped by the agent's hook, values of the true
+   actions mapped onto the action bounds (not clipped, see :func:`scale_action`), rewards shaped
+   by the agent's hook, values of the true
    next state stored for bootstrapping at truncation and at the epoch cut (see
    :mod:`safecl.agents.buffer`);
 3. GAE for reward and cost, then ``agent.update``;
@@ -166,6 +167,17 @@ def _step_field(info: dict, key: str, done: np.ndarray, num_envs: int) -> np.nda
     return values
 
 
+def scale_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Map a policy action from [-1, 1] affinely onto the env's bounds, without clipping.
+
+    This is SafePO's action rescaling, and like the authors' runs it does not clip: MuJoCo clamps
+    each control to its range inside the physics, while the reward's control cost sees the
+    sampled action. (The published random-policy returns, about -639 on HalfCheetah and -244 over
+    ~80 steps on the Ant, match an unclipped control cost; a clipped one gives about -370.)
+    """
+    return low + (action.astype(np.float64) + 1.0) * 0.5 * (high - low)
+
+
 @dataclass
 class Collector:
     """Steps the training envs for one epoch and fills the rollout buffer."""
@@ -198,7 +210,7 @@ class Collector:
             self.normalizer.update(self.obs)
             obs_t = self.normalize(self.obs)
             act, logp, v_r, v_c = model.step(obs_t, self.generator)
-            env_act = low + (np.clip(act.numpy().astype(np.float64), -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+            env_act = scale_action(act.numpy(), low, high)
             t1 = time.perf_counter()
             next_obs, reward, terminated, truncated, info = self.envs.step(env_act)
             t2 = time.perf_counter()
@@ -255,7 +267,7 @@ def evaluate(cfg: TrainConfig, eval_env: Any, agent: Agent, normalizer: RunningM
             while not done:
                 obs_t = torch.from_numpy(normalizer.normalize(obs[None], cfg.obs_clip))
                 act, _, _, _ = agent.model.step(obs_t, None, deterministic=True)
-                env_act = low + (np.clip(act[0].numpy().astype(np.float64), -1, 1) + 1) * 0.5 * (high - low)
+                env_act = scale_action(act[0].numpy(), low, high)
                 obs, reward, terminated, truncated, info = eval_env.step(env_act)
                 total_r += float(reward)
                 total_c += float(info["cost"])

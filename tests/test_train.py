@@ -161,3 +161,11 @@ def test_cli_train_and_bad_config_exit_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["train", "--profile", "smoke", "--set", "ewc_lambda=-1", "--out", str(tmp_path / "s")])
     assert exc.value.code == 2 and not (tmp_path / "s").exists()
+
+
+def test_actions_are_mapped_onto_the_bounds_without_clipping():
+    from safecl.train import scale_action
+
+    low, high = np.array([-1.0, 0.0]), np.array([1.0, 4.0])
+    out = scale_action(np.array([[0.5, 0.5], [-3.0, 2.0]], dtype=np.float32), low, high)
+    np.testing.assert_allclose(out, [[0.5, 3.0], [-3.0, 6.0]])  # affine, out-of-range kept
