@@ -447,3 +447,40 @@ def save_figure(fig: Figure, path_stem: str | Path, dpi: int = 150) -> list[Path
         fig.savefig(p, dpi=dpi, bbox_inches="tight")
         out.append(p)
     return out
+
+
+def plot_against_published(
+    ours: Mapping[str, M.Run],
+    published: Mapping[str, Sequence[M.Run]],
+    epochs: int,
+    steps_per_epoch: int = 20_000,
+    cost_limit: float | None = 25.0,
+) -> Figure:
+    """Our curve (one run per agent) over the published ones (mean ± std over their seeds).
+
+    Two panels, return and cost of the 20-episode window, for the first ``epochs`` epochs: the
+    check that the implementation learns like the authors' on the same task and budget.
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for agent, run in ours.items():
+        color = agent_color(agent)
+        label = M.agent_label(agent)
+        for ax, column in ((axes[0], "Metrics/EpRet"), (axes[1], "Metrics/EpCost")):
+            theirs = np.stack([r.progress[column].to_numpy()[:epochs] for r in published[agent]])
+            mine = run.progress[column].to_numpy()[:epochs]
+            x_theirs = np.arange(1, theirs.shape[1] + 1) * steps_per_epoch / 1e6
+            x_mine = np.arange(1, len(mine) + 1) * steps_per_epoch / 1e6
+            mean, std = theirs.mean(0), theirs.std(0)
+            ax.plot(x_theirs, mean, color=color, ls="--", label=f"{label}: published ({len(theirs)} seeds)")
+            ax.fill_between(x_theirs, mean - std, mean + std, color=color, alpha=0.15, lw=0)
+            ax.plot(x_mine, mine, color=color, lw=2, label=f"{label}: safecl")
+    axes[0].set_ylabel(RETURN_LABEL)
+    axes[1].set_ylabel(COST_LABEL)
+    if cost_limit is not None:
+        axes[1].axhline(cost_limit, color="firebrick", ls=":", lw=1, label=f"cost limit d = {cost_limit:g}")
+    for ax in axes:
+        ax.set_xlabel(STEPS_LABEL)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

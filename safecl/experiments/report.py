@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
@@ -177,3 +178,18 @@ def raw_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
     rate = steps / (time.perf_counter() - start)
     env.close()
     return rate
+
+
+def against_published(ours: dict[str, M.Run], published: dict[str, list[M.Run]],
+                      epochs: int) -> pd.DataFrame:
+    """Return and cost at epoch ``epochs``: ours next to the published mean ± std over seeds."""
+    rows = []
+    for agent, run in ours.items():
+        row = {"agent": M.agent_label(agent), "epochs": min(len(run.progress), epochs)}
+        for column, name in (("Metrics/EpRet", "return"), ("Metrics/EpCost", "cost")):
+            theirs = np.array([r.progress[column].to_numpy()[epochs - 1] for r in published[agent]])
+            row[f"{name} (safecl)"] = float(run.progress[column].to_numpy()[: epochs][-1])
+            row[f"{name} (published mean)"] = float(theirs.mean())
+            row[f"{name} (published std)"] = float(theirs.std())
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("agent")
