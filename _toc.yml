@@ -7,6 +7,7 @@ parts:
     chapters:
       - file: book/method
       - file: book/generated/tasks
+      - file: book/generated/validation
       - file: book/generated/results_halfcheetah
       - file: book/generated/results_ant
       - file: book/generated/lambda_study

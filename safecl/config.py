@@ -24,6 +24,7 @@ PAPER_SEQUENCE = ("nominal", "back", "nominal", "front", "back", "nominal", "fro
 ROBOTS = ("halfcheetah", "ant")
 FAULT_MODELS = ("paper", "clean")
 TASKS = ("nominal", "back", "front")
+COMPUTE_BACKENDS = (None, "fast", "compiled")
 ALGORITHMS = ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo", "cpo-ewc", "trpo")
 
 
@@ -105,6 +106,17 @@ class TrainConfig:
     """Checkpoint every N epochs (and always at task boundaries and at the end)."""
     torch_threads: int = 1
 
+    # --- speed (None: the plain implementation; see safecl.bench) --------------------------------
+    compute_backend: str | None = None
+    """``None``: the plain PyTorch reference (autograd, ``torch.optim`` per minibatch). ``"fast"``:
+    the same maths on flat parameter vectors with hand-written gradients, one fused actor-critic
+    forward while collecting and the Fisher as one matrix product per layer; ``"compiled"``: the
+    fast path's minibatch steps through ``torch.compile`` (eager if compiling fails). Results
+    agree with the plain path to float rounding, not bit for bit."""
+    env_workers: int | None = None
+    """``None``: step the training envs in this process. ``k``: in ``k`` worker processes
+    (several envs each) while the policy runs batched here; bit-identical results."""
+
     def __post_init__(self) -> None:
         validate(self)
 
@@ -173,6 +185,12 @@ def validate(cfg: TrainConfig) -> None:
     ):
         value = getattr(cfg, name)
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
+    _require(cfg.compute_backend in COMPUTE_BACKENDS, "compute_backend",
+             f"unknown backend {cfg.compute_backend!r}; choose from {COMPUTE_BACKENDS}")
+    _require(cfg.env_workers is None or (isinstance(cfg.env_workers, int)
+                                         and not isinstance(cfg.env_workers, bool)
+                                         and 1 <= cfg.env_workers <= cfg.num_envs),
+             "env_workers", f"must be None or an integer in 1..num_envs, got {cfg.env_workers!r}")
     _require(isinstance(cfg.eval_every, int) and cfg.eval_every >= 0, "eval_every", "must be >= 0")
     _require(
         cfg.steps_per_epoch % cfg.num_envs == 0,
@@ -256,7 +274,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     default = known[key].default
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if default is not dataclasses.MISSING and not isinstance(value, type(default)):
+    # A field whose default is None takes any JSON value; validate() checks it.
+    if default is not dataclasses.MISSING and default is not None and not isinstance(value, type(default)):
         raise ValueError(
             f"config field '{key}': expected {type(default).__name__}, got {raw!r}"
         )

@@ -17,10 +17,20 @@ when a task visit ends.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
 from torch.func import functional_call, grad, vmap
 
-from safecl.agents.networks import GaussianActor
+from safecl.agents.networks import (
+    GaussianActor,
+    StackedMLP,
+    linear_layers,
+    stacked_mlp_backward,
+    stacked_mlp_forward,
+)
+
+FisherFunction = Callable[[GaussianActor, torch.Tensor, torch.Tensor], dict[str, torch.Tensor]]
 
 
 def diagonal_fisher(
@@ -45,6 +55,42 @@ def diagonal_fisher(
     return {name: f / obs.shape[0] for name, f in fisher.items()}
 
 
+@torch.no_grad()
+def diagonal_fisher_by_layers(
+    actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor, chunk_size: int = 5000
+) -> dict[str, torch.Tensor]:
+    """:func:`diagonal_fisher` without per-sample gradients: the same sums, one product per layer.
+
+    For a linear layer z = W h + b, sample n's gradient of log pi is dz_n h_n^T for W and dz_n
+    for b, so sum_n (dz_n h_n^T)^2 = (dz^2)^T (h^2) elementwise and sum_n dz_n^2 for b: one
+    backward pass over the batch with squared factors (:func:`stacked_mlp_backward`) gives every
+    weight's sum of squared per-sample gradients. At the output, d log pi / d mu = (a - mu) / s^2
+    and, for the state-independent log-std, d log pi / d log s = (a - mu)^2 / s^2 - 1 per sample.
+    """
+    layers = linear_layers(actor.mean)
+    net = StackedMLP([layers[0].in_features] + [l.out_features for l in layers], k=1)
+    theta = torch.zeros(net.layout.size)
+    views = net.layout.views(theta)
+    slots = net.slots([actor.mean])
+    for param, index, k in slots:
+        views[index][k].copy_(param)
+    std = actor.log_std.exp()
+    var = std**2
+    sums = [torch.zeros_like(v) for v in views]
+    log_std_sum = torch.zeros_like(std)
+    for start in range(0, obs.shape[0], chunk_size):
+        o, a = obs[start : start + chunk_size], act[start : start + chunk_size]
+        acts = stacked_mlp_forward(views, o)
+        diff = a - acts[-1][0]
+        for total, part in zip(sums, stacked_mlp_backward(views, acts, (diff / var)[None], True)):
+            total += part
+        log_std_sum += ((diff**2 / var - 1) ** 2).sum(0)
+    names = {id(p): name for name, p in actor.named_parameters()}
+    fisher = {names[id(param)]: sums[index][k] / obs.shape[0] for param, index, k in slots}
+    fisher[names[id(actor.log_std)]] = log_std_sum / obs.shape[0]
+    return {name: fisher[name] for name in names.values()}
+
+
 class EWC:
     """Per-task memory of (theta*, F) and the quadratic penalty that anchors the actor to it."""
 
@@ -52,10 +98,11 @@ class EWC:
         self.strength = strength
         self.memory: dict[str, dict[str, dict[str, torch.Tensor]]] = {}
 
-    def consolidate(self, task: str, actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor) -> None:
+    def consolidate(self, task: str, actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor,
+                    fisher: FisherFunction = diagonal_fisher) -> None:
         """Store (or overwrite) task's anchor parameters and Fisher from this epoch's samples."""
         self.memory[task] = {
-            "fisher": diagonal_fisher(actor, obs, act),
+            "fisher": fisher(actor, obs, act),
             "params": {name: p.detach().clone() for name, p in actor.named_parameters()},
         }
 
@@ -66,6 +113,27 @@ class EWC:
             for name, p in actor.named_parameters():
                 total = total + (entry["fisher"][name] * (p - entry["params"][name]) ** 2).sum()
         return self.strength * total
+
+    def quadratic(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], float]:
+        """The penalty's sum over tasks as one quadratic per parameter, for the fast path.
+
+        sum_k F_k (theta - theta*_k)^2 = w (theta - m)^2 + c with w = sum_k F_k,
+        m = sum_k F_k theta*_k / w (m = 0 where w = 0) and c = sum_k F_k (theta*_k - m)^2 >= 0,
+        the same function of theta; completing the square (rather than expanding into
+        theta^2 w - 2 theta sum F theta* + const) keeps the difference theta - m that the per-task
+        form rounds, instead of cancelling large terms. Returns (w, m) per parameter name
+        (float32) and the constant summed over parameters (without lambda), computed in float64.
+        """
+        entries = list(self.memory.values())
+        weights, anchors, const = {}, {}, 0.0
+        for name in entries[0]["fisher"]:
+            fishers = [e["fisher"][name].double() for e in entries]
+            stars = [e["params"][name].double() for e in entries]
+            w = sum(fishers)
+            m = torch.where(w > 0, sum(f * t for f, t in zip(fishers, stars)) / w, 0.0)
+            const += float(sum((f * (t - m) ** 2).sum() for f, t in zip(fishers, stars)))
+            weights[name], anchors[name] = w.float(), m.float()
+        return weights, anchors, const
 
     def state_dict(self) -> dict:
         return {"strength": self.strength, "memory": self.memory}

@@ -93,3 +93,166 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.reward_critic(obs), self.cost_critic(obs)
+
+
+# --- the fast path: flat parameters, hand-written backward, one fused forward -------------------
+#
+# The plain modules above are the reference. The fast path (``TrainConfig.compute_backend``) runs
+# the same maths on flat float32 vectors: a minibatch step of PPO is then about thirty tensor ops
+# (a handful of matrix products, fused elementwise work, Adam on one vector per optimiser) instead
+# of the hundreds of small ops, autograd nodes and per-parameter optimiser loops of the eager
+# modules, which at minibatch 64 cost far more than the arithmetic itself.
+
+
+def linear_layers(net: nn.Sequential) -> list[nn.Linear]:
+    """The ``nn.Linear`` layers of an :func:`mlp`, input first."""
+    return [m for m in net if isinstance(m, nn.Linear)]
+
+
+class FlatLayout:
+    """Where each tensor of a group lives in one flat vector: shapes laid end to end."""
+
+    def __init__(self, shapes: Sequence[tuple[int, ...]]) -> None:
+        self.shapes = tuple(tuple(s) for s in shapes)
+        self.size = sum(math.prod(s) for s in self.shapes)
+
+    def views(self, flat: torch.Tensor) -> list[torch.Tensor]:
+        """Views of ``flat`` shaped like the group's tensors (writing to one writes ``flat``)."""
+        return unflatten(flat, self.shapes)
+
+
+def unflatten(flat: torch.Tensor, shapes: Sequence[tuple[int, ...]]) -> list[torch.Tensor]:
+    """Views of ``flat`` with the given shapes, laid end to end (as :class:`FlatLayout` lays them)."""
+    views, offset = [], 0
+    for shape in shapes:
+        n = math.prod(shape)
+        views.append(flat[offset : offset + n].view(shape))
+        offset += n
+    return views
+
+
+def stacked_mlp_forward(params: Sequence[torch.Tensor], x: torch.Tensor) -> list[torch.Tensor]:
+    """Forward of ``k`` stacked tanh MLPs (see :class:`StackedMLP`) on the shared input ``x``.
+
+    ``params`` alternate weight blocks ``(k, out, in)`` and bias blocks ``(k, out)``. Returns the
+    input of every layer and the output: ``[x (B, in), h_1 (k, B, .), ..., out (k, B, .)]``.
+    """
+    acts = [x]
+    depth = len(params) // 2
+    h = x.expand(params[0].shape[0], *x.shape)
+    for layer in range(depth):
+        weight, bias = params[2 * layer], params[2 * layer + 1]
+        h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
+        if layer < depth - 1:
+            h = torch.tanh(h)
+        acts.append(h)
+    return acts
+
+
+def stacked_mlp_backward(
+    params: Sequence[torch.Tensor], acts: Sequence[torch.Tensor], d_out: torch.Tensor,
+    per_sample_squares: bool = False,
+) -> list[torch.Tensor]:
+    """Gradients of sum_n d_out_n . out_n for every parameter of :func:`stacked_mlp_forward`.
+
+    ``d_out`` has the output's shape ``(k, B, out)``; the result follows ``params``' order. With
+    ``per_sample_squares`` each entry is instead the sum over the B samples of the squared
+    per-sample gradient (the diagonal empirical Fisher times B when ``d_out`` holds the per-sample
+    gradients of log-likelihoods).
+    """
+    depth = len(params) // 2
+    grads: list[torch.Tensor] = []
+    dz = d_out
+    for layer in range(depth - 1, -1, -1):
+        inp = acts[layer] if layer > 0 else acts[0].expand(dz.shape[0], *acts[0].shape)
+        if per_sample_squares:
+            sq = dz * dz
+            grads += [(sq.sum(1)), sq.transpose(1, 2) @ (inp * inp)]
+        else:
+            grads += [dz.sum(1), dz.transpose(1, 2) @ inp]
+        if layer > 0:
+            dz = (dz @ params[2 * layer]) * (1 - inp * inp)
+    return grads[::-1]
+
+
+class StackedMLP:
+    """``k`` tanh MLPs of identical sizes as one set of batched tensors, with a hand-written backward.
+
+    Layer ``l`` of all ``k`` networks is one weight block ``(k, out, in)`` and one bias block
+    ``(k, out)`` of a flat vector (:attr:`layout`), so the two critics (``k = 2``) cost one batched
+    matrix product per layer, and a minibatch's gradients come from the chain rule written out
+    (:func:`stacked_mlp_backward`) instead of autograd:
+
+        z_l = h_{l-1} W_l^T + b_l,   h_l = tanh(z_l) (not on the last layer),
+        dW_l = dz_l^T h_{l-1},   db_l = sum_n dz_l,   dz_{l-1} = (dz_l W_l) * (1 - h_{l-1}^2).
+
+    The same recursion with squared factors gives the EWC Fisher: a linear layer's per-sample
+    weight gradient is the outer product dz_n h_n^T, so the sum over samples of its square is
+    (dz^2)^T (h^2), one matrix product instead of one gradient per sample.
+    """
+
+    def __init__(self, sizes: Sequence[int], k: int) -> None:
+        self.sizes = tuple(sizes)
+        self.k = k
+        shapes: list[tuple[int, ...]] = []
+        for fan_in, fan_out in zip(self.sizes[:-1], self.sizes[1:]):
+            shapes += [(k, fan_out, fan_in), (k, fan_out)]
+        self.layout = FlatLayout(shapes)
+
+    def slots(self, nets: Sequence[nn.Sequential]) -> list[tuple[nn.Parameter, int, int]]:
+        """``(parameter, tensor index in the layout, network index)`` for the parameters of ``nets``."""
+        out = []
+        for net_index, net in enumerate(nets):
+            for layer, linear in enumerate(linear_layers(net)):
+                out += [(linear.weight, 2 * layer, net_index), (linear.bias, 2 * layer + 1, net_index)]
+        return out
+
+
+class FusedActorCritic:
+    """Actor mean and both critics in one forward: three matrix products for all three networks.
+
+    A snapshot of ``model`` for collecting and evaluating (rebuild it after the networks change):
+    the first layers are stacked (they all read the same observation), the deeper layers put
+    side by side as block-diagonal matrices, so one row of the output holds the action mean,
+    V_r and V_c. The zero blocks add exact zeros; the sums are the per-network ones, up to the
+    order in which the matrix product adds them.
+    """
+
+    def __init__(self, model: ActorCritic) -> None:
+        nets = [model.actor.mean, model.reward_critic.net, model.cost_critic.net]
+        layers = [linear_layers(net) for net in nets]
+        self.weights: list[torch.Tensor] = []
+        self.biases: list[torch.Tensor] = []
+        with torch.no_grad():
+            for depth, row in enumerate(zip(*layers)):
+                blocks = [linear.weight.detach() for linear in row]
+                weight = torch.cat(blocks) if depth == 0 else torch.block_diag(*blocks)
+                self.weights.append(weight.t().contiguous())
+                self.biases.append(torch.cat([linear.bias.detach() for linear in row]))
+            self.std = model.actor.log_std.detach().exp()
+        self.act_dim = self.std.shape[0]
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(action mean, V_r, V_c) of a batch of normalised observations."""
+        h = obs
+        last = len(self.weights) - 1
+        for depth, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            h = torch.addmm(bias, h, weight)
+            if depth < last:
+                h = torch.tanh(h)
+        m = self.act_dim
+        return h[:, :m], h[:, m], h[:, m + 1]
+
+    def sample(
+        self, mean: torch.Tensor, generator: torch.Generator | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Actions and their log-probabilities, drawn exactly as :meth:`ActorCritic.step` draws them."""
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        act = mean + self.std * noise
+        return act, gaussian_log_prob(act, mean, self.std)
+
+
+def gaussian_log_prob(act: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """log N(act; mean, std^2) summed over action dimensions, term for term as ``Normal.log_prob``."""
+    var = std**2
+    return (-((act - mean) ** 2) / (2 * var) - std.log() - math.log(math.sqrt(2 * math.pi))).sum(-1)

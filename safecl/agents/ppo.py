@@ -10,22 +10,55 @@ and one step of each critic on its MSE + L2 loss. After each pass the mean KL(ol
 whole batch is measured and the passes stop once it exceeds ``target_kl``. The actor's learning
 rate decays linearly to 0 over the run. Subclasses change the advantage ``A`` only
 (:meth:`PPO.policy_advantage`): PPO-Lagrangian mixes in the cost advantage.
+
+Two implementations of the same update: :meth:`PPO.update_plain`, the reference (autograd and
+``torch.optim`` per minibatch), and, with ``TrainConfig.compute_backend``, :meth:`PPO.update_fast`,
+which runs each minibatch as one function on flat parameter vectors with the gradients written
+out (:func:`ppo_minibatch_update_`), optionally compiled. The tests hold the two together.
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import torch
 
-from safecl.agents.base import Agent, UpdateProgress, clip_and_step, gaussian_kl
+from safecl.agents.base import (
+    Agent,
+    CompiledStep,
+    FlatAdam,
+    UpdateProgress,
+    adam_update_,
+    clip_and_step,
+    clip_grad_norms,
+    critic_pair_update_,
+    gaussian_kl,
+)
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
+from safecl.agents.networks import (
+    FlatLayout,
+    GaussianActor,
+    StackedMLP,
+    linear_layers,
+    stacked_mlp_backward,
+    stacked_mlp_forward,
+    unflatten,
+)
 from safecl.config import TrainConfig
+
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class PPO(Agent):
     def __init__(self, cfg: TrainConfig, obs_dim: int, act_dim: int, ewc: EWC | None = None) -> None:
         super().__init__(cfg, obs_dim, act_dim, ewc)
         self.actor_opt = torch.optim.Adam(self.model.actor.parameters(), lr=cfg.actor_lr)
+        self.flat_actor = (
+            FlatActor(self.model.actor, self.actor_opt) if cfg.compute_backend is not None else None
+        )
+        self.fast_step = CompiledStep(ppo_minibatch_update_, cfg.compute_backend == "compiled")
 
     def policy_advantage(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, float]]:
         """The advantage the surrogate maximises, and any values to log: PPO uses A_r."""
@@ -37,11 +70,33 @@ class PPO(Agent):
         return self.cfg.actor_lr * (1.0 - progress.epoch / progress.total_epochs)
 
     def update(self, batch: RolloutBatch, progress: UpdateProgress) -> dict[str, float]:
-        cfg, actor = self.cfg, self.model.actor
         lr = self.actor_learning_rate(progress)
         for group in self.actor_opt.param_groups:
             group["lr"] = lr
         advantage, logs = self.policy_advantage(batch)
+        if self.flat_actor is None:
+            sums, steps, passes, kl = self.update_plain(batch, advantage, progress)
+        else:
+            sums, steps, passes, kl = self.update_fast(batch, advantage, progress)
+        if not all(map(lambda v: v == v and abs(v) != float("inf"), sums.values())):
+            raise FloatingPointError(f"non-finite loss at epoch {progress.epoch}: {sums}")
+        return {
+            "Loss/Loss_actor": sums["actor"] / steps,
+            "Loss/Loss_ewc": sums["ewc"] / steps,
+            "Loss/Loss_reward_critic": sums["reward_critic"] / steps,
+            "Loss/Loss_cost_critic": sums["cost_critic"] / steps,
+            "Train/KL": kl,
+            "Train/StopIter": float(passes),
+            "Train/LR": lr,
+            "Train/PolicyStd": self.model.actor.log_std.exp().mean().item(),
+            **logs,
+        }
+
+    def update_plain(
+        self, batch: RolloutBatch, advantage: torch.Tensor, progress: UpdateProgress
+    ) -> tuple[dict[str, float], int, int, float]:
+        """The reference update: (loss sums, minibatch steps, passes, last KL)."""
+        cfg, actor = self.cfg, self.model.actor
         with torch.no_grad():
             old_mean, old_log_std = actor.mean(batch.obs), actor.log_std.clone()
 
@@ -70,19 +125,60 @@ class PPO(Agent):
                 kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std).mean().item()
             if kl > cfg.target_kl:
                 break
-        if not all(map(lambda v: v == v and abs(v) != float("inf"), sums.values())):
-            raise FloatingPointError(f"non-finite loss at epoch {progress.epoch}: {sums}")
-        return {
-            "Loss/Loss_actor": sums["actor"] / steps,
-            "Loss/Loss_ewc": sums["ewc"] / steps,
-            "Loss/Loss_reward_critic": sums["reward_critic"] / steps,
-            "Loss/Loss_cost_critic": sums["cost_critic"] / steps,
-            "Train/KL": kl,
-            "Train/StopIter": float(passes),
-            "Train/LR": lr,
-            "Train/PolicyStd": actor.log_std.exp().mean().item(),
-            **logs,
-        }
+        return sums, steps, passes, kl
+
+    @torch.no_grad()
+    def update_fast(
+        self, batch: RolloutBatch, advantage: torch.Tensor, progress: UpdateProgress
+    ) -> tuple[dict[str, float], int, int, float]:
+        """:meth:`update_plain` on flat vectors, one :func:`ppo_minibatch_update_` per minibatch.
+
+        The same minibatches (the same ``randperm`` draws, taken as contiguous slices of the
+        batch permuted once per pass), the same Adam steps and clipping, the same KL early stop;
+        the losses are summed in double precision as the plain loop sums them. A non-finite loss
+        is detected at the end of its pass (the plain loop stops at the minibatch): either way
+        the epoch fails and the run keeps its last checkpoint.
+        """
+        cfg, actor, critics = self.cfg, self.flat_actor, self.critic_pair
+        n, size = len(batch), cfg.minibatch_size
+        per_pass = -(-n // size)
+        actor.adam.load()
+        critics.adam.load()
+        count = cfg.update_iters * per_pass
+        schedule = torch.cat([actor.adam.schedule(actor.adam.lr(), count),
+                              critics.adam.schedule(critics.adam.lr(), count)], 1)
+        weight, anchor, const = actor.ewc_terms(self.ewc)
+        packed = torch.cat([batch.obs, batch.act, batch.logp[:, None], advantage[:, None],
+                            batch.ret_r[:, None], batch.ret_c[:, None]], 1)
+        dims = (batch.obs.shape[1], batch.act.shape[1])
+        consts = (cfg.clip_ratio, cfg.max_grad_norm, cfg.critic_l2,
+                  self.ewc.strength if self.ewc is not None else 0.0)
+        adam_settings = (actor.adam.betas, actor.adam.eps, critics.adam.betas, critics.adam.eps)
+        actor_state = (actor.adam.theta, actor.adam.exp_avg, actor.adam.exp_avg_sq)
+        critic_state = (critics.adam.theta, critics.adam.exp_avg, critics.adam.exp_avg_sq)
+        old_mean, old_log_std = actor.mean(batch.obs), actor.log_std().clone()
+
+        sums = torch.zeros(4, dtype=torch.float64)
+        steps, passes, kl = 0, 0, 0.0
+        for passes in range(1, cfg.update_iters + 1):
+            data = packed[torch.randperm(n, generator=self.generator)]
+            for start in range(0, n, size):
+                sums += self.fast_step(
+                    data[start : start + size], actor_state, critic_state, weight, anchor, const,
+                    schedule[steps], dims, actor.layout.shapes, critics.net.layout.shapes, consts,
+                    adam_settings)
+                steps += 1
+            if not torch.isfinite(sums).all():
+                raise FloatingPointError(f"non-finite loss in pass {passes} at epoch {progress.epoch}")
+            kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std()).mean().item()
+            if kl > cfg.target_kl:
+                break
+        actor.adam.step += steps
+        critics.adam.step += steps
+        actor.adam.store()
+        critics.adam.store()
+        names = ("actor", "ewc", "reward_critic", "cost_critic")
+        return dict(zip(names, sums.tolist())), steps, passes, kl
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "actor_opt": self.actor_opt.state_dict()}
@@ -90,3 +186,101 @@ class PPO(Agent):
     def load_state_dict(self, state: dict) -> None:
         super().load_state_dict(state)
         self.actor_opt.load_state_dict(state["actor_opt"])
+
+
+class FlatActor:
+    """The Gaussian actor as one flat vector (mean MLP as a :class:`StackedMLP` with k = 1, then
+    log_std) with its Adam state, for the fast path."""
+
+    def __init__(self, actor: GaussianActor, optimizer: torch.optim.Optimizer) -> None:
+        layers = linear_layers(actor.mean)
+        self.net = StackedMLP([layers[0].in_features] + [l.out_features for l in layers], k=1)
+        self.layout = FlatLayout([*self.net.layout.shapes, (1, actor.log_std.shape[0])])
+        log_std_slot = (actor.log_std, len(self.layout.shapes) - 1, 0)
+        slots = [(optimizer, *slot) for slot in [*self.net.slots([actor.mean]), log_std_slot]]
+        self.adam = FlatAdam(self.layout, slots)
+        names = {id(p): name for name, p in actor.named_parameters()}
+        self.names = [names[id(p)] for _, p, _, _ in slots]
+        """The actor's parameter names in slot order (the keys of the EWC memory)."""
+
+    def mean(self, obs: torch.Tensor) -> torch.Tensor:
+        """The action mean at the flat parameters."""
+        params = self.layout.views(self.adam.theta)[:-1]
+        return stacked_mlp_forward(params, obs)[-1][0]
+
+    def log_std(self) -> torch.Tensor:
+        return self.layout.views(self.adam.theta)[-1][0]
+
+    def ewc_terms(self, ewc: EWC | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The EWC penalty as lambda * sum_i w_i (theta_i - m_i)^2 + c on the flat layout.
+
+        (w, m, c) from :meth:`EWC.quadratic`; all zero without EWC or before the first task ends.
+        """
+        weight, anchor = torch.zeros(self.layout.size), torch.zeros(self.layout.size)
+        if ewc is None or not ewc.memory:
+            return weight, anchor, torch.zeros(())
+        w, m, const = ewc.quadratic()
+        for (_, _, index, net), name in zip(self.adam.slots, self.names):
+            self.layout.views(weight)[index][net].copy_(w[name])
+            self.layout.views(anchor)[index][net].copy_(m[name])
+        return weight, anchor, torch.tensor(ewc.strength * const, dtype=torch.float32)
+
+
+def ppo_minibatch_update_(
+    mb: torch.Tensor,
+    actor: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    critics: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    ewc_weight: torch.Tensor,
+    ewc_anchor: torch.Tensor,
+    ewc_const: torch.Tensor,
+    schedule: torch.Tensor,
+    dims: tuple[int, int],
+    actor_shapes: tuple,
+    critic_shapes: tuple,
+    consts: tuple[float, float, float, float],
+    adam_settings: tuple,
+) -> torch.Tensor:
+    """One PPO minibatch step on flat vectors; returns (surrogate, EWC penalty, both critic losses).
+
+    ``mb`` packs the minibatch's columns: observation, action, log pi_old, advantage, reward and
+    cost returns. ``actor``/``critics`` are (parameters, exp_avg, exp_avg_sq), updated in place;
+    ``schedule`` holds the actor's and the critics' Adam scalars (:meth:`FlatAdam.schedule`).
+
+    The actor's gradient, written out: with r = exp(log pi - log pi_old), the surrogate
+    -mean(min(r A, clip(r) A)) has d/d log pi = -r A / B except where the clip is active
+    (r > 1 + eps with A > 0, or r < 1 - eps with A < 0), where it is 0 (autograd's rule for min
+    and clamp gives the same, ties included). For log pi = sum_j -(a_j - mu_j)^2 / (2 s_j^2)
+    - log s_j - log sqrt(2 pi): d/d mu_j = (a_j - mu_j) / s_j^2 and d/d log s_j
+    = (a_j - mu_j)^2 / s_j^2 - 1. The EWC penalty lambda sum w (theta - m)^2 + c adds
+    2 lambda w (theta - m). Then the gradient-norm clip and Adam, as on the plain path.
+    """
+    obs_dim, act_dim = dims
+    clip_ratio, max_grad_norm, critic_l2, ewc_lambda = consts
+    actor_betas, actor_eps, critic_betas, critic_eps = adam_settings
+    obs, act = mb[:, :obs_dim], mb[:, obs_dim : obs_dim + act_dim]
+    logp_old, adv = mb[:, obs_dim + act_dim], mb[:, obs_dim + act_dim + 1]
+    targets = mb[:, obs_dim + act_dim + 2 :].t()
+    theta = actor[0]
+
+    params = unflatten(theta, actor_shapes)
+    acts = stacked_mlp_forward(params[:-1], obs)
+    mean, std = acts[-1][0], params[-1][0].exp()
+    var = std**2
+    diff = act - mean
+    logp = (-(diff**2) / (2 * var) - std.log() - LOG_SQRT_2PI).sum(-1)
+    ratio = torch.exp(logp - logp_old)
+    clipped = torch.clamp(ratio, 1 - clip_ratio, 1 + clip_ratio) * adv
+    surrogate = -torch.min(ratio * adv, clipped).mean()
+    clip_active = ((ratio > 1 + clip_ratio) & (adv > 0)) | ((ratio < 1 - clip_ratio) & (adv < 0))
+    d_logp = torch.where(clip_active, 0.0, -(ratio * adv) / obs.shape[0]).unsqueeze(1)
+    d_log_std = (d_logp * (diff**2 / var - 1)).sum(0)
+    grads = stacked_mlp_backward(params[:-1], acts, (d_logp * diff / var).unsqueeze(0))
+    offset = theta - ewc_anchor
+    penalty = ewc_lambda * (ewc_weight * offset * offset).sum() + ewc_const
+    grad = torch.cat([*(g.reshape(-1) for g in grads), d_log_std]) + (2 * ewc_lambda) * ewc_weight * offset
+    grad = clip_grad_norms([grad.unsqueeze(0)], max_grad_norm)[0][0]
+    adam_update_(theta, grad, actor[1], actor[2], schedule[0], schedule[1], actor_betas, actor_eps)
+
+    critic_losses = critic_pair_update_(*critics, obs, targets, schedule[2:], critic_shapes,
+                                        critic_l2, max_grad_norm, critic_betas, critic_eps)
+    return torch.cat([torch.stack([surrogate, penalty]), critic_losses])

@@ -17,12 +17,17 @@ provides (``x_position``, ...) describe the returned observation.
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+import multiprocessing
+import os
+import pickle
+import traceback
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from safecl.envs.faults import TaskEdits
 from safecl.envs.make import make_env
@@ -71,6 +76,242 @@ class SafeAsyncVectorEnv(AsyncVectorEnv):
         return obs, rewards, terminations, truncations, fill_step_info(info)
 
 
+_STEP, _DONE = b"s", b"k"
+"""The one-byte messages of a step: the hot path sends no pickles."""
+
+
+def _shared_views(buffers: dict[str, Any], shapes: dict[str, tuple[int, ...]],
+                  dtypes: dict[str, Any]) -> dict[str, np.ndarray]:
+    return {k: np.frombuffer(buffers[k], dtype=dtypes[k]).reshape(shapes[k]) for k in buffers}
+
+
+def _worker_main(conn: Any, env_fns: Sequence[Callable[[], gym.Env]], first: int,
+                 buffers: dict[str, Any], shapes: dict[str, tuple[int, ...]],
+                 dtypes: dict[str, Any], core: int | None) -> None:
+    """A worker of :class:`ProcessVectorEnv`: owns sub-environments ``first, first + 1, ...``."""
+    if core is not None and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {core})
+    try:
+        envs = [fn() for fn in env_fns]
+        arrays = _shared_views(buffers, shapes, dtypes)
+        conn.send(("ok", None))
+    except Exception:  # noqa: BLE001 - reported to the parent, which raises
+        conn.send(("error", traceback.format_exc()))
+        return
+    act, obs, final_obs = arrays["actions"], arrays["obs"], arrays["final_obs"]
+    reward, cost = arrays["reward"], arrays["cost"]
+    terminated, truncated = arrays["terminated"], arrays["truncated"]
+    while True:
+        message = conn.recv_bytes()
+        try:
+            if message == _STEP:
+                for j, env in enumerate(envs):
+                    i = first + j
+                    o, r, term, trunc, info = env.step(act[i])
+                    reward[i], cost[i], terminated[i], truncated[i] = r, info["cost"], term, trunc
+                    if term or trunc:  # SAME_STEP autoreset, as SyncVectorEnv does it
+                        final_obs[i] = o
+                        o, _ = env.reset()
+                    obs[i] = o
+                conn.send_bytes(_DONE)
+                continue
+            command, args = pickle.loads(message)
+            if command == "close":
+                for env in envs:
+                    env.close()
+                conn.send(("ok", None))
+                return
+            conn.send(("ok", _worker_command(envs, first, obs, command, args)))
+        except Exception:  # noqa: BLE001 - reported to the parent, which raises
+            conn.send(("error", traceback.format_exc()))
+
+
+def _worker_command(envs: Sequence[gym.Env], first: int, obs: np.ndarray, command: str,
+                    args: tuple) -> Any:
+    if command == "reset":
+        seeds, options = args
+        for j, (env, seed) in enumerate(zip(envs, seeds)):
+            obs[first + j], _ = env.reset(seed=seed, options=options)
+        return None
+    if command == "get_attr":
+        return [env.get_wrapper_attr(args[0]) for env in envs]
+    if command == "set_attr":
+        name, values = args
+        for env, value in zip(envs, values):
+            env.set_wrapper_attr(name, value)
+        return None
+    if command == "call":
+        name, call_args, call_kwargs = args
+        out = []
+        for env in envs:
+            function = env.get_wrapper_attr(name)
+            out.append(function(*call_args, **call_kwargs) if callable(function) else function)
+        return out
+    raise ValueError(f"unknown worker command {command!r}")
+
+
+class ProcessVectorEnv(VectorEnv):
+    """Sub-environments stepped in ``workers`` processes, several each, with SAME_STEP autoreset.
+
+    ``AsyncVectorEnv`` runs one process per environment and pickles every step's results and
+    infos through a pipe; with 10 environments on 2 cores that is 10 processes fighting for the
+    cores and a pipe round trip per environment. Here each worker owns a contiguous block of
+    environments, steps them one after another, and writes observations, rewards, flags and
+    costs straight into shared memory; a step costs one byte each way per worker. The policy
+    meanwhile runs batched in the parent on all observations at once.
+
+    The same environment code runs on the same actions, so the results are bit-identical to
+    :class:`SafeSyncVectorEnv`'s. The step info carries what the trainer reads, not everything
+    the environments report: ``info["cost"]`` (the cost of the step just taken, for every
+    environment) and, where an episode ended, ``info["final_obs"]`` (``info["_final_obs"]`` marks
+    those rows). ``reset`` returns an empty info. ``pin=True`` pins worker ``w`` to core
+    ``w mod cores``.
+    """
+
+    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], workers: int, pin: bool = False,
+                 context: str = "spawn") -> None:
+        n = len(env_fns)
+        if not 1 <= workers <= n:
+            raise ValueError(f"workers must be in 1..{n}, got {workers}")
+        ctx = multiprocessing.get_context(context)
+        blocks = np.array_split(np.arange(n), workers)
+        self.num_envs = n
+        self._first = [int(b[0]) for b in blocks]
+        self._sizes = [len(b) for b in blocks]
+        self._conns: list[Any] = []
+        self._procs: list[Any] = []
+        self._buffers: dict[str, Any] | None = None
+        self.closed = False
+        try:
+            self._start(ctx, env_fns, blocks, pin)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, ctx: Any, env_fns: Sequence[Callable[[], gym.Env]],
+               blocks: Sequence[np.ndarray], pin: bool) -> None:
+        # The spaces come from a throwaway environment here: the shared buffers need their sizes
+        # before the workers start.
+        probe = env_fns[0]()
+        obs_space, act_space = probe.observation_space, probe.action_space
+        probe.close()
+        for space, what in ((obs_space, "observation"), (act_space, "action")):
+            if not (isinstance(space, gym.spaces.Box) and space.dtype == np.float64):
+                raise TypeError(f"ProcessVectorEnv needs a float64 Box {what} space, got {space}")
+        n = self.num_envs
+        shapes = {"actions": (n, *act_space.shape), "obs": (n, *obs_space.shape),
+                  "final_obs": (n, *obs_space.shape), "reward": (n,), "cost": (n,),
+                  "terminated": (n,), "truncated": (n,)}
+        dtypes = {k: (np.bool_ if k in ("terminated", "truncated") else np.float64) for k in shapes}
+        self._buffers = {k: ctx.RawArray("b" if dtypes[k] is np.bool_ else "d",
+                                         int(np.prod(shapes[k]))) for k in shapes}
+        self._arrays = _shared_views(self._buffers, shapes, dtypes)
+        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
+        for w, block in enumerate(blocks):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(
+                target=_worker_main, name=f"safecl-env-worker-{w}", daemon=True,
+                args=(child, [env_fns[i] for i in block], int(block[0]), self._buffers, shapes,
+                      dtypes, cores[w % len(cores)] if pin else None))
+            proc.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(proc)
+        for conn in self._conns:
+            self._reply(conn)
+        self.single_observation_space, self.single_action_space = obs_space, act_space
+        self.observation_space = batch_space(obs_space, n)
+        self.action_space = batch_space(act_space, n)
+        self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def _reply(self, conn: Any) -> Any:
+        try:
+            status, value = conn.recv()
+        except EOFError as exc:
+            raise RuntimeError("an environment worker process died") from exc
+        if status == "error":
+            raise RuntimeError(f"an environment worker failed:\n{value}")
+        return value
+
+    def _command(self, command: str, per_worker_args: Sequence[tuple]) -> list[Any]:
+        for conn, args in zip(self._conns, per_worker_args):
+            conn.send_bytes(pickle.dumps((command, args)))
+        return [self._reply(conn) for conn in self._conns]
+
+    def _split(self, values: Sequence[Any]) -> list[list[Any]]:
+        return [list(values[f : f + k]) for f, k in zip(self._first, self._sizes)]
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-environment; ``seed`` as in ``SyncVectorEnv`` (int i -> i, i+1, ...)."""
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} environments")
+        self._command("reset", [(s, options) for s in self._split(seeds)])
+        return self._arrays["obs"].copy(), {}
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                 dict[str, Any]]:
+        arrays = self._arrays
+        arrays["actions"][...] = actions
+        for conn in self._conns:
+            conn.send_bytes(_STEP)
+        for conn in self._conns:
+            message = conn.recv_bytes()
+            if message != _DONE:
+                status, value = pickle.loads(message)
+                raise RuntimeError(f"an environment worker failed:\n{value}")
+        terminated, truncated = arrays["terminated"].copy(), arrays["truncated"].copy()
+        done = terminated | truncated
+        info: dict[str, Any] = {"cost": arrays["cost"].copy(), "_cost": np.ones(self.num_envs, bool)}
+        if done.any():
+            info["final_obs"] = arrays["final_obs"].copy()
+            info["_final_obs"] = done
+        return arrays["obs"].copy(), arrays["reward"].copy(), terminated, truncated, info
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        return tuple(v for part in self._command("get_attr", [(name,)] * len(self._conns))
+                     for v in part)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        if not isinstance(values, (list, tuple)):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"got {len(values)} values for {self.num_envs} environments")
+        self._command("set_attr", [(name, part) for part in self._split(values)])
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        per_worker = [(name, args, kwargs)] * len(self._conns)
+        return tuple(v for part in self._command("call", per_worker) for v in part)
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the workers (to measure their memory, say)."""
+        return [p.pid for p in self._procs]
+
+    def close(self, **kwargs: Any) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        for conn, proc in zip(self._conns, self._procs):
+            try:
+                if proc.is_alive():
+                    conn.send_bytes(pickle.dumps(("close", ())))
+                    if conn.poll(10):
+                        conn.recv()
+            except Exception:  # noqa: BLE001 - a broken worker is terminated below
+                pass
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            conn.close()
+
+
 def _make_sub_env(
     robot: str,
     task: str,
@@ -93,12 +334,16 @@ def make_vec_env(
     fault_model: str = "paper",
     *,
     extra_tasks: Mapping[str, TaskEdits] | None = None,
+    workers: int | None = None,
+    pin_workers: bool = False,
     **kwargs: Any,
 ) -> VectorEnv:
     """``num_envs`` copies of ``robot`` in ``task``; sub-environment ``i`` is seeded ``seed + i``.
 
-    ``asynchronous=True`` runs each sub-environment in its own process (``AsyncVectorEnv``).
-    Keyword arguments go to every sub-environment (see :func:`safecl.envs.make_env`).
+    ``asynchronous=True`` runs each sub-environment in its own process (``AsyncVectorEnv``);
+    ``workers=k`` runs them in ``k`` processes, several each (:class:`ProcessVectorEnv`, pinned
+    to cores with ``pin_workers``). Keyword arguments go to every sub-environment (see
+    :func:`safecl.envs.make_env`).
     """
     spec = get_robot(robot)
     check_fault_model(spec, fault_model)
@@ -115,8 +360,13 @@ def make_vec_env(
         )
         for i in range(num_envs)
     ]
-    cls = SafeAsyncVectorEnv if asynchronous else SafeSyncVectorEnv
-    vec_env = cls(env_fns, autoreset_mode=AutoresetMode.SAME_STEP)
+    if workers is not None:
+        if asynchronous:
+            raise ValueError("choose asynchronous=True or workers=k, not both")
+        vec_env: VectorEnv = ProcessVectorEnv(env_fns, workers, pin=pin_workers)
+    else:
+        cls = SafeAsyncVectorEnv if asynchronous else SafeSyncVectorEnv
+        vec_env = cls(env_fns, autoreset_mode=AutoresetMode.SAME_STEP)
     vec_env.action_space.seed(seed)
     return vec_env
 
@@ -147,5 +397,5 @@ def set_vec_env_state(vec_env: VectorEnv, states: Sequence[dict[str, Any]]) -> N
 
 
 def _check_vec(vec_env: VectorEnv) -> None:
-    if not isinstance(vec_env, (SafeSyncVectorEnv, SafeAsyncVectorEnv)):
+    if not isinstance(vec_env, (SafeSyncVectorEnv, SafeAsyncVectorEnv, ProcessVectorEnv)):
         raise TypeError("expected a vector env made by safecl.envs.make_vec_env")

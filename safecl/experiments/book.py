@@ -42,6 +42,8 @@ class NotebookJob:
     parameters: dict = field(default_factory=dict)
     reads: tuple[RunSpec, ...] = ()
     title: str | None = None
+    read_globs: tuple[str, ...] = ()
+    """Further input files, as globs relative to the repository root."""
 
 
 def notebook_jobs(profile: str) -> list[NotebookJob]:
@@ -53,6 +55,7 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"], title="Results: Ant"),
         NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"]),
+        NotebookJob("validation", "validation", read_globs=("results/validation/*/*/progress.csv",)),
     ]
 
 
@@ -73,6 +76,10 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
         progress = spec.folder(results) / "progress.csv"
         digest.update(spec.hash.encode())
         digest.update(progress.read_bytes() if progress.exists() else b"missing")
+    for pattern in job.read_globs:
+        for path in sorted(root.glob(pattern)):
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
@@ -101,10 +108,12 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
     library = _library_fingerprint(root)
     executed = []
     for job in notebook_jobs(profile):
-        parameters: dict[str, Any] = {"profile": profile, **job.parameters}
-        if job.source != "tasks":
+        parameters: dict[str, Any] = {**job.parameters}
+        if job.source != "validation":
+            parameters["profile"] = profile
+        if job.source not in ("tasks", "validation"):
             parameters["results_dir"] = str(results)
-        if job.source in ("results", "lambda_study"):
+        if job.source in ("results", "lambda_study", "validation"):
             parameters["reference_dir"] = str(reference) if reference else None
         key = _job_key(job, root, parameters, results, library)
         target = out_dir / f"{job.output}.ipynb"

@@ -193,3 +193,12 @@ def against_published(ours: dict[str, M.Run], published: dict[str, list[M.Run]],
             row[f"{name} (published std)"] = float(theirs.std())
         rows.append(row)
     return pd.DataFrame(rows).set_index("agent")
+
+
+def load_validation_runs(folder: str | Path) -> dict[str, M.Run]:
+    """``{algo: Run}`` of the committed validation runs in ``folder/<robot>/<algo>/``."""
+    folder = Path(folder)
+    runs = {}
+    for progress in sorted(folder.glob("*/*/progress.csv")):
+        runs[progress.parent.name] = M.load_run(progress.parent)
+    return runs
