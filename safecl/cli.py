@@ -263,12 +263,62 @@ def _comma_list(text: str) -> list[str]:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="measure training throughput against the raw simulator rate")
+    from safecl.config import ALGORITHMS, PROFILES, ROBOTS
+
+    p = sub.add_parser(
+        "bench",
+        help="measure training throughput against the raw simulator rate",
+        description=(
+            "In one process run, for each robot and algorithm: the raw simulator rate on the "
+            "cores the training uses, then EPOCHS epochs of a real training run (paper "
+            "hyperparameters), one EWC Fisher and one evaluation; prints the rollout rate, the "
+            "update's seconds per epoch, the Fisher's seconds, the end-to-end rate and its ratio "
+            "to the raw rate, an estimate of a whole 8M-step run and the peak memory. See "
+            "safecl.bench for how the estimate is made."
+        ),
+        epilog="Example: safecl bench --robot halfcheetah,ant --algo safe-ewc,cpo --epochs 20 "
+        "--json benchmarks/results/today.json",
+    )
+    p.add_argument("--robot", default="halfcheetah,ant", help=f"comma list of {', '.join(ROBOTS)}")
+    p.add_argument("--algo", default="safe-ewc", help=f"comma list of {', '.join(ALGORITHMS)}")
+    p.add_argument("--epochs", type=int, default=20, help="training epochs per benchmark (default 20)")
+    p.add_argument("--backend", choices=("plain", "fast", "compiled"), default="compiled",
+                   help="compute_backend: plain (the reference), fast, compiled (default)")
+    p.add_argument("--processes", type=int, default=None, metavar="K",
+                   help="the config's processes: envs stepped by K processes, this one included, "
+                   "and the critics' steps in a second one (default: one per core; 0: None, "
+                   "everything in this process)")
+    p.add_argument("--profile", default="paper", help=f"one of {', '.join(PROFILES)} (default paper)")
+    p.add_argument("--raw-steps", type=int, default=20_000, help="steps per process of the raw rate")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
     p.set_defaults(func=_run_bench)
 
 
 def _run_bench(args: argparse.Namespace) -> None:
-    raise UsageError("bench is not implemented yet")
+    import os
+
+    from safecl.bench import format_table, machine_info, run_bench, write_json
+
+    if args.epochs < 1:
+        raise UsageError("--epochs must be at least 1")
+    if args.raw_steps < 1:
+        raise UsageError("--raw-steps must be at least 1")
+    processes = args.processes
+    if processes is None:
+        processes = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if processes < 0:
+        raise UsageError("--processes must be >= 0")
+    backend = None if args.backend == "plain" else args.backend
+    info = machine_info()
+    print(f"safecl bench: {info['cpu']}, {info['cores']} cores, torch {info['torch']}, "
+          f"mujoco {info['mujoco']}; backend {args.backend}, "
+          f"processes {processes or None}, {args.epochs} epochs, profile {args.profile}")
+    results = run_bench(_comma_list(args.robot), _comma_list(args.algo), args.epochs, backend,
+                        processes or None, profile=args.profile, raw_steps=args.raw_steps)
+    print(format_table(results))
+    if args.json:
+        write_json(results, args.json)
+        print(f"wrote {args.json}")
 
 
 # --- parser and entry point ---------------------------------------------------------------------

@@ -113,9 +113,12 @@ class TrainConfig:
     forward while collecting and the Fisher as one matrix product per layer; ``"compiled"``: the
     fast path's minibatch steps through ``torch.compile`` (eager if compiling fails). Results
     agree with the plain path to float rounding, not bit for bit."""
-    env_workers: int | None = None
-    """``None``: step the training envs in this process. ``k``: in ``k`` worker processes
-    (several envs each) while the policy runs batched here; bit-identical results."""
+    processes: int | None = None
+    """``None``: everything in this process, as the plain code runs it. ``k``: use ``k``
+    processes, one per core: the training envs are stepped by ``k`` processes at once (this one
+    included, several envs each; bit-identical results) while the policy runs batched here, and,
+    with a compute backend and ``k >= 2``, both critics' minibatch steps run in a second process
+    alongside the actor's (:class:`safecl.agents.base.CriticProcess`)."""
 
     def __post_init__(self) -> None:
         validate(self)
@@ -187,10 +190,10 @@ def validate(cfg: TrainConfig) -> None:
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
     _require(cfg.compute_backend in COMPUTE_BACKENDS, "compute_backend",
              f"unknown backend {cfg.compute_backend!r}; choose from {COMPUTE_BACKENDS}")
-    _require(cfg.env_workers is None or (isinstance(cfg.env_workers, int)
-                                         and not isinstance(cfg.env_workers, bool)
-                                         and 1 <= cfg.env_workers <= cfg.num_envs),
-             "env_workers", f"must be None or an integer in 1..num_envs, got {cfg.env_workers!r}")
+    _require(cfg.processes is None or (isinstance(cfg.processes, int)
+                                       and not isinstance(cfg.processes, bool)
+                                       and 1 <= cfg.processes <= cfg.num_envs),
+             "processes", f"must be None or an integer in 1..num_envs, got {cfg.processes!r}")
     _require(isinstance(cfg.eval_every, int) and cfg.eval_every >= 0, "eval_every", "must be >= 0")
     _require(
         cfg.steps_per_epoch % cfg.num_envs == 0,
@@ -232,6 +235,7 @@ PROFILES: Mapping[str, Mapping[str, Any]] = {
         "checkpoint_every": 1,
     },
     "quick": {
+        "compute_backend": "fast",
         "steps_per_task": 20_000,
         "num_envs": 4,
         "steps_per_epoch": 4_000,
@@ -282,12 +286,18 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, value
 
 
+SPEED_FIELDS = ("compute_backend", "processes")
+"""Fields that change how fast a run is computed, not its maths: not part of the cache key."""
+
+
 def config_hash(cfg: TrainConfig) -> str:
     """A stable 12-hex-digit hash of the full config, naming the run in the cache.
 
     Fields set to ``None`` are left out, so a field added later with a ``None`` default (meaning
-    "behave as before") keeps the hashes, and so the cached runs, of existing configs.
+    "behave as before") keeps the hashes, and so the cached runs, of existing configs. The
+    :data:`SPEED_FIELDS` are left out too: they choose how the same maths is computed (results
+    agree to float rounding), not what is computed, so a run cached by one backend serves all.
     """
-    values = {k: v for k, v in cfg.to_dict().items() if v is not None}
+    values = {k: v for k, v in cfg.to_dict().items() if v is not None and k not in SPEED_FIELDS}
     text = json.dumps(values, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:12]

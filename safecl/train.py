@@ -14,6 +14,12 @@ Per epoch (SPEC 3; paper Sec. III):
 5. evaluate the deterministic policy on every task in separate eval envs when due;
 6. append one row to ``progress.csv`` and checkpoint when due.
 
+The speed settings of the config change how, not what: ``compute_backend`` swaps in the fast
+path (:meth:`Collector.collect_fast`, the agents' fast updates, the Fisher by layers), the same
+maths up to float rounding; ``processes`` steps the envs in several processes, bit-identically
+(and runs the fast path's critic steps in a second process). Either way a run is deterministic
+for its config and resumes exactly.
+
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
 and ``checkpoints/last.pt``. Checkpoints hold everything the next epoch depends on (networks,
@@ -45,6 +51,7 @@ import torch
 from safecl.agents import UpdateProgress, make_agent
 from safecl.agents.base import Agent
 from safecl.agents.buffer import RolloutBatch, RolloutBuffer
+from safecl.agents.networks import FusedActorCritic
 from safecl.agents.normalization import RunningMeanStd
 from safecl.config import TrainConfig, config_hash
 from safecl.envs import (
@@ -199,6 +206,13 @@ class Collector:
         self.tracker.discard_in_progress()
 
     def collect(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
+        """One epoch of data: :meth:`collect_plain`, or :meth:`collect_fast` with a compute backend."""
+        if self.cfg.compute_backend is None:
+            return self.collect_plain(visit_id)
+        return self.collect_fast(visit_id)
+
+    def collect_plain(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
+        """The reference: per step, the networks' own forwards and one buffer write per field."""
         cfg, model = self.cfg, self.agent.model
         space = self.envs.single_action_space
         low, high = space.low.astype(np.float64), space.high.astype(np.float64)
@@ -236,13 +250,90 @@ class Collector:
             self.obs = next_obs
             t_inference += (t1 - t0) + (time.perf_counter() - t2)
             t_env += t2 - t1
+        return self._finish(buf, visit_id, t_env, t_inference)
+
+    def _finish(self, buf: RolloutBuffer, visit_id: int, t_env: float,
+                t_inference: float) -> tuple[RolloutBatch, dict[str, float]]:
+        cfg = self.cfg
         window = self.tracker.window_means(visit_id)
         mean_cost = window["Metrics/EpCost"]
         batch = buf.finish(cfg.gamma, cfg.gae_lambda, cfg.cost_gae_lambda,
-                           0.0 if math.isnan(mean_cost) else mean_cost)
+                           0.0 if math.isnan(mean_cost) else mean_cost,
+                           fast=cfg.compute_backend is not None)
         logs = {**window, **self.tracker.epoch_means(),
                 "Time/Env": t_env, "Time/Inference": t_inference}
         return batch, logs
+
+    @torch.no_grad()
+    def collect_fast(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
+        """:meth:`collect_plain` with less work per step; the same data up to float rounding.
+
+        - One forward for everything (:class:`~safecl.agents.networks.FusedActorCritic`): the
+          values of step t's true next states need the normaliser as it was at step t, so they
+          are normalised right after the env step and evaluated together with step t+1's
+          observations, in one batch of 2N rows (the epoch's last ones on their own).
+        - The buffer is written through numpy views of its tensors; the per-step bookkeeping that
+          does not feed the next action (reward shaping, the termination mask of the bootstrap
+          values, the episode tracker) runs once on the whole epoch, element for element as the
+          plain loop runs it step by step.
+        """
+        cfg = self.cfg
+        T, N = cfg.steps_per_env, cfg.num_envs
+        space = self.envs.single_action_space
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        buf = RolloutBuffer(T, N, self.obs.shape[1], space.shape[0])
+        obs_b, act_b, logp_b = buf.obs.numpy(), buf.act.numpy(), buf.logp.numpy()
+        v_r_b, v_c_b = buf.values_r.numpy(), buf.values_c.numpy()
+        next_v_r, next_v_c = np.zeros((T, N), np.float32), np.zeros((T, N), np.float32)
+        rewards, costs = np.zeros((T, N)), np.zeros((T, N))
+        terminated, done = np.zeros((T, N), bool), np.zeros((T, N), bool)
+        policy = FusedActorCritic(self.agent.model)
+        pending: np.ndarray | None = None  # normalised true next states of the previous step
+        t_inference = t_env = 0.0
+        for t in range(T):
+            t0 = time.perf_counter()
+            self.normalizer.update(self.obs)
+            obs_t = self.normalizer.normalize(self.obs, cfg.obs_clip)
+            rows = obs_t if pending is None else np.concatenate([obs_t, pending])
+            mean, v_r, v_c = policy.forward(rows)
+            act, logp = policy.sample(mean[:N], self.generator)
+            if pending is not None:
+                next_v_r[t - 1], next_v_c[t - 1] = v_r[N:], v_c[N:]
+            obs_b[t], act_b[t], logp_b[t], v_r_b[t], v_c_b[t] = obs_t, act, logp, v_r[:N], v_c[:N]
+            env_act = scale_action(act, low, high)
+            t1 = time.perf_counter()
+            next_obs, reward, term, trunc, info = self.envs.step(env_act)
+            t2 = time.perf_counter()
+            done[t] = np.logical_or(term, trunc)
+            terminated[t] = term
+            rewards[t] = reward
+            costs[t] = _step_field(info, "cost", done[t], N)
+            true_next = next_obs
+            if done[t].any():
+                true_next = next_obs.copy()
+                for i in np.flatnonzero(done[t]):
+                    true_next[i] = info["final_obs"][i]
+            pending = self.normalizer.normalize(true_next, cfg.obs_clip)
+            self.obs = next_obs
+            t_inference += (t1 - t0) + (time.perf_counter() - t2)
+            t_env += t2 - t1
+        t0 = time.perf_counter()
+        _, v_r, v_c = policy.forward(pending)
+        next_v_r[T - 1], next_v_c[T - 1] = v_r, v_c
+        keep = torch.from_numpy(~terminated).float()
+        buf.next_values_r.copy_(torch.from_numpy(next_v_r) * keep)
+        buf.next_values_c.copy_(torch.from_numpy(next_v_c) * keep)
+        shaped = self.agent.learning_reward(torch.from_numpy(rewards), torch.from_numpy(costs))
+        buf.rewards.copy_(shaped)
+        buf.costs.copy_(torch.from_numpy(costs))
+        buf.episode_end.copy_(torch.from_numpy(done))
+        buf.episode_end[T - 1] = True
+        self.tracker.finished_this_epoch = []
+        shaped_np = shaped.numpy()
+        for t in range(T):
+            self.tracker.step(rewards[t], shaped_np[t], costs[t], done[t], visit_id)
+        t_inference += time.perf_counter() - t0
+        return self._finish(buf, visit_id, t_env, t_inference)
 
 
 def evaluation_seed(seed: int, epoch: int, task_index: int, episode: int) -> int:
@@ -252,9 +343,14 @@ def evaluation_seed(seed: int, epoch: int, task_index: int, episode: int) -> int
 
 def evaluate(cfg: TrainConfig, eval_env: Any, agent: Agent, normalizer: RunningMeanStd,
              epoch: int) -> dict[str, float]:
-    """Deterministic-policy return, cost and length on every task, in a separate eval env."""
+    """Deterministic-policy return, cost and length on every task, in a separate eval env.
+
+    With a compute backend the action is the mean of the fused forward
+    (:class:`~safecl.agents.networks.FusedActorCritic`) rather than of the actor module.
+    """
     space = eval_env.action_space
     low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    fused = FusedActorCritic(agent.model) if cfg.compute_backend is not None else None
     logs: dict[str, float] = {}
     for task_index, task in enumerate(dict.fromkeys(cfg.tasks)):
         eval_env.unwrapped.set_task(task)
@@ -266,8 +362,11 @@ def evaluate(cfg: TrainConfig, eval_env: Any, agent: Agent, normalizer: RunningM
             done = False
             while not done:
                 obs_t = torch.from_numpy(normalizer.normalize(obs[None], cfg.obs_clip))
-                act, _, _, _ = agent.model.step(obs_t, None, deterministic=True)
-                env_act = scale_action(act[0].numpy(), low, high)
+                if fused is None:
+                    act = agent.model.step(obs_t, None, deterministic=True)[0].numpy()
+                else:
+                    act = fused.forward(obs_t.numpy())[0]
+                env_act = scale_action(act[0], low, high)
                 obs, reward, terminated, truncated, info = eval_env.step(env_act)
                 total_r += float(reward)
                 total_c += float(info["cost"])
@@ -480,7 +579,8 @@ def train(
     torch.set_num_threads(cfg.torch_threads)
     schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
     envs = make_vec_env(cfg.robot, cfg.num_envs, cfg.seed, task=cfg.tasks[0],
-                        fault_model=cfg.fault_model, max_episode_steps=cfg.max_episode_steps)
+                        fault_model=cfg.fault_model, max_episode_steps=cfg.max_episode_steps,
+                        processes=cfg.processes)
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
                         max_episode_steps=cfg.max_episode_steps)
     obs_dim = envs.single_observation_space.shape[0]
@@ -612,4 +712,5 @@ def train(
             bar.close()
         envs.close()
         eval_env.close()
+        agent.close()
     return RunResult(out, cfg.total_epochs, True)

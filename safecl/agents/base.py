@@ -13,10 +13,11 @@ PPO's advantage; CPO replaces the first-order actor step by a trust-region step)
 
 from __future__ import annotations
 
-import os
+import multiprocessing
+import traceback
 import warnings
+import weakref
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -110,6 +111,11 @@ class Agent:
         clip_and_step(self.model.reward_critic, self.reward_critic_opt, self.cfg.max_grad_norm)
         clip_and_step(self.model.cost_critic, self.cost_critic_opt, self.cfg.max_grad_norm)
         return loss_r.item(), loss_c.item()
+
+    def close(self) -> None:
+        """Stop the fast path's helper process, if any (the training loop calls this at the end)."""
+        if self.critic_pair is not None:
+            self.critic_pair.close()
 
     # --- checkpointing --------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -284,18 +290,69 @@ def critic_pair_update_(
     return losses
 
 
-def inductor_cache_dir() -> Path:
-    """Where compiled kernels are cached across runs: ``$TORCHINDUCTOR_CACHE_DIR`` if set, else
-    ``~/.cache/safecl/torchinductor`` (outside the project, so run folders stay clean)."""
-    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "safecl" / "torchinductor"
-    return Path(os.environ.get("TORCHINDUCTOR_CACHE_DIR", default))
+def critic_minibatch_update_(
+    mb: torch.Tensor, schedule: torch.Tensor, theta: torch.Tensor, exp_avg: torch.Tensor,
+    exp_avg_sq: torch.Tensor, shapes: tuple, l2: float, max_norm: float,
+    betas: tuple[float, float], eps: float,
+) -> torch.Tensor:
+    """:func:`critic_pair_update_` on a packed minibatch: observation, reward and cost return."""
+    return critic_pair_update_(theta, exp_avg, exp_avg_sq, mb[:, :-2], mb[:, -2:].t(), schedule,
+                               shapes, l2, max_norm, betas, eps)
+
+
+def critic_minibatch_updates_(mbs: torch.Tensor, schedules: torch.Tensor, *rest: Any) -> torch.Tensor:
+    """:func:`critic_minibatch_update_` on ``k`` consecutive minibatches ``(k, B, F)``: ``(k, 2)``."""
+    return torch.stack([critic_minibatch_update_(mbs[j], schedules[j], *rest)
+                        for j in range(mbs.shape[0])])
+
+
+UNROLL = 4
+"""Minibatch steps per compiled call. A compiled call costs tens of microseconds of dispatch
+before its kernels run, a quarter of a minibatch step; four steps in one graph (run in order, so
+the same maths) pay it once. Eager runs take one step per call."""
+
+
+def minibatch_groups(n: int, size: int, k: int) -> list[tuple[int, int, int]]:
+    """The minibatches of a pass as ``(first row, count, rows)`` groups of up to ``k`` equal ones.
+
+    The minibatches are rows ``[i * size, (i + 1) * size)`` in order, the last one ragged, as
+    :meth:`Agent.minibatches` slices them.
+    """
+    full, groups, start = n // size, [], 0
+    for count in [k] * (full // k) + [1] * (full % k):
+        groups.append((start, count, size))
+        start += count * size
+    if n % size:
+        groups.append((start, 1, n % size))
+    return groups
+
+
+def run_minibatches(steps: Callable[..., torch.Tensor], data: torch.Tensor, size: int,
+                    schedule: torch.Tensor, k: int, *rest: Any) -> torch.Tensor:
+    """One pass of ``steps`` (a ``..._updates_`` function) over the minibatches of ``data`` in
+    order, ``k`` per call; returns the losses summed over the steps in double precision."""
+    sums = torch.zeros(0, dtype=torch.float64)
+    done = 0
+    for start, count, rows in minibatch_groups(data.shape[0], size, k):
+        block = data[start : start + count * rows].view(count, rows, data.shape[1])
+        losses = steps(block, schedule[done : done + count], *rest).to(torch.float64).sum(0)
+        sums = losses if done == 0 else sums + losses
+        done += count
+    return sums
+
+
+COMPILE_OPTIONS = {"cpp_wrapper": True, "compile_threads": 1}
+"""Inductor settings: the C++ wrapper calls the kernels without Python's per-kernel overhead
+(about 40% of a minibatch step's time otherwise); one compile thread keeps inductor from starting
+a pool of compiler processes, each as big as this one, that would idle for the whole run."""
 
 
 class CompiledStep:
     """``fn`` through ``torch.compile`` (inductor) when ``enabled``, else ``fn`` itself.
 
-    Compilation happens on the first call for each input shape and is cached on disk
-    (:func:`inductor_cache_dir`), so only the first run on a machine pays it in full. A compile
+    Compilation happens on the first call for each input shape and is cached on disk, outside the
+    project (inductor's default cache, ``/tmp/torchinductor_<user>``, or ``$TORCHINDUCTOR_CACHE_DIR``),
+    so only the first run on a machine pays it in full (tens of seconds), later ones seconds. A compile
     that fails raises before the graph runs (``fullgraph=True``), so no input has been touched:
     the call then falls back to eager ``fn`` for good, with one warning. The compiled kernels
     compute the same maths as ``fn`` but may round differently (fused operations), so a run that
@@ -306,8 +363,7 @@ class CompiledStep:
         self.fn = fn
         self.compiled: Callable[..., Any] | None = None
         if enabled:
-            os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(inductor_cache_dir()))
-            self.compiled = torch.compile(fn, fullgraph=True, dynamic=False)
+            self.compiled = torch.compile(fn, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
 
     def __call__(self, *args: Any) -> Any:
         if self.compiled is not None:
@@ -321,7 +377,14 @@ class CompiledStep:
 
 
 class CriticPair:
-    """Both critics as one :class:`StackedMLP` (k = 2) with their Adam state, for the fast path."""
+    """Both critics as one :class:`StackedMLP` (k = 2) with their Adam state, for the fast path.
+
+    An update runs :meth:`begin`, then shuffled passes of minibatch steps (:meth:`run_pass`,
+    whose losses :meth:`pass_sums` returns in order), then :meth:`end`. With
+    ``TrainConfig.processes >= 2`` the passes run in a second process (:class:`CriticProcess`)
+    while this one goes on with the actor's steps; PPO's one-process path instead fuses each
+    critic step into its minibatch step (:func:`safecl.agents.ppo.ppo_minibatch_update_`).
+    """
 
     def __init__(self, model: ActorCritic, optimizers: Sequence[torch.optim.Optimizer],
                  cfg: TrainConfig) -> None:
@@ -330,33 +393,168 @@ class CriticPair:
         self.net = StackedMLP([obs_dim, *cfg.hidden_sizes, 1], k=2)
         slots = [(optimizers[net], p, index, net) for p, index, net in self.net.slots(nets)]
         self.adam = FlatAdam(self.net.layout, slots)
-        self.cfg = cfg
-        self.update = CompiledStep(critic_pair_update_, cfg.compute_backend == "compiled")
+        self.settings = (self.net.layout.shapes, cfg.critic_l2, cfg.max_grad_norm,
+                         self.adam.betas, self.adam.eps)
+        """The constant arguments of :func:`critic_minibatch_update_` after the state."""
+        self.compiled = cfg.compute_backend == "compiled"
+        self.unroll = UNROLL if self.compiled else 1
+        self.steps = CompiledStep(critic_minibatch_updates_, self.compiled)
+        self.remote = cfg.processes is not None and cfg.processes >= 2
+        self._process = CriticProcess(self.settings, self.compiled, self.unroll) if self.remote else None
+        """Started now, so that it boots (imports, compiles) while the first epoch collects."""
+        self._data = torch.zeros(0)
+        self._results: list[torch.Tensor | None] = []
+        self._steps = 0
 
-    def train(self, batch: RolloutBatch, generator: torch.Generator, minibatch_size: int,
-              passes: int) -> tuple[float, float, int]:
-        """``passes`` shuffled passes of minibatch steps of both critics (what CPO's critics do).
-
-        Returns the sums of both losses over all steps and the number of steps, as the plain loop
-        accumulates them. The minibatches are the plain loop's: the same ``randperm`` draws.
-        """
-        cfg, n = self.cfg, len(batch)
-        packed = torch.cat([batch.obs, batch.ret_r[:, None], batch.ret_c[:, None]], 1)
-        d = batch.obs.shape[1]
-        per_pass = -(-n // minibatch_size)
+    def begin(self, batch: RolloutBatch) -> None:
+        """Load parameters and moments from the modules and optimisers, and the epoch's data."""
         self.adam.load()
-        schedule = self.adam.schedule(self.adam.lr(), passes * per_pass)
-        sums = torch.zeros(2, dtype=torch.float64)
-        steps = 0
-        for _ in range(passes):
-            data = packed[torch.randperm(n, generator=generator)]
-            for start in range(0, n, minibatch_size):
-                mb = data[start : start + minibatch_size]
-                sums += self.update(
-                    self.adam.theta, self.adam.exp_avg, self.adam.exp_avg_sq, mb[:, :d],
-                    mb[:, d:].t(), schedule[steps], self.net.layout.shapes, cfg.critic_l2,
-                    cfg.max_grad_norm, self.adam.betas, self.adam.eps)
-                steps += 1
-        self.adam.step += steps
+        self._data = torch.cat([batch.obs, batch.ret_r[:, None], batch.ret_c[:, None]], 1)
+        self._results, self._steps = [], 0
+        if self._process is not None:
+            self._process.begin(self.adam, self._data)
+
+    def run_pass(self, perm: torch.Tensor, minibatch_size: int, schedule: torch.Tensor) -> None:
+        """One pass over the data in the order ``perm``, ``schedule`` holding its Adam scalars."""
+        n = self._data.shape[0]
+        self._steps += -(-n // minibatch_size)
+        if self._process is not None:
+            self._process.run_pass(perm, minibatch_size, schedule)
+            self._results.append(None)
+            return
+        state = (self.adam.theta, self.adam.exp_avg, self.adam.exp_avg_sq)
+        self._results.append(run_minibatches(self.steps, self._data[perm], minibatch_size,
+                                             schedule, self.unroll, *state, *self.settings))
+
+    def pass_sums(self) -> torch.Tensor:
+        """Both losses summed over the steps of the oldest pass not yet collected (float64)."""
+        sums = self._results.pop(0)
+        return self._process.pass_sums() if sums is None else sums
+
+    def end(self, fused_steps: int = 0) -> None:
+        """Store parameters, moments and step count back into the modules and optimisers.
+
+        ``fused_steps`` counts the steps taken outside :meth:`run_pass` (PPO's fused ones).
+        """
+        if self._process is not None:
+            self._process.end(self.adam)
+        self.adam.step += self._steps + fused_steps
         self.adam.store()
-        return float(sums[0]), float(sums[1]), steps
+
+    def start_passes(self, batch: RolloutBatch, generator: torch.Generator, minibatch_size: int,
+                     passes: int) -> Callable[[], tuple[list[float], int]]:
+        """Start ``passes`` shuffled passes of both critics (CPO's critics) at once.
+
+        The permutations are drawn now, in the plain loop's order. The returned function waits
+        for the passes (in the other process they run meanwhile), ends the update and gives the
+        sums of both losses over all steps and the number of steps, as the plain loop
+        accumulates them.
+        """
+        self.begin(batch)
+        per_pass = -(-len(batch) // minibatch_size)
+        schedule = self.adam.schedule(self.adam.lr(), passes * per_pass)
+        for p in range(passes):
+            perm = torch.randperm(len(batch), generator=generator)
+            self.run_pass(perm, minibatch_size, schedule[p * per_pass : (p + 1) * per_pass])
+
+        def finish() -> tuple[list[float], int]:
+            sums = sum((self.pass_sums() for _ in range(passes)), torch.zeros(2, dtype=torch.float64))
+            self.end()
+            return sums.tolist(), passes * per_pass
+
+        return finish
+
+    def close(self) -> None:
+        if self._process is not None:
+            self._process.close()
+            self._process = None
+
+
+def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int) -> None:
+    """The loop of :class:`CriticProcess`'s process: begin, passes, end, until close."""
+    torch.set_num_threads(1)
+    steps = CompiledStep(critic_minibatch_updates_, compiled)
+    state: list[torch.Tensor] = []
+    data = torch.zeros(0)
+    with torch.no_grad():
+        while True:
+            message = conn.recv()
+            try:
+                if message[0] == "begin":
+                    state = [torch.from_numpy(a) for a in message[1]]
+                    data = torch.from_numpy(message[2])
+                elif message[0] == "pass":
+                    perm, minibatch_size, schedule = message[1:]
+                    sums = run_minibatches(steps, data[torch.from_numpy(perm)], minibatch_size,
+                                           torch.from_numpy(schedule), unroll, *state, *settings)
+                    conn.send(("ok", sums.numpy()))
+                elif message[0] == "end":
+                    conn.send(("ok", [t.numpy() for t in state]))
+                else:
+                    return
+            except Exception:  # noqa: BLE001 - reported to the parent, which raises
+                conn.send(("error", traceback.format_exc()))
+
+
+class CriticProcess:
+    """A second process that runs the critics' minibatch steps while this one runs the actor's.
+
+    Actor and critics share the minibatches but nothing else: each step of one needs only the
+    other's data order, so a pass of the critics can run on a second core during the same pass of
+    the actor, and the KL early stop, decided after the pass, applies to both alike. The process
+    gets the epoch's observations and returns, the critics' flat parameters and moments and, per
+    pass, the permutation and Adam scalars (small numpy messages: no shared state), and sends back
+    each pass's loss sums and, at the end, the new parameters and moments. It runs the same
+    function as the one-process path, so the results are the same.
+    """
+
+    def __init__(self, settings: tuple, compiled: bool, unroll: int) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_critic_process_main,
+                                 args=(child, settings, compiled, unroll),
+                                 name="safecl-critics", daemon=True)
+        self._proc.start()
+        child.close()
+        self._finalizer = weakref.finalize(self, _stop_process, self._conn, self._proc)
+
+    def _reply(self) -> Any:
+        try:
+            status, value = self._conn.recv()
+        except EOFError as exc:
+            raise RuntimeError(
+                "the critics' process died (it is spawned: a script that trains must guard its "
+                "entry point with `if __name__ == '__main__':`)") from exc
+        if status == "error":
+            raise RuntimeError(f"the critics' process failed:\n{value}")
+        return value
+
+    def begin(self, adam: FlatAdam, data: torch.Tensor) -> None:
+        state = [adam.theta.numpy(), adam.exp_avg.numpy(), adam.exp_avg_sq.numpy()]
+        self._conn.send(("begin", state, data.numpy()))
+
+    def run_pass(self, perm: torch.Tensor, minibatch_size: int, schedule: torch.Tensor) -> None:
+        self._conn.send(("pass", perm.numpy(), minibatch_size, schedule.contiguous().numpy()))
+
+    def pass_sums(self) -> torch.Tensor:
+        return torch.from_numpy(self._reply())
+
+    def end(self, adam: FlatAdam) -> None:
+        self._conn.send(("end",))
+        for flat, value in zip((adam.theta, adam.exp_avg, adam.exp_avg_sq), self._reply()):
+            flat.copy_(torch.from_numpy(value))
+
+    def close(self) -> None:
+        self._finalizer()
+
+
+def _stop_process(conn: Any, proc: Any) -> None:
+    try:
+        conn.send(("close",))
+    except (OSError, ValueError):
+        pass
+    proc.join(timeout=5)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join()
+    conn.close()

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 
@@ -43,6 +44,30 @@ def compute_gae(
         running = deltas[t] + gamma * lam * not_end[t] * running
         advantages[t] = running
     return advantages, advantages + values
+
+
+def compute_gae_numpy(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    next_values: torch.Tensor,
+    episode_end: torch.Tensor,
+    gamma: float,
+    lam: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`compute_gae` with the backward recursion in numpy (the fast path's).
+
+    The same float32 operations in the same order; a numpy operation on one row of 10 envs
+    costs about a microsecond, a PyTorch one several, and the recursion takes 2,000 of them.
+    """
+    deltas = (rewards + gamma * next_values - values).numpy()
+    not_end = (1.0 - episode_end.to(rewards.dtype)).numpy()
+    advantages = np.zeros_like(deltas)
+    running = np.zeros_like(deltas[0])
+    for t in range(deltas.shape[0] - 1, -1, -1):
+        running = deltas[t] + gamma * lam * not_end[t] * running
+        advantages[t] = running
+    adv = torch.from_numpy(advantages)
+    return adv, adv + values
 
 
 def standardize(x: torch.Tensor) -> torch.Tensor:
@@ -89,12 +114,15 @@ class RolloutBuffer:
         self.episode_end = torch.zeros(shape, dtype=torch.bool)
 
     def finish(
-        self, gamma: float, lam_r: float, lam_c: float, mean_episode_cost: float
+        self, gamma: float, lam_r: float, lam_c: float, mean_episode_cost: float,
+        fast: bool = False,
     ) -> RolloutBatch:
-        adv_r, ret_r = compute_gae(
+        """The flat batch; ``fast`` runs the GAE recursion in numpy (:func:`compute_gae_numpy`)."""
+        gae = compute_gae_numpy if fast else compute_gae
+        adv_r, ret_r = gae(
             self.rewards, self.values_r, self.next_values_r, self.episode_end, gamma, lam_r
         )
-        adv_c, ret_c = compute_gae(
+        adv_c, ret_c = gae(
             self.costs, self.values_c, self.next_values_c, self.episode_end, gamma, lam_c
         )
         flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731

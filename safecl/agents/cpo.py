@@ -88,6 +88,7 @@ from safecl.agents.trust_region import (
     conjugate_gradient,
     fisher_vector_product,
     flat_grad,
+    gaussian_fisher_vector_product,
     flat_params,
     set_flat_params,
 )
@@ -243,6 +244,11 @@ class CPO(Agent):
 
     def update(self, batch: RolloutBatch, progress: UpdateProgress) -> dict[str, float]:
         cfg, actor = self.cfg, self.model.actor
+        if self.critic_pair is not None:
+            # The critics do not depend on the actor's step: the fast path starts their passes
+            # first (in the critics' process, they run during the trust-region step).
+            critics_done = self.critic_pair.start_passes(
+                batch, self.generator, cfg.trust_region_critic_minibatch, cfg.trust_region_critic_iters)
         delta = cfg.trust_region_kl
         params = list(actor.parameters())
         theta_old = flat_params(actor)
@@ -261,7 +267,11 @@ class CPO(Agent):
             raise FloatingPointError(f"non-finite surrogates at epoch {progress.epoch}: {l_r_old}, {l_c_old}")
 
         # Natural gradient directions and the dual.
-        fvp = fisher_vector_product(self.mean_kl(batch.obs, old_mean, old_log_std), params, cfg.cg_damping)
+        if cfg.compute_backend is None:
+            fvp = fisher_vector_product(self.mean_kl(batch.obs, old_mean, old_log_std), params,
+                                        cfg.cg_damping)
+        else:
+            fvp = gaussian_fisher_vector_product(actor, batch.obs, cfg.cg_damping)
         hinv_g = conjugate_gradient(fvp, g, cfg.cg_iters)
         q = (g @ hinv_g).item()
         if c is None:
@@ -308,13 +318,16 @@ class CPO(Agent):
         loss_actor, loss_ewc = -reward_surrogate.item(), penalty.item()
 
         # Critics: Adam, minibatch 128, 10 passes (SPEC 3).
-        sums, steps = [0.0, 0.0], 0
-        for _ in range(cfg.trust_region_critic_iters):
-            for idx in self.minibatches(len(batch), cfg.trust_region_critic_minibatch):
-                loss_r, loss_c = self.critic_step(batch, idx)
-                sums[0] += loss_r
-                sums[1] += loss_c
-                steps += 1
+        if self.critic_pair is not None:
+            sums, steps = critics_done()
+        else:
+            sums, steps = [0.0, 0.0], 0
+            for _ in range(cfg.trust_region_critic_iters):
+                for idx in self.minibatches(len(batch), cfg.trust_region_critic_minibatch):
+                    loss_r, loss_c = self.critic_step(batch, idx)
+                    sums[0] += loss_r
+                    sums[1] += loss_c
+                    steps += 1
         logs = {
             "Loss/Loss_actor": loss_actor,
             "Loss/Loss_ewc": loss_ewc,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -175,6 +176,29 @@ def stacked_mlp_backward(
     return grads[::-1]
 
 
+def stacked_mlp_jvp(
+    params: Sequence[torch.Tensor], acts: Sequence[torch.Tensor], tangents: Sequence[torch.Tensor]
+) -> torch.Tensor:
+    """Forward-mode derivative of :func:`stacked_mlp_forward`'s output along ``tangents``.
+
+    ``tangents`` is a direction in parameter space, shaped like ``params``; ``acts`` are the
+    forward's activations. With dh_0 = 0: dz_l = dh_{l-1} W_l^T + h_{l-1} dW_l^T + db_l and
+    dh_l = (1 - h_l^2) dz_l. Returns d out, ``(k, B, out)``.
+    """
+    depth = len(params) // 2
+    d_h: torch.Tensor | None = None
+    for layer in range(depth):
+        weight, d_weight, d_bias = params[2 * layer], tangents[2 * layer], tangents[2 * layer + 1]
+        inp = acts[layer] if layer > 0 else acts[0].expand(weight.shape[0], *acts[0].shape)
+        dz = torch.baddbmm(d_bias.unsqueeze(1), inp, d_weight.transpose(1, 2))
+        if d_h is not None:
+            dz = torch.baddbmm(dz, d_h, weight.transpose(1, 2))
+        if layer == depth - 1:
+            return dz
+        d_h = dz * (1 - acts[layer + 1] ** 2)
+    raise ValueError("an MLP needs at least one layer")
+
+
 class StackedMLP:
     """``k`` tanh MLPs of identical sizes as one set of batched tensors, with a hand-written backward.
 
@@ -209,50 +233,57 @@ class StackedMLP:
 
 
 class FusedActorCritic:
-    """Actor mean and both critics in one forward: three matrix products for all three networks.
+    """Actor mean and both critics in one forward: one stacked matrix product per layer.
 
-    A snapshot of ``model`` for collecting and evaluating (rebuild it after the networks change):
-    the first layers are stacked (they all read the same observation), the deeper layers put
-    side by side as block-diagonal matrices, so one row of the output holds the action mean,
-    V_r and V_c. The zero blocks add exact zeros; the sums are the per-network ones, up to the
-    order in which the matrix product adds them.
+    A numpy snapshot of ``model`` for collecting and evaluating (rebuild it after the networks
+    change). Layer l of the three networks is one ``(3, in, out)`` stack, so a batch of
+    observations goes through all three at once; the last layers are padded with zero columns to
+    the action size, which adds outputs nobody reads and leaves the real ones untouched. It runs
+    in numpy because at a batch of 10 to 20 rows a numpy operation costs about a microsecond and
+    a PyTorch one several.
     """
 
     def __init__(self, model: ActorCritic) -> None:
         nets = [model.actor.mean, model.reward_critic.net, model.cost_critic.net]
-        layers = [linear_layers(net) for net in nets]
-        self.weights: list[torch.Tensor] = []
-        self.biases: list[torch.Tensor] = []
+        self.act_dim = model.actor.log_std.shape[0]
+        self.weights: list[np.ndarray] = []
+        self.biases: list[np.ndarray] = []
         with torch.no_grad():
-            for depth, row in enumerate(zip(*layers)):
-                blocks = [linear.weight.detach() for linear in row]
-                weight = torch.cat(blocks) if depth == 0 else torch.block_diag(*blocks)
-                self.weights.append(weight.t().contiguous())
-                self.biases.append(torch.cat([linear.bias.detach() for linear in row]))
-            self.std = model.actor.log_std.detach().exp()
-        self.act_dim = self.std.shape[0]
+            for row in zip(*(linear_layers(net) for net in nets)):
+                width = max(linear.out_features for linear in row)
+                weight = np.zeros((3, row[0].in_features, width), np.float32)
+                bias = np.zeros((3, 1, width), np.float32)
+                for k, linear in enumerate(row):
+                    weight[k, :, : linear.out_features] = linear.weight.detach().t().numpy()
+                    bias[k, 0, : linear.out_features] = linear.bias.detach().numpy()
+                self.weights.append(weight)
+                self.biases.append(bias)
+            self.std = model.actor.log_std.detach().exp().numpy()
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(action mean, V_r, V_c) of a batch of normalised observations."""
+    def forward(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(action mean, V_r, V_c) of a float32 batch of normalised observations."""
         h = obs
         last = len(self.weights) - 1
         for depth, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            h = torch.addmm(bias, h, weight)
+            h = np.matmul(h, weight)
+            h += bias
             if depth < last:
-                h = torch.tanh(h)
-        m = self.act_dim
-        return h[:, :m], h[:, m], h[:, m + 1]
+                np.tanh(h, out=h)
+        return h[0, :, : self.act_dim], h[1, :, 0], h[2, :, 0]
 
-    def sample(
-        self, mean: torch.Tensor, generator: torch.Generator | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Actions and their log-probabilities, drawn exactly as :meth:`ActorCritic.step` draws them."""
-        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+    def sample(self, mean: np.ndarray, generator: torch.Generator | None) -> tuple[np.ndarray, np.ndarray]:
+        """Actions and their log-probabilities, drawn as :meth:`ActorCritic.step` draws them.
+
+        The noise comes from ``generator`` with the same ``torch.randn`` call, so a run's
+        random stream is the plain path's.
+        """
+        noise = torch.randn(mean.shape, generator=generator, dtype=torch.float32).numpy()
         act = mean + self.std * noise
         return act, gaussian_log_prob(act, mean, self.std)
 
 
-def gaussian_log_prob(act: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+def gaussian_log_prob(act: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     """log N(act; mean, std^2) summed over action dimensions, term for term as ``Normal.log_prob``."""
     var = std**2
-    return (-((act - mean) ** 2) / (2 * var) - std.log() - math.log(math.sqrt(2 * math.pi))).sum(-1)
+    log_norm = np.float32(math.log(math.sqrt(2 * math.pi)))
+    return (-((act - mean) ** 2) / (2 * var) - np.log(std) - log_norm).sum(-1)

@@ -14,17 +14,19 @@ rate decays linearly to 0 over the run. Subclasses change the advantage ``A`` on
 Two implementations of the same update: :meth:`PPO.update_plain`, the reference (autograd and
 ``torch.optim`` per minibatch), and, with ``TrainConfig.compute_backend``, :meth:`PPO.update_fast`,
 which runs each minibatch as one function on flat parameter vectors with the gradients written
-out (:func:`ppo_minibatch_update_`), optionally compiled. The tests hold the two together.
+out (:func:`ppo_minibatch_update_`), optionally compiled (``torch.compile``), the critics'
+half optionally in a second process. The tests hold the two together.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
-import numpy as np
 import torch
 
 from safecl.agents.base import (
+    UNROLL,
     Agent,
     CompiledStep,
     FlatAdam,
@@ -34,6 +36,7 @@ from safecl.agents.base import (
     clip_grad_norms,
     critic_pair_update_,
     gaussian_kl,
+    run_minibatches,
 )
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
@@ -58,7 +61,10 @@ class PPO(Agent):
         self.flat_actor = (
             FlatActor(self.model.actor, self.actor_opt) if cfg.compute_backend is not None else None
         )
-        self.fast_step = CompiledStep(ppo_minibatch_update_, cfg.compute_backend == "compiled")
+        compiled = cfg.compute_backend == "compiled"
+        self.unroll = UNROLL if compiled else 1
+        self.fast_steps = CompiledStep(ppo_minibatch_updates_, compiled)
+        self.actor_steps = CompiledStep(ppo_actor_updates_, compiled)
 
     def policy_advantage(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, float]]:
         """The advantage the surrogate maximises, and any values to log: PPO uses A_r."""
@@ -131,19 +137,22 @@ class PPO(Agent):
     def update_fast(
         self, batch: RolloutBatch, advantage: torch.Tensor, progress: UpdateProgress
     ) -> tuple[dict[str, float], int, int, float]:
-        """:meth:`update_plain` on flat vectors, one :func:`ppo_minibatch_update_` per minibatch.
+        """:meth:`update_plain` on flat vectors: :func:`ppo_minibatch_update_` per minibatch.
 
         The same minibatches (the same ``randperm`` draws, taken as contiguous slices of the
         batch permuted once per pass), the same Adam steps and clipping, the same KL early stop;
-        the losses are summed in double precision as the plain loop sums them. A non-finite loss
-        is detected at the end of its pass (the plain loop stops at the minibatch): either way
-        the epoch fails and the run keeps its last checkpoint.
+        the losses are summed in double precision as the plain loop sums them. Compiled, each
+        call runs :data:`~safecl.agents.base.UNROLL` minibatch steps in order. With a second
+        process (``processes >= 2``) the actor's half runs here (:func:`ppo_actor_update_`) while
+        the critics' half of the same pass runs there. A non-finite loss is detected at the end
+        of its pass (the plain loop stops at the minibatch): either way the epoch fails and the
+        run keeps its last checkpoint.
         """
         cfg, actor, critics = self.cfg, self.flat_actor, self.critic_pair
         n, size = len(batch), cfg.minibatch_size
         per_pass = -(-n // size)
         actor.adam.load()
-        critics.adam.load()
+        critics.begin(batch)
         count = cfg.update_iters * per_pass
         schedule = torch.cat([actor.adam.schedule(actor.adam.lr(), count),
                               critics.adam.schedule(critics.adam.lr(), count)], 1)
@@ -161,22 +170,28 @@ class PPO(Agent):
         sums = torch.zeros(4, dtype=torch.float64)
         steps, passes, kl = 0, 0, 0.0
         for passes in range(1, cfg.update_iters + 1):
-            data = packed[torch.randperm(n, generator=self.generator)]
-            for start in range(0, n, size):
-                sums += self.fast_step(
-                    data[start : start + size], actor_state, critic_state, weight, anchor, const,
-                    schedule[steps], dims, actor.layout.shapes, critics.net.layout.shapes, consts,
-                    adam_settings)
-                steps += 1
+            perm = torch.randperm(n, generator=self.generator)
+            data, rows = packed[perm], schedule[steps : steps + per_pass]
+            if critics.remote:  # the critics' pass runs in the other process meanwhile
+                critics.run_pass(perm, size, rows[:, 2:])
+                sums[:2] += run_minibatches(
+                    self.actor_steps, data, size, rows, self.unroll, actor_state, weight, anchor,
+                    const, dims, actor.layout.shapes, consts, adam_settings[:2])
+                sums[2:] += critics.pass_sums()
+            else:
+                sums += run_minibatches(
+                    self.fast_steps, data, size, rows, self.unroll, actor_state, critic_state,
+                    weight, anchor, const, dims, actor.layout.shapes, critics.net.layout.shapes,
+                    consts, adam_settings)
+            steps += per_pass
             if not torch.isfinite(sums).all():
                 raise FloatingPointError(f"non-finite loss in pass {passes} at epoch {progress.epoch}")
             kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std()).mean().item()
             if kl > cfg.target_kl:
                 break
         actor.adam.step += steps
-        critics.adam.step += steps
         actor.adam.store()
-        critics.adam.store()
+        critics.end(fused_steps=0 if critics.remote else steps)
         names = ("actor", "ewc", "reward_critic", "cost_critic")
         return dict(zip(names, sums.tolist())), steps, passes, kl
 
@@ -226,27 +241,25 @@ class FlatActor:
         return weight, anchor, torch.tensor(ewc.strength * const, dtype=torch.float32)
 
 
-def ppo_minibatch_update_(
+def ppo_actor_update_(
     mb: torch.Tensor,
+    schedule: torch.Tensor,
     actor: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
-    critics: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
     ewc_weight: torch.Tensor,
     ewc_anchor: torch.Tensor,
     ewc_const: torch.Tensor,
-    schedule: torch.Tensor,
     dims: tuple[int, int],
     actor_shapes: tuple,
-    critic_shapes: tuple,
     consts: tuple[float, float, float, float],
     adam_settings: tuple,
 ) -> torch.Tensor:
-    """One PPO minibatch step on flat vectors; returns (surrogate, EWC penalty, both critic losses).
+    """The actor's half of a PPO minibatch step on flat vectors; returns (surrogate, EWC penalty).
 
-    ``mb`` packs the minibatch's columns: observation, action, log pi_old, advantage, reward and
-    cost returns. ``actor``/``critics`` are (parameters, exp_avg, exp_avg_sq), updated in place;
-    ``schedule`` holds the actor's and the critics' Adam scalars (:meth:`FlatAdam.schedule`).
+    ``mb`` packs the minibatch's columns: observation, action, log pi_old, advantage (and the
+    critics' returns, unused here). ``actor`` is (parameters, exp_avg, exp_avg_sq), updated in
+    place; ``schedule`` starts with the actor's Adam scalars (:meth:`FlatAdam.schedule`).
 
-    The actor's gradient, written out: with r = exp(log pi - log pi_old), the surrogate
+    The gradient, written out: with r = exp(log pi - log pi_old), the surrogate
     -mean(min(r A, clip(r) A)) has d/d log pi = -r A / B except where the clip is active
     (r > 1 + eps with A > 0, or r < 1 - eps with A < 0), where it is 0 (autograd's rule for min
     and clamp gives the same, ties included). For log pi = sum_j -(a_j - mu_j)^2 / (2 s_j^2)
@@ -255,11 +268,10 @@ def ppo_minibatch_update_(
     2 lambda w (theta - m). Then the gradient-norm clip and Adam, as on the plain path.
     """
     obs_dim, act_dim = dims
-    clip_ratio, max_grad_norm, critic_l2, ewc_lambda = consts
-    actor_betas, actor_eps, critic_betas, critic_eps = adam_settings
+    clip_ratio, max_grad_norm, _, ewc_lambda = consts
+    betas, eps = adam_settings[:2]
     obs, act = mb[:, :obs_dim], mb[:, obs_dim : obs_dim + act_dim]
     logp_old, adv = mb[:, obs_dim + act_dim], mb[:, obs_dim + act_dim + 1]
-    targets = mb[:, obs_dim + act_dim + 2 :].t()
     theta = actor[0]
 
     params = unflatten(theta, actor_shapes)
@@ -279,8 +291,43 @@ def ppo_minibatch_update_(
     penalty = ewc_lambda * (ewc_weight * offset * offset).sum() + ewc_const
     grad = torch.cat([*(g.reshape(-1) for g in grads), d_log_std]) + (2 * ewc_lambda) * ewc_weight * offset
     grad = clip_grad_norms([grad.unsqueeze(0)], max_grad_norm)[0][0]
-    adam_update_(theta, grad, actor[1], actor[2], schedule[0], schedule[1], actor_betas, actor_eps)
+    adam_update_(theta, grad, actor[1], actor[2], schedule[0], schedule[1], betas, eps)
+    return torch.stack([surrogate, penalty])
 
-    critic_losses = critic_pair_update_(*critics, obs, targets, schedule[2:], critic_shapes,
-                                        critic_l2, max_grad_norm, critic_betas, critic_eps)
-    return torch.cat([torch.stack([surrogate, penalty]), critic_losses])
+
+def ppo_minibatch_update_(
+    mb: torch.Tensor,
+    schedule: torch.Tensor,
+    actor: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    critics: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    ewc_weight: torch.Tensor,
+    ewc_anchor: torch.Tensor,
+    ewc_const: torch.Tensor,
+    dims: tuple[int, int],
+    actor_shapes: tuple,
+    critic_shapes: tuple,
+    consts: tuple[float, float, float, float],
+    adam_settings: tuple,
+) -> torch.Tensor:
+    """A whole PPO minibatch step: :func:`ppo_actor_update_`, then both critics'
+    (:func:`~safecl.agents.base.critic_pair_update_`, on the returns in ``mb``'s last two
+    columns); returns (surrogate, EWC penalty, reward critic loss, cost critic loss)."""
+    obs_dim, act_dim = dims
+    _, max_grad_norm, critic_l2, _ = consts
+    actor_losses = ppo_actor_update_(mb, schedule, actor, ewc_weight, ewc_anchor, ewc_const, dims,
+                                     actor_shapes, consts, adam_settings)
+    critic_losses = critic_pair_update_(
+        *critics, mb[:, :obs_dim], mb[:, obs_dim + act_dim + 2 :].t(), schedule[2:], critic_shapes,
+        critic_l2, max_grad_norm, adam_settings[2], adam_settings[3])
+    return torch.cat([actor_losses, critic_losses])
+
+
+def ppo_actor_updates_(mbs: torch.Tensor, schedules: torch.Tensor, *rest: Any) -> torch.Tensor:
+    """:func:`ppo_actor_update_` on ``k`` consecutive minibatches ``(k, B, F)``: ``(k, 2)``."""
+    return torch.stack([ppo_actor_update_(mbs[j], schedules[j], *rest) for j in range(mbs.shape[0])])
+
+
+def ppo_minibatch_updates_(mbs: torch.Tensor, schedules: torch.Tensor, *rest: Any) -> torch.Tensor:
+    """:func:`ppo_minibatch_update_` on ``k`` consecutive minibatches ``(k, B, F)``: ``(k, 4)``."""
+    return torch.stack([ppo_minibatch_update_(mbs[j], schedules[j], *rest)
+                        for j in range(mbs.shape[0])])

@@ -1,0 +1,82 @@
+"""The fast path against the plain implementation on this machine: one results file per run.
+
+Runs :func:`safecl.bench.run_bench` (what ``safecl bench`` runs) twice in one process:
+
+- ``before``: the plain reference (``compute_backend=None``, ``processes=None``: autograd and
+  ``torch.optim`` per minibatch, Gymnasium's ``SyncVectorEnv`` in this process, one core);
+- ``after``: ``compute_backend="compiled"`` and ``processes`` = the cores this process may use.
+
+and writes ``<out-dir>/<date>-<cores>core.json`` (``{"machine", "before", "after", "load"}``,
+each of ``before``/``after`` as ``safecl bench --json`` writes it) and a short Markdown table next
+to it. The plain update is slow (a first epoch runs 40 passes of ~3 ms minibatches, ~40 s), so
+``--before-epochs`` can be smaller than ``--epochs``: the estimate extrapolates per pass anyway.
+Every number records the load average around it: on a busy machine they are pessimistic.
+
+Usage: ``python benchmarks/before_after.py [--robot halfcheetah,ant] [--algo safe-ewc,cpo]
+[--epochs 20] [--before-epochs 5] [--out-dir benchmarks/results]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+from pathlib import Path
+
+from safecl.bench import format_table, machine_info, run_bench, write_json
+
+TARGETS = {  # the issue's targets: 8M-step minutes and the ratio to the raw rate, per robot
+    "halfcheetah": {"minutes": 20, "ratio": 0.25},
+    "ant": {"minutes": 45, "ratio": 0.60},
+}
+
+
+def _targets_table(after: dict) -> str:
+    lines = ["| robot | algo | 8M-step minutes (target) | measured ratio | run ratio (target) | "
+             "Fisher s (< 1) | peak MB (< 1500) |", "|---|---|---|---|---|---|---|"]
+    for robot, by_algo in after.items():
+        target = TARGETS.get(robot, {"minutes": float("nan"), "ratio": float("nan")})
+        for algo, r in by_algo.items():
+            lines.append(
+                f"| {robot} | {algo} | {r['est_8M_minutes']:.1f} ({target['minutes']}) | "
+                f"{r['ratio_to_raw']:.1%} | {r['run_ratio_to_raw']:.1%} ({target['ratio']:.0%}) | "
+                f"{r['fisher_s']:.3f} | {r['peak_rss_mb']:.0f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="halfcheetah,ant")
+    parser.add_argument("--algo", default="safe-ewc,cpo")
+    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--before-epochs", type=int, default=None)
+    parser.add_argument("--out-dir", default=str(Path(__file__).parent / "results"))
+    parser.add_argument("--skip-before", action="store_true", help="only the fast path")
+    args = parser.parse_args()
+    robots, algos = args.robot.split(","), args.algo.split(",")
+    info = machine_info()
+    cores = info["cores"]
+    doc = {"machine": info, "load": {"start": os.getloadavg()}}
+    if not args.skip_before:
+        doc["before"] = run_bench(robots, algos, args.before_epochs or args.epochs, None, None)
+        doc["load"]["after_before"] = os.getloadavg()
+    doc["after"] = run_bench(robots, algos, args.epochs, "compiled", cores)
+    doc["load"]["end"] = os.getloadavg()
+
+    stem = f"{datetime.date.today().isoformat()}-{cores}core"
+    out = Path(args.out_dir)
+    write_json(doc, out / f"{stem}.json")
+    parts = [f"# Benchmark {stem}: {info['cpu']}, {cores} cores, torch {info['torch']}, "
+             f"mujoco {info['mujoco']}", ""]
+    for name in ("before", "after"):
+        if name in doc:
+            parts += [f"## {name}", "", format_table(doc[name], markdown=True), ""]
+    parts += ["## targets (after)", "", _targets_table(doc["after"]), "",
+              f"Load averages (1, 5, 15 min): {json.dumps(doc['load'])}", ""]
+    (out / f"{stem}.md").write_text("\n".join(parts))
+    print("\n".join(parts))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,406 @@
+"""``safecl bench``: training throughput measured against the physics limit, in one process run.
+
+For each robot and algorithm the benchmark measures, on the same cores:
+
+1. the raw simulator rate: ``processes`` processes at once (as many as the training steps
+   environments with), each stepping one environment of the full ``make_env`` stack with random
+   actions and resets, nothing else (:func:`raw_env_rate`);
+2. a training run of the given config for ``epochs`` epochs through :func:`safecl.train.train`,
+   exactly as ``safecl train`` runs it (its first epochs, checkpoints included), timing every
+   epoch and sampling the memory of the run's processes;
+3. one EWC Fisher of a full epoch's samples and one evaluation of the trained policy, which a
+   paper run does at the end of each of its 8 task visits but its first epochs do not.
+
+From these it reports the rollout rate, the update's seconds per epoch and per pass, the
+end-to-end rate of the measured epochs (the first excluded: it pays compilation and warm-up) and
+its ratio to the raw rate, the peak memory, and an estimate of a whole 8M-step run:
+
+    startup + warm-up + 400 x (rollout + per-epoch overhead) + passes x (seconds per pass)
+    + 8 x (Fisher + evaluation),
+
+where ``passes`` is the number of PPO passes a whole run makes. The KL early stop makes the first
+epochs far more expensive than the rest (a run's first 20 epochs average about 22 of the 40
+passes, the whole run about 8 to 9), so the estimate takes the mean passes per epoch of the
+authors' published runs of the same algorithm and robot (:data:`PUBLISHED_MEAN_PASSES`) rather
+than extrapolating the first epochs' count. CPO takes one trust-region step per epoch; its
+update time is extrapolated per epoch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import platform
+import resource
+import shutil
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from safecl.config import TrainConfig, profile_config
+
+PUBLISHED_MEAN_PASSES = {
+    ("halfcheetah", "safe-ewc"): 8.48,
+    ("halfcheetah", "ppo-ewc"): 9.21,
+    ("ant", "safe-ewc"): 8.37,
+    ("ant", "ppo-ewc"): 9.46,
+}
+"""Mean ``Train/StopIter`` over all 400 epochs of the authors' 5 published runs (SPEC 6)."""
+DEFAULT_MEAN_PASSES = 9.0
+"""For PPO-based algorithms without published logs (PPO, PPO-Lagrangian): about PPO+EWC's."""
+
+
+# --- the raw simulator rate -----------------------------------------------------------------------
+
+
+def _raw_worker(robot: str, fault_model: str, steps: int, seed: int, start: Any, out: Any) -> None:
+    from safecl.envs import make_env
+
+    env = make_env(robot, fault_model=fault_model)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1.0, 1.0, size=(steps, *env.action_space.shape))
+    env.reset(seed=seed)
+    for action in actions[: min(steps, 500)]:  # warm-up
+        if any(env.step(action)[2:4]):
+            env.reset()
+    start.wait()
+    t0 = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    out.put(time.perf_counter() - t0)
+    env.close()
+
+
+def raw_env_rate(robot: str, processes: int = 1, steps: int = 20_000,
+                 fault_model: str = "paper") -> float:
+    """Environment steps per second of ``processes`` processes stepping at the same time.
+
+    Each process steps one environment (``make_env``, the trainer's stack: TimeLimit, the
+    checker wrappers and the safecl cost) ``steps`` times with uniform random float64 actions
+    in [-1, 1], resetting at episode ends; the rate is the total steps over the slowest
+    process's time.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    start, out = ctx.Event(), ctx.Queue()
+    procs = [ctx.Process(target=_raw_worker, args=(robot, fault_model, steps, i, start, out))
+             for i in range(processes)]
+    for p in procs:
+        p.start()
+    try:
+        time.sleep(0.5)  # the workers build their environments
+        start.set()
+        times = [out.get(timeout=600) for _ in procs]
+    finally:
+        for p in procs:
+            p.join(timeout=10)
+            if p.is_alive():
+                p.terminate()
+    return processes * steps / max(times)
+
+
+# --- memory of the run's processes ------------------------------------------------------------
+
+
+def _status_kb(pid: int, key: str) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def _descendants(pid: int) -> list[int]:
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+@dataclass
+class MemorySampler:
+    """Samples, every ``interval`` seconds, the memory of this process and its descendants.
+
+    - :attr:`peak_mb`: this process's peak resident set (``ru_maxrss``) plus the peak (``VmHWM``)
+      of every descendant that lived at least a second (the environment workers): the run's
+      memory. Short-lived helpers (the compiler, ``git``) are left out: a freshly forked helper
+      reports its parent's pages as its own until it execs.
+    - :attr:`peak_pss_mb`: the peak over samples of the summed proportional set size (shared
+      pages split between their users) of all the processes, helpers included.
+
+    Linux only (``/proc``); elsewhere both are this process's ``ru_maxrss``.
+    """
+
+    interval: float = 0.25
+    peak_pss_mb: float = 0.0
+    hwm_kb: dict[int, int] = field(default_factory=dict)
+    """Each descendant's peak resident memory in kB, by process id."""
+    seen: dict[int, int] = field(default_factory=dict)
+    """In how many samples each descendant was alive."""
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+
+    def _sample(self) -> None:
+        me = os.getpid()
+        children = _descendants(me)
+        pss = _pss_kb(me)
+        for pid in children:
+            pss += _pss_kb(pid)
+            self.hwm_kb[pid] = max(self.hwm_kb.get(pid, 0), _status_kb(pid, "VmHWM"))
+            self.seen[pid] = self.seen.get(pid, 0) + 1
+        self.peak_pss_mb = max(self.peak_pss_mb, pss / 1024)
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._sample()
+
+    def __enter__(self) -> "MemorySampler":
+        if Path("/proc/self/status").exists():
+            self._sample()
+            self._thread = threading.Thread(target=self._loop, daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+    @property
+    def peak_mb(self) -> float:
+        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        lasting = 1.0 / self.interval
+        return own + sum(kb for pid, kb in self.hwm_kb.items() if self.seen[pid] >= lasting) / 1024
+
+
+def _pss_kb(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+# --- one benchmark ----------------------------------------------------------------------------
+
+
+def bench_config(robot: str, algo: str, backend: str | None, processes: int | None,
+                 profile: str = "paper", **overrides: Any) -> TrainConfig:
+    """The profile's config (paper hyperparameters) with the chosen speed settings."""
+    return profile_config(profile, robot=robot, algo=algo, compute_backend=backend,
+                          processes=processes, **overrides)
+
+
+def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float]:
+    """Seconds of one EWC Fisher (a full epoch of samples) and of one evaluation, for the
+    trained agent in ``run_dir``'s checkpoint."""
+    import torch
+
+    from safecl.agents import make_agent
+    from safecl.agents.buffer import RolloutBatch
+    from safecl.agents.normalization import RunningMeanStd
+    from safecl.envs import make_env
+    from safecl.train import _from_safe, evaluate
+
+    eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
+                        max_episode_steps=cfg.max_episode_steps)
+    obs_dim = eval_env.observation_space.shape[0]
+    act_dim = eval_env.action_space.shape[0]
+    agent = make_agent(cfg.replace(processes=None), obs_dim, act_dim)  # no helper process
+    state = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=True)
+    agent.model.load_state_dict(state["agent"]["model"])
+    normalizer = RunningMeanStd((obs_dim,))
+    normalizer.load_state_dict(_from_safe(state["normalizer"]))
+    t_fisher = 0.0
+    if agent.ewc is not None:  # the Fisher's cost does not depend on the values of the samples
+        n = cfg.steps_per_epoch
+        g = torch.Generator().manual_seed(0)
+        obs = torch.randn(n, obs_dim, generator=g)
+        act, logp, _, _ = agent.model.step(obs, g)
+        zeros = torch.zeros(n)
+        batch = RolloutBatch(obs, act, logp, zeros, zeros, zeros, zeros, 0.0)
+        t0 = time.perf_counter()
+        agent.on_task_end(cfg.tasks[0], batch)
+        t_fisher = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    evaluate(cfg, eval_env, agent, normalizer, epoch=0)
+    t_eval = time.perf_counter() - t0
+    eval_env.close()
+    return t_fisher, t_eval
+
+
+def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
+              workdir: str | Path | None = None) -> dict[str, Any]:
+    """Benchmark one config: raw rate, ``epochs`` training epochs, Fisher, evaluation, estimate."""
+    import torch
+
+    from safecl.train import train
+
+    processes = cfg.processes or 1
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    raw = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
+    tmp = Path(tempfile.mkdtemp(prefix="safecl-bench-", dir=workdir))
+    rows: list[dict[str, Any]] = []
+    stamps: list[float] = []
+
+    def on_epoch(row: dict[str, Any]) -> None:
+        stamps.append(time.perf_counter())
+        rows.append(row)
+
+    try:
+        with MemorySampler() as memory:
+            t_start = time.perf_counter()
+            train(cfg, tmp / "run", progress_bar=False, stop_after_epochs=epochs, on_epoch=on_epoch)
+            t_end = time.perf_counter()
+        t_fisher, t_eval = _time_fisher_and_eval(cfg, tmp / "run")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    threads = torch.get_num_threads()
+    load_after = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+
+    col = lambda key: np.array([float(r[key]) for r in rows])  # noqa: E731
+    rollout, update, total = col("Time/Rollout"), col("Time/Update"), col("Time/Total")
+    passes = col("Train/StopIter")
+    walls = np.diff([t_start, *stamps])
+    measured = slice(1, None) if len(rows) > 1 else slice(None)  # epoch 1 warms up
+    per_epoch_other = float(np.mean((walls - rollout - update)[measured]))
+    is_ppo = cfg.algo not in ("cpo", "cpo-ewc", "trpo")
+    if is_ppo:
+        per_pass = float(update[measured].sum() / passes[measured].sum())
+        mean_passes = PUBLISHED_MEAN_PASSES.get((cfg.robot, cfg.algo), DEFAULT_MEAN_PASSES)
+        update_run = per_pass * mean_passes * cfg.total_epochs
+        warmup = float(update[0] - per_pass * passes[0])
+    else:
+        per_pass = mean_passes = math.nan
+        update_run = float(np.mean(update[measured])) * cfg.total_epochs
+        warmup = float(update[0] - np.mean(update[measured]))
+    startup = float(walls[0] - rollout[0] - update[0] - per_epoch_other)
+    visits = len(cfg.tasks)
+    est_s = (startup + max(warmup, 0.0)
+             + cfg.total_epochs * (float(np.mean(rollout[measured])) + per_epoch_other)
+             + update_run + visits * (t_fisher + t_eval))
+    steps_measured = cfg.steps_per_epoch * len(rows[measured])
+    train_rate = steps_measured / float(walls[measured].sum())
+    run_rate = cfg.total_steps / est_s
+    return {
+        "raw_steps_per_s": raw,
+        "train_steps_per_s": train_rate,
+        "ratio_to_raw": train_rate / raw,
+        "est_8M_minutes": est_s / 60 * (8_000_000 / cfg.total_steps),
+        "peak_rss_mb": memory.peak_mb,
+        "peak_pss_mb": memory.peak_pss_mb,
+        "run_steps_per_s": run_rate,
+        "run_ratio_to_raw": run_rate / raw,
+        "rollout_steps_per_s": cfg.steps_per_epoch / float(np.mean(rollout[measured])),
+        "rollout_s_per_epoch": float(np.mean(rollout[measured])),
+        "env_s_per_epoch": float(np.mean(col("Time/Env")[measured])),
+        "update_s_per_epoch": float(np.mean(update[measured])),
+        "update_s_per_pass": per_pass,
+        "passes_mean_measured": float(np.mean(passes)),
+        "passes_mean_run": mean_passes,
+        "other_s_per_epoch": per_epoch_other,
+        "fisher_s": t_fisher,
+        "eval_s": t_eval,
+        "startup_s": startup,
+        "warmup_s": warmup,
+        "epochs": len(rows),
+        "total_s": t_end - t_start,
+        "steps_per_epoch": cfg.steps_per_epoch,
+        "compute_backend": cfg.compute_backend,
+        "processes": cfg.processes,
+        "cores": processes,
+        "torch_threads": threads,
+        "load_avg_before": list(load_before),
+        "load_avg_after": list(load_after),
+    }
+
+
+def machine_info() -> dict[str, Any]:
+    import mujoco
+    import torch
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": cores, "python": platform.python_version(),
+            "torch": torch.__version__, "mujoco": mujoco.__version__}
+
+
+def run_bench(robots: Sequence[str], algos: Sequence[str], epochs: int, backend: str | None,
+              processes: int | None, profile: str = "paper", raw_steps: int = 20_000,
+              **overrides: Any) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{robot: {algo: {...}}}`` of :func:`bench_one` for every robot and algorithm."""
+    results: dict[str, dict[str, dict[str, Any]]] = {}
+    for robot in robots:
+        for algo in algos:
+            cfg = bench_config(robot, algo, backend, processes, profile, **overrides)
+            results.setdefault(robot, {})[algo] = bench_one(cfg, epochs, raw_steps)
+    return results
+
+
+COLUMNS = (
+    ("raw_steps_per_s", "raw/s", "{:.0f}"),
+    ("rollout_steps_per_s", "rollout/s", "{:.0f}"),
+    ("update_s_per_epoch", "update s/ep", "{:.2f}"),
+    ("update_s_per_pass", "s/pass", "{:.3f}"),
+    ("fisher_s", "Fisher s", "{:.2f}"),
+    ("train_steps_per_s", "train/s", "{:.0f}"),
+    ("ratio_to_raw", "ratio", "{:.1%}"),
+    ("run_ratio_to_raw", "run ratio", "{:.1%}"),
+    ("est_8M_minutes", "8M min", "{:.1f}"),
+    ("peak_rss_mb", "peak MB", "{:.0f}"),
+)
+
+
+def format_table(results: dict[str, dict[str, dict[str, Any]]], markdown: bool = False) -> str:
+    """The results as an aligned text table (or a Markdown one)."""
+    header = ["robot", "algo", *(name for _, name, _ in COLUMNS)]
+    lines = []
+    for robot, by_algo in results.items():
+        for algo, r in by_algo.items():
+            cells = [robot, algo]
+            for key, _, fmt in COLUMNS:
+                value = r.get(key, math.nan)
+                cells.append("-" if value is None or (isinstance(value, float) and math.isnan(value))
+                             else fmt.format(value))
+            lines.append(cells)
+    if markdown:
+        out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        out += ["| " + " | ".join(cells) + " |" for cells in lines]
+        return "\n".join(out)
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *lines)]
+    fmt_row = lambda cells: "  ".join(str(c).rjust(w) for c, w in zip(cells, widths))  # noqa: E731
+    return "\n".join([fmt_row(header), *(fmt_row(cells) for cells in lines)])
+
+
+def write_json(results: dict[str, Any], path: str | Path) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(results, indent=2) + "\n")
