@@ -1,6 +1,7 @@
 # The two commands of the README: `make book` (build the HTML book) and `make test`.
 # Both create or reuse .venv and install what they need (scripts/setup.sh).
 PROFILE ?= quick
+TRAIN ?= yes
 PY := .venv/bin/python
 export MPLBACKEND := Agg
 
@@ -13,7 +14,7 @@ setup-test:
 	@bash scripts/setup.sh --test
 
 book: setup
-	$(PY) -m safecl.experiments.book --profile $(PROFILE)
+	$(PY) -m safecl.experiments.book --profile $(PROFILE) $(if $(filter no,$(TRAIN)),--no-train,)
 
 test: setup-test
 	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks

@@ -139,36 +139,29 @@ def _descendants(pid: int) -> list[int]:
 
 @dataclass
 class MemorySampler:
-    """Samples, every ``interval`` seconds, the memory of this process and its descendants.
+    """Samples, every ``interval`` seconds, the memory of this process and all its descendants
+    (environment workers, the critics' process, compilers while they run).
 
-    - :attr:`peak_mb`: this process's peak resident set (``ru_maxrss``) plus the peak (``VmHWM``)
-      of every descendant that lived at least a second (the environment workers): the run's
-      memory. Short-lived helpers (the compiler, ``git``) are left out: a freshly forked helper
-      reports its parent's pages as its own until it execs.
-    - :attr:`peak_pss_mb`: the peak over samples of the summed proportional set size (shared
-      pages split between their users) of all the processes, helpers included.
+    - :attr:`peak_rss_mb`: the peak over samples of the summed resident sets. Shared pages (the
+      PyTorch libraries two processes map) count once per process, so this is an upper bound of
+      the memory the run holds at once.
+    - :attr:`peak_pss_mb`: the same with proportional set sizes (shared pages split between their
+      users): the memory the run holds at once.
 
-    Linux only (``/proc``); elsewhere both are this process's ``ru_maxrss``.
+    Both are at least this process's own peak (``ru_maxrss``). Linux only (``/proc``); elsewhere
+    both are that peak.
     """
 
     interval: float = 0.25
-    peak_pss_mb: float = 0.0
-    hwm_kb: dict[int, int] = field(default_factory=dict)
-    """Each descendant's peak resident memory in kB, by process id."""
-    seen: dict[int, int] = field(default_factory=dict)
-    """In how many samples each descendant was alive."""
+    peak_rss_kb: int = 0
+    peak_pss_kb: int = 0
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
 
     def _sample(self) -> None:
-        me = os.getpid()
-        children = _descendants(me)
-        pss = _pss_kb(me)
-        for pid in children:
-            pss += _pss_kb(pid)
-            self.hwm_kb[pid] = max(self.hwm_kb.get(pid, 0), _status_kb(pid, "VmHWM"))
-            self.seen[pid] = self.seen.get(pid, 0) + 1
-        self.peak_pss_mb = max(self.peak_pss_mb, pss / 1024)
+        pids = [os.getpid(), *_descendants(os.getpid())]
+        self.peak_rss_kb = max(self.peak_rss_kb, sum(_status_kb(p, "VmRSS") for p in pids))
+        self.peak_pss_kb = max(self.peak_pss_kb, sum(_pss_kb(p) for p in pids))
 
     def _loop(self) -> None:
         while not self._stop.wait(self.interval):
@@ -187,10 +180,14 @@ class MemorySampler:
             self._thread.join()
 
     @property
-    def peak_mb(self) -> float:
-        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        lasting = 1.0 / self.interval
-        return own + sum(kb for pid, kb in self.hwm_kb.items() if self.seen[pid] >= lasting) / 1024
+    def peak_rss_mb(self) -> float:
+        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return max(self.peak_rss_kb, own) / 1024
+
+    @property
+    def peak_pss_mb(self) -> float:
+        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return max(self.peak_pss_kb, own) / 1024
 
 
 def _pss_kb(pid: int) -> int:
@@ -309,7 +306,7 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         "train_steps_per_s": train_rate,
         "ratio_to_raw": train_rate / raw,
         "est_8M_minutes": est_s / 60 * (8_000_000 / cfg.total_steps),
-        "peak_rss_mb": memory.peak_mb,
+        "peak_rss_mb": memory.peak_rss_mb,
         "peak_pss_mb": memory.peak_pss_mb,
         "run_steps_per_s": run_rate,
         "run_ratio_to_raw": run_rate / raw,

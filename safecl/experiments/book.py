@@ -97,7 +97,7 @@ def _retitle(path: Path, title: str) -> None:
 
 
 def execute_notebooks(profile: str, results: Path, reference: Path | None, root: Path,
-                      log=print) -> list[str]:
+                      log=print, train: bool = True) -> list[str]:
     """Execute each notebook whose inputs changed; returns the names executed."""
     import papermill
 
@@ -115,6 +115,8 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
             parameters["results_dir"] = str(results)
         if job.source in ("results", "lambda_study", "validation"):
             parameters["reference_dir"] = str(reference) if reference else None
+        if job.source in ("results", "lambda_study", "performance"):
+            parameters["train_missing"] = train
         key = _job_key(job, root, parameters, results, library)
         target = out_dir / f"{job.output}.ipynb"
         if keys.get(job.output) == key and target.exists():
@@ -147,7 +149,8 @@ def build_html(root: Path) -> Path:
 
 def build_book(profile: str = "quick", results: str | Path | None = None,
                reference: str | Path | None = None, backend: str = "local",
-               max_parallel: int | None = None, address: str | None = None, log=print) -> Path:
+               max_parallel: int | None = None, address: str | None = None, log=print,
+               train: bool = True) -> Path:
     if profile not in PROFILES:
         raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
     root = project_root()
@@ -156,12 +159,15 @@ def build_book(profile: str = "quick", results: str | Path | None = None,
     start = time.perf_counter()
     specs = study_specs(profile) + lambda_specs(profile)
     log(f"book: profile {profile!r}, {len(specs)} runs in {results}")
-    outcomes = run_grid(specs, results, backend=backend, max_parallel=max_parallel,
-                        address=address, report=log, report_every=60.0)
-    log(f"book: runs: {summarize(outcomes)}")
-    if any(o.state != "finished" and o.state != "cached" for o in outcomes):
-        raise RuntimeError("not every run finished; rerun `make book` to continue")
-    execute_notebooks(profile, results, reference, root, log=log)
+    if train:
+        outcomes = run_grid(specs, results, backend=backend, max_parallel=max_parallel,
+                            address=address, report=log, report_every=60.0)
+        log(f"book: runs: {summarize(outcomes)}")
+        if any(o.state != "finished" and o.state != "cached" for o in outcomes):
+            raise RuntimeError("not every run finished; rerun `make book` to continue")
+    else:
+        log("book: training skipped (--no-train); the chapters show the finished runs only")
+    execute_notebooks(profile, results, reference, root, log=log, train=train)
     index = build_html(root)
     log(f"book: built in {time.perf_counter() - start:.0f} s: {index}")
     return index
@@ -178,10 +184,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)}")
     parser.add_argument("--address", default=None, help="Ray address for --backend ray")
     parser.add_argument("--max-parallel", type=int, default=None)
+    parser.add_argument("--no-train", action="store_true",
+                        help="train nothing: build the chapters from the finished runs only")
     args = parser.parse_args(argv)
     try:
         build_book(args.profile, args.results, args.reference, args.backend, args.max_parallel,
-                   args.address)
+                   args.address, train=not args.no_train)
     except (ValueError, RuntimeError) as exc:
         parser.exit(2, f"make book: error: {exc}\n")
     return 0

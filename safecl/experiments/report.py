@@ -54,8 +54,19 @@ def check_notebook_parameters(profile: str, robot: str | None = None, **typed: t
                 f"got {type(value).__name__} {value!r}")
 
 
-def ensure_runs(specs: Sequence[RunSpec], results: str | Path, max_parallel: int | None = None) -> str:
-    """Train whatever of ``specs`` is missing or half-done (a no-op when all are cached)."""
+def ensure_runs(specs: Sequence[RunSpec], results: str | Path, max_parallel: int | None = None,
+                train: bool = True) -> str:
+    """Train whatever of ``specs`` is missing or half-done (a no-op when all are cached).
+
+    With ``train=False`` nothing is trained: the summary names the runs that are not finished,
+    and the notebook shows what exists.
+    """
+    if not train:
+        from safecl.train import run_status
+
+        missing = [s.name for s in specs if run_status(s.folder(results))["state"] != "finished"]
+        found = len(specs) - len(missing)
+        return f"{found} finished" + (f"; not trained here: {', '.join(missing)}" if missing else "")
     outcomes = run_grid(specs, results, max_parallel=max_parallel, report=None)
     failed = [o for o in outcomes if o.state == "failed"]
     if failed:

@@ -388,23 +388,29 @@ def test_fast_run_killed_with_sigkill_resumes_to_the_same_log_and_leaves_no_work
     proc.wait()
     assert 4 <= len(progress.read_text().splitlines()) - 1 < cfg.total_epochs
     deadline = time.time() + 30  # the workers see their pipe close and exit
-    while time.time() < deadline and any(os.path.exists(f"/proc/{pid}") for pid in children):
+    while time.time() < deadline and any(map(_running, children)):
         time.sleep(0.1)
-    assert children and not any(os.path.exists(f"/proc/{pid}") for pid in children)
+    assert children and not any(map(_running, children))
     resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     pd.testing.assert_frame_equal(_progress(tmp_path / "full"), _progress(killed))
 
 
+def _stat(pid):
+    """(state, parent pid) of a process from /proc, or None once it is gone."""
+    try:
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1])
+
+
+def _running(pid):
+    stat = _stat(pid)
+    return stat is not None and stat[0] != "Z"  # an exited orphan may wait as a zombie
+
+
 def _children(pid):
-    """Process ids of ``pid``'s children that are not zombies (Linux /proc)."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                fields = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != "Z":
-                out.append(int(entry))
-    return out
+    """Process ids of ``pid``'s running children (Linux /proc)."""
+    stats = {int(e): _stat(e) for e in os.listdir("/proc") if e.isdigit()}
+    return [p for p, stat in stats.items() if stat is not None and stat[0] != "Z" and stat[1] == pid]

@@ -72,3 +72,10 @@ def test_against_published_compares_the_same_epoch():
 
     fig = plot_against_published(ours, published, epochs=2)
     assert len(fig.axes) == 2 and len(fig.axes[0].lines) == 2
+
+
+def test_ensure_runs_without_training_names_what_is_missing(tmp_path):
+    specs = study_specs("smoke", robots=("ant",), algos=("cpo", "ppo-lag"))
+    summary = report.ensure_runs(specs, tmp_path, train=False)
+    assert summary.startswith("0 finished") and "ant/cpo/seed0" in summary
+    assert not any(tmp_path.iterdir())  # nothing was trained or created
