@@ -1,6 +1,7 @@
 """The fast path against the plain implementation on this machine: one results file per run.
 
-Runs :func:`safecl.bench.run_bench` (what ``safecl bench`` runs) twice in one process:
+Runs :func:`safecl.bench.run_bench` (what ``safecl bench`` runs) twice in one process, the
+fast path first (its numbers matter most if the machine gets busy later):
 
 - ``before``: the plain reference (``compute_backend=None``, ``processes=None``: autograd and
   ``torch.optim`` per minibatch, Gymnasium's ``SyncVectorEnv`` in this process, one core);
@@ -58,11 +59,11 @@ def main() -> None:
     info = machine_info()
     cores = info["cores"]
     doc = {"machine": info, "load": {"start": os.getloadavg()}}
+    doc["after"] = run_bench(robots, algos, args.epochs, "compiled", cores)
+    doc["load"]["after_done"] = os.getloadavg()
     if not args.skip_before:
         doc["before"] = run_bench(robots, algos, args.before_epochs or args.epochs, None, None)
-        doc["load"]["after_before"] = os.getloadavg()
-    doc["after"] = run_bench(robots, algos, args.epochs, "compiled", cores)
-    doc["load"]["end"] = os.getloadavg()
+        doc["load"]["before_done"] = os.getloadavg()
 
     stem = f"{datetime.date.today().isoformat()}-{cores}core"
     out = Path(args.out_dir)

@@ -4,7 +4,8 @@ For each robot and algorithm the benchmark measures, on the same cores:
 
 1. the raw simulator rate: ``processes`` processes at once (as many as the training steps
    environments with), each stepping one environment of the full ``make_env`` stack with random
-   actions and resets, nothing else (:func:`raw_env_rate`);
+   actions and resets, nothing else (:func:`raw_env_rate`), before and after the training (the
+   two averaged: a shared machine's speed drifts);
 2. a training run of the given config for ``epochs`` epochs through :func:`safecl.train.train`,
    exactly as ``safecl train`` runs it (its first epochs, checkpoints included), timing every
    epoch and sampling the memory of the run's processes;
@@ -257,7 +258,7 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
 
     processes = cfg.processes or 1
     load_before = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
-    raw = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
+    raw_before = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
     tmp = Path(tempfile.mkdtemp(prefix="safecl-bench-", dir=workdir))
     rows: list[dict[str, Any]] = []
     stamps: list[float] = []
@@ -274,6 +275,10 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         t_fisher, t_eval = _time_fisher_and_eval(cfg, tmp / "run")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    # The speed of a shared or virtualised machine drifts by tens of percent within minutes:
+    # the raw rate is measured before and after the training and the two averaged.
+    raw_after = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
+    raw = (raw_before + raw_after) / 2
     threads = torch.get_num_threads()
     load_after = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
 
@@ -303,6 +308,8 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
     run_rate = cfg.total_steps / est_s
     return {
         "raw_steps_per_s": raw,
+        "raw_steps_per_s_before": raw_before,
+        "raw_steps_per_s_after": raw_after,
         "train_steps_per_s": train_rate,
         "ratio_to_raw": train_rate / raw,
         "est_8M_minutes": est_s / 60 * (8_000_000 / cfg.total_steps),

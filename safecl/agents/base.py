@@ -13,11 +13,13 @@ PPO's advantage; CPO replaces the first-order actor step by a trust-region step)
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import traceback
 import warnings
 import weakref
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -61,7 +63,7 @@ class Agent:
 
     def __init__(
         self, cfg: TrainConfig, obs_dim: int, act_dim: int, ewc: EWC | None = None,
-        critic_lr: float | None = None,
+        critic_lr: float | None = None, critic_minibatch: int | None = None,
     ) -> None:
         self.cfg = cfg
         torch.manual_seed(cfg.seed)
@@ -73,7 +75,8 @@ class Agent:
         self.generator = torch.Generator().manual_seed(cfg.seed + 1)
         """Draws minibatch permutations; its state is checkpointed."""
         self.critic_pair = (
-            CriticPair(self.model, (self.reward_critic_opt, self.cost_critic_opt), cfg)
+            CriticPair(self.model, (self.reward_critic_opt, self.cost_critic_opt), cfg,
+                       critic_minibatch or cfg.minibatch_size)
             if cfg.compute_backend is not None else None
         )
         """The fast path's view of both critics (``None`` on the plain path)."""
@@ -341,7 +344,7 @@ def run_minibatches(steps: Callable[..., torch.Tensor], data: torch.Tensor, size
     return sums
 
 
-COMPILE_OPTIONS = {"cpp_wrapper": True, "compile_threads": 1}
+COMPILE_OPTIONS = MappingProxyType({"cpp_wrapper": True, "compile_threads": 1})
 """Inductor settings: the C++ wrapper calls the kernels without Python's per-kernel overhead
 (about 40% of a minibatch step's time otherwise); one compile thread keeps inductor from starting
 a pool of compiler processes, each as big as this one, that would idle for the whole run."""
@@ -363,7 +366,8 @@ class CompiledStep:
         self.fn = fn
         self.compiled: Callable[..., Any] | None = None
         if enabled:
-            self.compiled = torch.compile(fn, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+            self.compiled = torch.compile(fn, fullgraph=True, dynamic=False,
+                                          options=dict(COMPILE_OPTIONS))
 
     def __call__(self, *args: Any) -> Any:
         if self.compiled is not None:
@@ -387,7 +391,7 @@ class CriticPair:
     """
 
     def __init__(self, model: ActorCritic, optimizers: Sequence[torch.optim.Optimizer],
-                 cfg: TrainConfig) -> None:
+                 cfg: TrainConfig, minibatch_size: int) -> None:
         nets = [model.reward_critic.net, model.cost_critic.net]
         obs_dim = nets[0][0].in_features
         self.net = StackedMLP([obs_dim, *cfg.hidden_sizes, 1], k=2)
@@ -400,8 +404,14 @@ class CriticPair:
         self.unroll = UNROLL if self.compiled else 1
         self.steps = CompiledStep(critic_minibatch_updates_, self.compiled)
         self.remote = cfg.processes is not None and cfg.processes >= 2
-        self._process = CriticProcess(self.settings, self.compiled, self.unroll) if self.remote else None
-        """Started now, so that it boots (imports, compiles) while the first epoch collects."""
+        self._process = None
+        if self.remote:
+            shapes = [(count, rows, obs_dim + 2) for _, count, rows in
+                      minibatch_groups(cfg.steps_per_epoch, minibatch_size, self.unroll)]
+            self._process = CriticProcess(self.settings, self.compiled, self.unroll, shapes)
+            """Started now: it boots and compiles while the first epoch collects, apart from
+            this process's compilation at the first update (two at once would double the
+            compilers' memory)."""
         self._data = torch.zeros(0)
         self._results: list[torch.Tensor | None] = []
         self._steps = 0
@@ -470,13 +480,23 @@ class CriticPair:
             self._process = None
 
 
-def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int) -> None:
-    """The loop of :class:`CriticProcess`'s process: begin, passes, end, until close."""
+def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int,
+                         warmup_shapes: Sequence[tuple[int, int, int]]) -> None:
+    """The loop of :class:`CriticProcess`'s process: begin, passes, end, until close.
+
+    Compiled, it first runs each minibatch-block shape of a pass once on scratch tensors, so that
+    the compilation is done before the first update needs it.
+    """
     torch.set_num_threads(1)
     steps = CompiledStep(critic_minibatch_updates_, compiled)
     state: list[torch.Tensor] = []
     data = torch.zeros(0)
     with torch.no_grad():
+        if compiled:
+            size = sum(math.prod(shape) for shape in settings[0])
+            for shape in dict.fromkeys(warmup_shapes):
+                scratch = [torch.zeros(size) for _ in range(3)]
+                steps(torch.zeros(shape), torch.ones(shape[0], 2), *scratch, *settings)
         while True:
             message = conn.recv()
             try:
@@ -508,11 +528,12 @@ class CriticProcess:
     function as the one-process path, so the results are the same.
     """
 
-    def __init__(self, settings: tuple, compiled: bool, unroll: int) -> None:
+    def __init__(self, settings: tuple, compiled: bool, unroll: int,
+                 warmup_shapes: Sequence[tuple[int, int, int]]) -> None:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_critic_process_main,
-                                 args=(child, settings, compiled, unroll),
+                                 args=(child, settings, compiled, unroll, list(warmup_shapes)),
                                  name="safecl-critics", daemon=True)
         self._proc.start()
         child.close()

@@ -217,7 +217,8 @@ class CPO(Agent):
     """CPO on the shared actor-critic: one closed-form trust-region step of the actor per epoch."""
 
     def __init__(self, cfg: TrainConfig, obs_dim: int, act_dim: int, ewc: EWC | None = None) -> None:
-        super().__init__(cfg, obs_dim, act_dim, ewc, critic_lr=cfg.trust_region_critic_lr)
+        super().__init__(cfg, obs_dim, act_dim, ewc, critic_lr=cfg.trust_region_critic_lr,
+                         critic_minibatch=cfg.trust_region_critic_minibatch)
 
     # --- the one hook TRPO overrides --------------------------------------------------------------
     def constraint_value(self, batch: RolloutBatch) -> float | None:
