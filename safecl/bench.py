@@ -19,7 +19,10 @@ its ratio to the raw rate, the peak memory, and an estimate of a whole 8M-step r
     startup + warm-up + 400 x (rollout + per-epoch overhead) + passes x (seconds per pass)
     + 8 x (Fisher + evaluation),
 
-where ``passes`` is the number of PPO passes a whole run makes. The KL early stop makes the first
+where ``passes`` is the number of PPO passes a whole run makes. ``breakdown_s_per_epoch`` splits
+the estimate's mean epoch into physics (the envs' step calls), inference (policy, normaliser and
+per-step bookkeeping), buffer (GAE and the batch), update, Fisher and evaluation (a run's 8 of
+each spread over its 400 epochs) and logging (progress rows and checkpoints). The KL early stop makes the first
 epochs far more expensive than the rest (a run's first 20 epochs average about 22 of the 40
 passes, the whole run about 8 to 9), so the estimate takes the mean passes per epoch of the
 authors' published runs of the same algorithm and robot (:data:`PUBLISHED_MEAN_PASSES`) rather
@@ -303,6 +306,17 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
     est_s = (startup + max(warmup, 0.0)
              + cfg.total_epochs * (float(np.mean(rollout[measured])) + per_epoch_other)
              + update_run + visits * (t_fisher + t_eval))
+    env_s = float(np.mean(col("Time/Env")[measured]))
+    inference_s = float(np.mean(col("Time/Inference")[measured]))
+    breakdown = {  # the estimated run's mean epoch, phase by phase (sums to est_s less startup)
+        "physics": env_s,
+        "inference": inference_s,
+        "buffer": float(np.mean(rollout[measured])) - env_s - inference_s,
+        "update": (update_run + max(warmup, 0.0)) / cfg.total_epochs,
+        "fisher": visits * t_fisher / cfg.total_epochs,
+        "evaluation": visits * t_eval / cfg.total_epochs,
+        "logging": per_epoch_other,
+    }
     steps_measured = cfg.steps_per_epoch * len(rows[measured])
     train_rate = steps_measured / float(walls[measured].sum())
     run_rate = cfg.total_steps / est_s
@@ -319,7 +333,9 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         "run_ratio_to_raw": run_rate / raw,
         "rollout_steps_per_s": cfg.steps_per_epoch / float(np.mean(rollout[measured])),
         "rollout_s_per_epoch": float(np.mean(rollout[measured])),
-        "env_s_per_epoch": float(np.mean(col("Time/Env")[measured])),
+        "env_s_per_epoch": env_s,
+        "inference_s_per_epoch": inference_s,
+        "breakdown_s_per_epoch": breakdown,
         "update_s_per_epoch": float(np.mean(update[measured])),
         "update_s_per_pass": per_pass,
         "passes_mean_measured": float(np.mean(passes)),

@@ -49,7 +49,7 @@ import numpy as np
 import torch
 
 from safecl.agents import UpdateProgress, make_agent
-from safecl.agents.base import Agent
+from safecl.agents.base import Agent, subnormals_flushed
 from safecl.agents.buffer import RolloutBatch, RolloutBuffer
 from safecl.agents.networks import FusedActorCritic
 from safecl.agents.normalization import RunningMeanStd
@@ -649,8 +649,10 @@ def train(
 
             batch, row_stats = collector.collect(visit_ids[(task, visit)])
             t_rollout = time.perf_counter() - t_start
+            fast = cfg.compute_backend is not None
             try:
-                update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
+                with subnormals_flushed(fast):
+                    update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
             except FloatingPointError as exc:
                 raise NonFiniteLossError(
                     f"{exc}; the run stopped and its last good checkpoint "
@@ -659,7 +661,8 @@ def train(
             t_fisher = 0.0
             if last_of_visit:
                 t0 = time.perf_counter()
-                agent.on_task_end(task, batch)
+                with subnormals_flushed(fast):
+                    agent.on_task_end(task, batch)
                 t_fisher = time.perf_counter() - t0
             evals = eval_columns(cfg)
             t_eval = 0.0

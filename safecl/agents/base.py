@@ -13,6 +13,7 @@ PPO's advantage; CPO replaces the first-order actor step by a trust-region step)
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
 import traceback
@@ -20,7 +21,7 @@ import warnings
 import weakref
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import torch
@@ -152,6 +153,30 @@ def gaussian_kl(
 
 
 # --- the fast path's shared pieces (TrainConfig.compute_backend) --------------------------------
+
+
+@contextlib.contextmanager
+def subnormals_flushed(enabled: bool = True) -> Iterator[None]:
+    """Within the block, float arithmetic of this thread treats subnormal numbers as zero.
+
+    Adam's second moments of parameters whose gradients vanish (the Ant's first-layer weights of
+    its 84 mostly-zero contact-force inputs) decay by beta2 = 0.999 a step through the subnormal
+    range (below 1.2e-38 in float32), which takes about 16,000 steps, and every operation on a
+    subnormal costs the CPU tens of times an ordinary one: on the Ant this doubled the critics'
+    minibatch step. Flushed, such a value becomes 0, which changes nothing a float32 parameter can
+    show: sqrt(v) + eps is eps either way, and a step of lr * m / eps with |m| < 1.2e-38 is below
+    a float32 parameter's resolution. The fast path wraps its updates in this block (the plain
+    reference does not, nor does the physics, which runs outside it); where the CPU has no such
+    mode (``torch.set_flush_denormal`` returns False) nothing changes.
+    """
+    if not enabled:
+        yield
+        return
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
 
 
 class FlatAdam:
@@ -426,15 +451,26 @@ class CriticPair:
 
     def run_pass(self, perm: torch.Tensor, minibatch_size: int, schedule: torch.Tensor) -> None:
         """One pass over the data in the order ``perm``, ``schedule`` holding its Adam scalars."""
+        self.run_passes([(perm, schedule)], minibatch_size)
+
+    def run_passes(self, passes: Sequence[tuple[torch.Tensor, torch.Tensor]],
+                   minibatch_size: int) -> None:
+        """Passes ``(perm, schedule)`` one after the other, as many :meth:`run_pass` calls.
+
+        In the other process they travel as one message: with one message per pass, this
+        process would block in the pipe's write as soon as the messages outgrew the pipe's
+        buffer, until the other process had worked through all but the last pass.
+        """
         n = self._data.shape[0]
-        self._steps += -(-n // minibatch_size)
+        self._steps += len(passes) * -(-n // minibatch_size)
         if self._process is not None:
-            self._process.run_pass(perm, minibatch_size, schedule)
-            self._results.append(None)
+            self._process.run_passes(passes, minibatch_size)
+            self._results += [None] * len(passes)
             return
         state = (self.adam.theta, self.adam.exp_avg, self.adam.exp_avg_sq)
-        self._results.append(run_minibatches(self.steps, self._data[perm], minibatch_size,
-                                             schedule, self.unroll, *state, *self.settings))
+        for perm, schedule in passes:
+            self._results.append(run_minibatches(self.steps, self._data[perm], minibatch_size,
+                                                 schedule, self.unroll, *state, *self.settings))
 
     def pass_sums(self) -> torch.Tensor:
         """Both losses summed over the steps of the oldest pass not yet collected (float64)."""
@@ -463,9 +499,9 @@ class CriticPair:
         self.begin(batch)
         per_pass = -(-len(batch) // minibatch_size)
         schedule = self.adam.schedule(self.adam.lr(), passes * per_pass)
-        for p in range(passes):
-            perm = torch.randperm(len(batch), generator=generator)
-            self.run_pass(perm, minibatch_size, schedule[p * per_pass : (p + 1) * per_pass])
+        self.run_passes([(torch.randperm(len(batch), generator=generator),
+                          schedule[p * per_pass : (p + 1) * per_pass]) for p in range(passes)],
+                        minibatch_size)
 
         def finish() -> tuple[list[float], int]:
             sums = sum((self.pass_sums() for _ in range(passes)), torch.zeros(2, dtype=torch.float64))
@@ -488,6 +524,7 @@ def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int
     the compilation is done before the first update needs it.
     """
     torch.set_num_threads(1)
+    torch.set_flush_denormal(True)  # this process only updates critics: see subnormals_flushed
     steps = CompiledStep(critic_minibatch_updates_, compiled)
     state: list[torch.Tensor] = []
     data = torch.zeros(0)
@@ -503,11 +540,12 @@ def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int
                 if message[0] == "begin":
                     state = [torch.from_numpy(a) for a in message[1]]
                     data = torch.from_numpy(message[2])
-                elif message[0] == "pass":
-                    perm, minibatch_size, schedule = message[1:]
-                    sums = run_minibatches(steps, data[torch.from_numpy(perm)], minibatch_size,
-                                           torch.from_numpy(schedule), unroll, *state, *settings)
-                    conn.send(("ok", sums.numpy()))
+                elif message[0] == "passes":
+                    minibatch_size, passes = message[1:]
+                    for perm, schedule in passes:
+                        sums = run_minibatches(steps, data[torch.from_numpy(perm)], minibatch_size,
+                                               torch.from_numpy(schedule), unroll, *state, *settings)
+                        conn.send(("ok", sums.numpy()))
                 elif message[0] == "end":
                     conn.send(("ok", [t.numpy() for t in state]))
                 else:
@@ -554,8 +592,11 @@ class CriticProcess:
         state = [adam.theta.numpy(), adam.exp_avg.numpy(), adam.exp_avg_sq.numpy()]
         self._conn.send(("begin", state, data.numpy()))
 
-    def run_pass(self, perm: torch.Tensor, minibatch_size: int, schedule: torch.Tensor) -> None:
-        self._conn.send(("pass", perm.numpy(), minibatch_size, schedule.contiguous().numpy()))
+    def run_passes(self, passes: Sequence[tuple[torch.Tensor, torch.Tensor]],
+                   minibatch_size: int) -> None:
+        """Send passes ``(perm, schedule)`` in one message; each pass's sums come back alone."""
+        self._conn.send(("passes", minibatch_size,
+                         [(perm.numpy(), schedule.contiguous().numpy()) for perm, schedule in passes]))
 
     def pass_sums(self) -> torch.Tensor:
         return torch.from_numpy(self._reply())

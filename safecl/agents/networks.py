@@ -150,16 +150,26 @@ def stacked_mlp_forward(params: Sequence[torch.Tensor], x: torch.Tensor) -> list
     return acts
 
 
+def tanh_derivatives(acts: Sequence[torch.Tensor]) -> list[torch.Tensor]:
+    """1 - h_l^2 of every hidden layer of :func:`stacked_mlp_forward`'s activations, in order.
+
+    The derivatives the backward and forward-mode passes multiply by; a caller that runs many
+    passes on the same activations (the conjugate gradient's Fisher-vector products) computes
+    them once and passes them as ``derivs``.
+    """
+    return [1 - h * h for h in acts[1:-1]]
+
+
 def stacked_mlp_backward(
     params: Sequence[torch.Tensor], acts: Sequence[torch.Tensor], d_out: torch.Tensor,
-    per_sample_squares: bool = False,
+    per_sample_squares: bool = False, derivs: Sequence[torch.Tensor] | None = None,
 ) -> list[torch.Tensor]:
     """Gradients of sum_n d_out_n . out_n for every parameter of :func:`stacked_mlp_forward`.
 
     ``d_out`` has the output's shape ``(k, B, out)``; the result follows ``params``' order. With
     ``per_sample_squares`` each entry is instead the sum over the B samples of the squared
     per-sample gradient (the diagonal empirical Fisher times B when ``d_out`` holds the per-sample
-    gradients of log-likelihoods).
+    gradients of log-likelihoods). ``derivs``: :func:`tanh_derivatives` of ``acts``, if at hand.
     """
     depth = len(params) // 2
     grads: list[torch.Tensor] = []
@@ -172,18 +182,21 @@ def stacked_mlp_backward(
         else:
             grads += [dz.sum(1), dz.transpose(1, 2) @ inp]
         if layer > 0:
-            dz = (dz @ params[2 * layer]) * (1 - inp * inp)
+            deriv = derivs[layer - 1] if derivs is not None else 1 - inp * inp
+            dz = (dz @ params[2 * layer]) * deriv
     return grads[::-1]
 
 
 def stacked_mlp_jvp(
-    params: Sequence[torch.Tensor], acts: Sequence[torch.Tensor], tangents: Sequence[torch.Tensor]
+    params: Sequence[torch.Tensor], acts: Sequence[torch.Tensor], tangents: Sequence[torch.Tensor],
+    derivs: Sequence[torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Forward-mode derivative of :func:`stacked_mlp_forward`'s output along ``tangents``.
 
     ``tangents`` is a direction in parameter space, shaped like ``params``; ``acts`` are the
     forward's activations. With dh_0 = 0: dz_l = dh_{l-1} W_l^T + h_{l-1} dW_l^T + db_l and
-    dh_l = (1 - h_l^2) dz_l. Returns d out, ``(k, B, out)``.
+    dh_l = (1 - h_l^2) dz_l. Returns d out, ``(k, B, out)``. ``derivs``: :func:`tanh_derivatives`
+    of ``acts``, if at hand.
     """
     depth = len(params) // 2
     d_h: torch.Tensor | None = None
@@ -195,7 +208,7 @@ def stacked_mlp_jvp(
             dz = torch.baddbmm(dz, d_h, weight.transpose(1, 2))
         if layer == depth - 1:
             return dz
-        d_h = dz * (1 - acts[layer + 1] ** 2)
+        d_h = dz * (derivs[layer] if derivs is not None else 1 - acts[layer + 1] ** 2)
     raise ValueError("an MLP needs at least one layer")
 
 

@@ -39,6 +39,7 @@ from safecl.agents.networks import (
     stacked_mlp_backward,
     stacked_mlp_forward,
     stacked_mlp_jvp,
+    tanh_derivatives,
 )
 
 Stats = TypeVar("Stats")
@@ -139,6 +140,7 @@ def gaussian_fisher_vector_product(
     sizes = [p.numel() for p in order]
     with torch.no_grad():
         acts = stacked_mlp_forward(views, obs)
+        derivs = tanh_derivatives(acts)
         scale = (-2 * actor.log_std.detach()).exp() / obs.shape[0]
 
     @torch.no_grad()
@@ -148,8 +150,8 @@ def gaussian_fisher_vector_product(
         for param in actor.mean.parameters():
             index, k = slot_of[id(param)]
             tangents[index] = pieces[id(param)].view(views[index].shape)
-        jv = stacked_mlp_jvp(views, acts, tangents)
-        grads = stacked_mlp_backward(views, acts, jv * scale)
+        jv = stacked_mlp_jvp(views, acts, tangents, derivs)
+        grads = stacked_mlp_backward(views, acts, jv * scale, derivs=derivs)
         out = {id(actor.log_std): 2 * pieces[id(actor.log_std)]}
         for param in actor.mean.parameters():
             out[id(param)] = grads[slot_of[id(param)][0]].reshape(-1)

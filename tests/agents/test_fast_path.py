@@ -25,7 +25,7 @@ import pytest
 import torch
 
 from safecl.agents import UpdateProgress, make_agent
-from safecl.agents.base import CompiledStep, critic_loss
+from safecl.agents.base import CompiledStep, critic_loss, subnormals_flushed
 from safecl.agents.buffer import RolloutBatch, compute_gae, compute_gae_numpy
 from safecl.agents.ewc import EWC, diagonal_fisher, diagonal_fisher_by_layers
 from safecl.agents.networks import (
@@ -35,6 +35,8 @@ from safecl.agents.networks import (
     StackedMLP,
     stacked_mlp_backward,
     stacked_mlp_forward,
+    stacked_mlp_jvp,
+    tanh_derivatives,
 )
 from safecl.config import config_hash, profile_config
 from safecl.envs import get_vec_env_state, make_vec_env, set_vec_env_state, set_vec_task
@@ -107,6 +109,35 @@ def test_stacked_mlp_backward_is_autograds_gradient_and_its_squares_the_per_samp
             torch.testing.assert_close(grads[j][k], ref, rtol=1e-5, atol=1e-6)
             ref_sq = sum(g[j] ** 2 for g in per_sample)
             torch.testing.assert_close(squares[j][k], ref_sq, rtol=1e-5, atol=1e-7)
+
+
+def test_precomputed_tanh_derivatives_give_the_very_same_products():
+    torch.manual_seed(1)
+    stacked = StackedMLP([OBS, 8, 8, 2], k=1)
+    views = stacked.layout.views(torch.randn(stacked.layout.size))
+    tangents = stacked.layout.views(torch.randn(stacked.layout.size))
+    acts = stacked_mlp_forward(views, torch.randn(13, OBS))
+    derivs = tanh_derivatives(acts)
+    assert len(derivs) == 2
+    jv = stacked_mlp_jvp(views, acts, tangents)
+    assert torch.equal(stacked_mlp_jvp(views, acts, tangents, derivs), jv)
+    for ours, reference in zip(stacked_mlp_backward(views, acts, jv, derivs=derivs),
+                               stacked_mlp_backward(views, acts, jv)):
+        assert torch.equal(ours, reference)
+
+
+def test_subnormals_flush_to_zero_inside_the_block_only():
+    tiny = torch.tensor([1e-39, 1.0])  # 1e-39 is subnormal in float32
+    assert (tiny * 1.0)[0] > 0
+    with pytest.raises(RuntimeError, match="inside"):
+        with subnormals_flushed():
+            if not torch.set_flush_denormal(True):
+                pytest.skip("this CPU has no flush-to-zero mode")
+            assert (tiny * 1.0)[0] == 0 and (tiny * 1.0)[1] == 1.0
+            raise RuntimeError("inside")
+    assert (tiny * 1.0)[0] > 0  # restored, also after an exception
+    with subnormals_flushed(enabled=False):
+        assert (tiny * 1.0)[0] > 0
 
 
 def test_fused_forward_draws_the_same_actions_and_values_as_the_networks():
