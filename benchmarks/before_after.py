@@ -25,13 +25,7 @@ import json
 import os
 from pathlib import Path
 
-from safecl.bench import format_table, machine_info, run_bench, write_json
-
-TARGETS = {  # the targets: 8M-step minutes and the ratio to the raw rate, per robot
-    "halfcheetah": {"minutes": 20, "ratio": 0.25},
-    "ant": {"minutes": 45, "ratio": 0.60},
-}
-
+from safecl.bench import TARGETS, format_table, machine_info, run_bench, write_json
 
 def _targets_table(after: dict) -> str:
     lines = ["| robot | algo | 8M-step minutes (target) | measured ratio | run ratio (target) | "

@@ -44,6 +44,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Sequence
 
 import numpy as np
@@ -59,6 +60,16 @@ PUBLISHED_MEAN_PASSES = {
 """Mean ``Train/StopIter`` over all 400 epochs of the authors' 5 published runs (SPEC 6)."""
 DEFAULT_MEAN_PASSES = 9.0
 """For PPO-based algorithms without published logs (PPO, PPO-Lagrangian): about PPO+EWC's."""
+
+TARGETS = MappingProxyType({
+    "halfcheetah": MappingProxyType({"minutes": 20.0, "ratio": 0.25}),
+    "ant": MappingProxyType({"minutes": 45.0, "ratio": 0.60}),
+})
+"""The performance targets on a 2-core machine: minutes of one 8M-step run and the end-to-end
+training rate as a fraction of the raw simulator rate on the same cores. Also: the Fisher of an
+epoch under :data:`FISHER_TARGET_S` seconds and a run's memory under :data:`MEMORY_TARGET_MB`."""
+FISHER_TARGET_S = 1.0
+MEMORY_TARGET_MB = 1500.0
 
 
 # --- the raw simulator rate -----------------------------------------------------------------------

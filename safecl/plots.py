@@ -484,3 +484,31 @@ def plot_against_published(
         ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+PHASE_COLORS = MappingProxyType({
+    "physics": "#4c72b0", "inference": "#dd8452", "buffer": "#937860", "update": "#55a868",
+    "fisher": "#c44e52", "evaluation": "#8172b3", "logging": "#8c8c8c",
+})
+"""One colour per phase of an epoch (:func:`plot_epoch_breakdown`)."""
+
+
+def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """Horizontal stacked bars: seconds of an epoch by phase, one bar per row of ``breakdown``
+    (columns: phases, as :func:`safecl.experiments.report.benchmark_breakdown` gives them)."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(9, 0.5 * len(breakdown) + 1.5))
+    left = np.zeros(len(breakdown))
+    labels = list(breakdown.index)
+    for phase in breakdown.columns:
+        values = breakdown[phase].to_numpy(dtype=float)
+        ax.barh(labels, values, left=left, color=PHASE_COLORS.get(phase), label=phase)
+        left += values
+    for y, total in enumerate(left):
+        ax.text(total, y, f" {total:.1f} s", va="center", fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("seconds per epoch (20,000 steps; whole-run mean)")
+    ax.set_xlim(0, left.max() * 1.15 if len(left) else 1)
+    ax.legend(loc="lower right", fontsize=8, ncol=2)
+    ax.grid(axis="x", alpha=0.3)
+    return ax

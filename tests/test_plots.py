@@ -144,3 +144,15 @@ def test_our_format_figures(tmp_path):
     assert plots.nominal_revisit_returns([_our_run(1.0)]).tolist() == [[40.0]]
     with pytest.raises(ValueError, match="metric"):
         plots.plot_training_curves({"cpo": [_our_run(1.0)]}, metric="speed")
+
+
+def test_epoch_breakdown_stacks_every_phase_and_labels_the_totals():
+    breakdown = pd.DataFrame({"physics": [2.0, 1.0], "update": [3.0, 0.5]},
+                             index=["ant ppo: plain reference", "ant ppo: fast path"])
+    ax = plots.plot_epoch_breakdown(breakdown)
+    assert len(ax.patches) == 4
+    assert [t.get_text().strip() for t in ax.texts] == ["5.0 s", "1.5 s"]
+    widths = sorted(round(p.get_width(), 3) for p in ax.patches)
+    assert widths == [0.5, 1.0, 2.0, 3.0]
+    assert {t.get_text() for t in ax.get_legend().get_texts()} == {"physics", "update"}
+    plt.close(ax.figure)

@@ -213,3 +213,86 @@ def load_validation_runs(folder: str | Path) -> dict[str, M.Run]:
     for progress in sorted(folder.glob("*/*/progress.csv")):
         runs[progress.parent.name] = M.load_run(progress.parent)
     return runs
+
+
+# --- the paper-scale benchmark (``safecl bench``, ``benchmarks/before_after.py``) ----------------
+
+BENCHMARK_VERSIONS = {"before": "plain reference", "after": "fast path"}
+"""The two sides of a results file: ``before`` the plain implementation on one core
+(``compute_backend=None``, ``processes=None``), ``after`` the compiled fast path on every core."""
+
+
+def latest_benchmark(folder: str | Path | None = None) -> Path | None:
+    """The newest ``<date>-<k>core.json`` results file in ``folder`` (default
+    ``benchmarks/results/``), or ``None`` when there is none."""
+    folder = Path(folder) if folder is not None else project_root() / "benchmarks" / "results"
+    files = sorted(folder.glob("*-*core.json"))
+    return files[-1] if files else None
+
+
+def load_benchmark(path: str | Path) -> dict:
+    """A results file of ``benchmarks/before_after.py``: machine, load, ``before`` and ``after``."""
+    import json
+
+    doc = json.loads(Path(path).read_text())
+    if "after" not in doc:
+        raise ValueError(f"{path} is not a before/after benchmark file (no 'after' section)")
+    return doc
+
+
+def benchmark_summary(doc: dict) -> pd.DataFrame:
+    """One row per robot, algorithm and side: the rates, the ratio to the raw rate, the estimated
+    8M-step run, Fisher seconds and peak memory, with the targets beside the fast path's rows."""
+    from safecl.bench import FISHER_TARGET_S, MEMORY_TARGET_MB, TARGETS
+
+    rows = []
+    for side in ("before", "after"):
+        for robot, by_algo in doc.get(side, {}).items():
+            for algo, r in by_algo.items():
+                target = TARGETS.get(robot, {})
+                rows.append({
+                    "robot": robot, "algo": algo, "version": BENCHMARK_VERSIONS[side],
+                    "cores": r["cores"], "epochs measured": r["epochs"],
+                    "raw steps/s": round(r["raw_steps_per_s"]),
+                    "train steps/s (measured epochs)": round(r["train_steps_per_s"]),
+                    "ratio (measured epochs)": round(r["ratio_to_raw"], 3),
+                    "ratio (whole run, est.)": round(r["run_ratio_to_raw"], 3),
+                    "8M-step run (min, est.)": round(r["est_8M_minutes"], 1),
+                    "Fisher (s)": round(r["fisher_s"], 3),
+                    "peak memory (MB)": round(r["peak_rss_mb"]),
+                    "target: minutes": target.get("minutes") if side == "after" else None,
+                    "target: ratio": target.get("ratio") if side == "after" else None,
+                    "met": (r["est_8M_minutes"] <= target["minutes"]
+                            and r["run_ratio_to_raw"] >= target["ratio"]
+                            and r["fisher_s"] < FISHER_TARGET_S
+                            and r["peak_rss_mb"] < MEMORY_TARGET_MB)
+                    if side == "after" and target else None,
+                })
+    return pd.DataFrame(rows).set_index(["robot", "algo", "version"])
+
+
+def benchmark_breakdown(doc: dict) -> pd.DataFrame:
+    """Seconds of the estimated run's mean epoch by phase, one row per robot, algorithm and side
+    (``breakdown_s_per_epoch``; physics, inference, buffer, update, Fisher, evaluation, logging)."""
+    rows = []
+    for side in ("before", "after"):
+        for robot, by_algo in doc.get(side, {}).items():
+            for algo, r in by_algo.items():
+                if "breakdown_s_per_epoch" in r:
+                    rows.append({"run": f"{robot} {algo}: {BENCHMARK_VERSIONS[side]}",
+                                 **r["breakdown_s_per_epoch"]})
+    return pd.DataFrame(rows).set_index("run") if rows else pd.DataFrame()
+
+
+def benchmark_caption(doc: dict, path: str | Path) -> str:
+    """Where and how the benchmark was made, for the figure and table captions."""
+    machine = doc["machine"]
+    epochs = {side: sorted({r["epochs"] for by in doc.get(side, {}).values() for r in by.values()})
+              for side in ("before", "after")}
+    parts = [f"`{Path(path).name}`: {machine['cpu']}, {machine['cores']} cores, "
+             f"torch {machine['torch']}, MuJoCo {machine['mujoco']}",
+             "paper hyperparameters (20,000 steps an epoch, 400 epochs an 8M-step run)",
+             f"fast path: {', '.join(map(str, epochs['after']))} epochs measured"]
+    if epochs["before"]:
+        parts.append(f"plain reference: {', '.join(map(str, epochs['before']))} epochs measured")
+    return "; ".join(parts)

@@ -79,3 +79,54 @@ def test_ensure_runs_without_training_names_what_is_missing(tmp_path):
     summary = report.ensure_runs(specs, tmp_path, train=False)
     assert summary.startswith("0 finished") and "ant/cpo/seed0" in summary
     assert not any(tmp_path.iterdir())  # nothing was trained or created
+
+
+def _bench_entry(robot, minutes, ratio, fisher=0.05, rss=900.0, cores=2):
+    phases = {"physics": 2.0, "inference": 0.3, "buffer": 0.1, "update": 1.0, "fisher": 0.01,
+              "evaluation": 0.02, "logging": 0.01}
+    return {"cores": cores, "epochs": 20, "raw_steps_per_s": 9000.0, "train_steps_per_s": 4000.0,
+            "ratio_to_raw": 0.44, "run_ratio_to_raw": ratio, "est_8M_minutes": minutes,
+            "fisher_s": fisher, "peak_rss_mb": rss, "breakdown_s_per_epoch": phases}
+
+
+def _bench_doc():
+    return {
+        "machine": {"cpu": "Test CPU", "cores": 2, "torch": "2.13.0", "mujoco": "3.0"},
+        "before": {"ant": {"safe-ewc": {**_bench_entry("ant", 300.0, 0.1, cores=1), "epochs": 5}}},
+        "after": {"ant": {"safe-ewc": _bench_entry("ant", 40.0, 0.61),
+                          "cpo": _bench_entry("ant", 40.0, 0.55)},
+                  "halfcheetah": {"safe-ewc": _bench_entry("halfcheetah", 12.0, 0.3, rss=1600.0)}},
+    }
+
+
+def test_benchmark_summary_checks_every_target_on_the_fast_path_only():
+    table = report.benchmark_summary(_bench_doc())
+    after, before = "fast path", "plain reference"
+    assert table.loc[("ant", "safe-ewc", after), "met"]  # 40 <= 45 min and 61% >= 60%
+    assert not table.loc[("ant", "cpo", after), "met"]  # 55% < 60%
+    assert not table.loc[("halfcheetah", "safe-ewc", after), "met"]  # 1600 MB >= 1500 MB
+    assert table.loc[("ant", "safe-ewc", before), "met"] is None
+    assert table.loc[("ant", "safe-ewc", after), "target: ratio"] == 0.6
+    assert table.loc[("ant", "safe-ewc", before), "epochs measured"] == 5
+
+
+def test_benchmark_breakdown_has_a_row_per_run_and_side(tmp_path):
+    breakdown = report.benchmark_breakdown(_bench_doc())
+    assert list(breakdown.index) == ["ant safe-ewc: plain reference", "ant safe-ewc: fast path",
+                                     "ant cpo: fast path", "halfcheetah safe-ewc: fast path"]
+    assert breakdown.sum(axis=1).iloc[0] == pytest.approx(3.44)
+    caption = report.benchmark_caption(_bench_doc(), tmp_path / "2026-01-01-2core.json")
+    assert "2026-01-01-2core.json" in caption and "20 epochs" in caption and "5 epochs" in caption
+
+
+def test_latest_benchmark_is_the_newest_file_and_a_file_without_after_is_refused(tmp_path):
+    import json
+
+    assert report.latest_benchmark(tmp_path) is None
+    for name in ("2026-01-02-2core.json", "2025-12-31-16core.json", "notes.json"):
+        (tmp_path / name).write_text(json.dumps(_bench_doc()))
+    assert report.latest_benchmark(tmp_path).name == "2026-01-02-2core.json"
+    assert report.load_benchmark(tmp_path / "2026-01-02-2core.json")["after"]
+    (tmp_path / "9999-01-01-2core.json").write_text(json.dumps({"ant": {}}))
+    with pytest.raises(ValueError, match="no 'after'"):
+        report.load_benchmark(report.latest_benchmark(tmp_path))
