@@ -27,6 +27,7 @@ from pathlib import Path
 
 from safecl.bench import TARGETS, format_table, machine_info, run_bench, write_json
 
+
 def _targets_table(after: dict) -> str:
     lines = ["| robot | algo | 8M-step minutes (target) | measured ratio | run ratio (target) | "
              "Fisher s (< 1) | peak MB (< 1500) |", "|---|---|---|---|---|---|---|"]
@@ -47,7 +48,9 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--before-epochs", type=int, default=None)
     parser.add_argument("--out-dir", default=str(Path(__file__).parent / "results"))
-    parser.add_argument("--skip-before", action="store_true", help="only the fast path")
+    parser.add_argument("--skip-before", action="store_true",
+                        help="only the fast path; the plain reference's section of an existing "
+                             "results file of today is carried over")
     args = parser.parse_args()
     robots, algos = args.robot.split(","), args.algo.split(",")
     info = machine_info()
@@ -55,13 +58,23 @@ def main() -> None:
     doc = {"machine": info, "load": {"start": os.getloadavg()}}
     doc["after"] = run_bench(robots, algos, args.epochs, "compiled", cores)
     doc["load"]["after_done"] = os.getloadavg()
+    stem = f"{datetime.date.today().isoformat()}-{cores}core"
+    out = Path(args.out_dir)
+    target = out / f"{stem}.json"
+    previous = json.loads(target.read_text()) if target.exists() else None
     if not args.skip_before:
         doc["before"] = run_bench(robots, algos, args.before_epochs or args.epochs, None, None)
         doc["load"]["before_done"] = os.getloadavg()
-
-    stem = f"{datetime.date.today().isoformat()}-{cores}core"
-    out = Path(args.out_dir)
-    write_json(doc, out / f"{stem}.json")
+    elif previous and "before" in previous:
+        doc["before"] = previous["before"]
+        doc["load"]["before"] = previous.get("load", {})
+        doc["before_from"] = previous.get("made_at", "an earlier run of today")
+    doc["made_at"] = datetime.datetime.now().isoformat(timespec="seconds")
+    if previous is not None:  # kept beside the new file, never overwritten
+        kept = target.with_name(f"{stem}.{previous.get('made_at', 'earlier').replace(':', '')}.json.old")
+        target.replace(kept)
+        print(f"the earlier results file is kept as {kept}")
+    write_json(doc, target)
     parts = [f"# Benchmark {stem}: {info['cpu']}, {cores} cores, torch {info['torch']}, "
              f"mujoco {info['mujoco']}", ""]
     for name in ("before", "after"):

@@ -242,8 +242,11 @@ PROFILES: Mapping[str, Mapping[str, Any]] = {
         "eval_episodes": 2,
         "checkpoint_every": 5,
     },
-    "paper": {},
+    "paper": {"compute_backend": "compiled"},
 }
+"""Each profile's changes to the paper defaults. ``paper`` keeps every hyperparameter and runs on
+the compiled fast path (the same maths to float rounding, several times faster; speed fields
+are not part of a run's identity); add ``processes=<cores>`` for a single run on a free machine."""
 
 
 def profile_config(profile: str, **overrides: Any) -> TrainConfig:

@@ -177,16 +177,17 @@ class PPO(Agent):
                 sums[:2] += run_minibatches(
                     self.actor_steps, data, size, rows, self.unroll, actor_state, weight, anchor,
                     const, dims, actor.layout.shapes, consts, adam_settings[:2])
-                sums[2:] += critics.pass_sums()
             else:
                 sums += run_minibatches(
                     self.fast_steps, data, size, rows, self.unroll, actor_state, critic_state,
                     weight, anchor, const, dims, actor.layout.shapes, critics.net.layout.shapes,
                     consts, adam_settings)
             steps += per_pass
+            kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std()).mean().item()
+            if critics.remote:  # collected after the KL, which thus overlaps the critics' pass
+                sums[2:] += critics.pass_sums()
             if not torch.isfinite(sums).all():
                 raise FloatingPointError(f"non-finite loss in pass {passes} at epoch {progress.epoch}")
-            kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std()).mean().item()
             if kl > cfg.target_kl:
                 break
         actor.adam.step += steps
