@@ -10,6 +10,7 @@ import pytest
 
 from safecl.bench import format_table, raw_env_rate, run_bench
 from safecl.cli import main
+from safecl.config import profile_config
 
 KEYS = ("raw_steps_per_s", "train_steps_per_s", "ratio_to_raw", "est_8M_minutes", "peak_rss_mb",
         "rollout_steps_per_s", "update_s_per_epoch", "update_s_per_pass", "fisher_s", "eval_s",
@@ -35,6 +36,13 @@ def test_bench_cli_prints_the_table_and_writes_the_json(tmp_path, capsys):
             assert r[key] > 0 and math.isfinite(r[key]), (algo, key)
         assert r["ratio_to_raw"] == pytest.approx(r["train_steps_per_s"] / r["raw_steps_per_s"])
         assert r["processes"] == 2 and r["cores"] == 2 and r["epochs"] == 2
+        phases = r["breakdown_s_per_epoch"]
+        assert set(phases) == {"physics", "inference", "buffer", "update", "fisher", "evaluation",
+                               "logging"}
+        cfg = profile_config("smoke", algo=algo)  # the estimate is startup + epochs x breakdown
+        est_s = r["est_8M_minutes"] * 60 * cfg.total_steps / 8_000_000
+        assert r["startup_s"] + cfg.total_epochs * sum(phases.values()) == pytest.approx(est_s)
+        assert phases["physics"] == r["env_s_per_epoch"] > 0
     assert results["halfcheetah"]["safe-ewc"]["fisher_s"] > 0  # EWC: a Fisher was timed
     assert results["halfcheetah"]["cpo"]["fisher_s"] == 0 and math.isnan(
         results["halfcheetah"]["cpo"]["update_s_per_pass"])  # CPO: one step per epoch
