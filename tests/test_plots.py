@@ -148,7 +148,7 @@ def test_our_format_figures(tmp_path):
 
 def test_epoch_breakdown_stacks_every_phase_and_labels_the_totals():
     breakdown = pd.DataFrame({"physics": [2.0, 1.0], "update": [3.0, 0.5]},
-                             index=["ant ppo: plain reference", "ant ppo: fast path"])
+                             index=["ant ppo: plain", "ant ppo: fast"])
     ax = plots.plot_epoch_breakdown(breakdown)
     assert len(ax.patches) == 4
     assert [t.get_text().strip() for t in ax.texts] == ["5.0 s", "1.5 s"]

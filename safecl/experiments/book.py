@@ -55,7 +55,8 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"], title="Results: Ant"),
         NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
-                    read_globs=("benchmarks/results/*core.json",)),
+                    read_globs=("benchmarks/results/*core.json",
+                                "benchmarks/results/*core-levers.json")),
         NotebookJob("validation", "validation", read_globs=("results/validation/*/*/progress.csv",)),
     ]
 

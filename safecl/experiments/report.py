@@ -217,8 +217,8 @@ def load_validation_runs(folder: str | Path) -> dict[str, M.Run]:
 
 # --- the paper-scale benchmark (``safecl bench``, ``benchmarks/before_after.py``) ----------------
 
-BENCHMARK_VERSIONS = {"before": "plain reference", "after": "fast path"}
-"""The two sides of a results file: ``before`` the plain implementation on one core
+BENCHMARK_VERSIONS = {"before": "plain", "after": "fast"}
+"""The two sides of a results file: ``before`` the plain reference on one core
 (``compute_backend=None``, ``processes=None``), ``after`` the compiled fast path on every core."""
 
 
@@ -241,8 +241,10 @@ def load_benchmark(path: str | Path) -> dict:
 
 
 def benchmark_summary(doc: dict) -> pd.DataFrame:
-    """One row per robot, algorithm and side: the rates, the ratio to the raw rate, the estimated
-    8M-step run, Fisher seconds and peak memory, with the targets beside the fast path's rows."""
+    """One row per run (robot and algorithm) and side: the raw and training rates (steps/s), the ratio of
+    the measured epochs and of the estimated whole run to the raw rate, the estimated 8M-step run
+    in minutes, the Fisher's seconds and the peak memory (MB), with the targets beside the fast
+    path's rows and whether it met all of them."""
     from safecl.bench import FISHER_TARGET_S, MEMORY_TARGET_MB, TARGETS
 
     rows = []
@@ -251,24 +253,25 @@ def benchmark_summary(doc: dict) -> pd.DataFrame:
             for algo, r in by_algo.items():
                 target = TARGETS.get(robot, {})
                 rows.append({
-                    "robot": robot, "algo": algo, "version": BENCHMARK_VERSIONS[side],
-                    "cores": r["cores"], "epochs measured": r["epochs"],
-                    "raw steps/s": round(r["raw_steps_per_s"]),
-                    "train steps/s (measured epochs)": round(r["train_steps_per_s"]),
-                    "ratio (measured epochs)": round(r["ratio_to_raw"], 3),
-                    "ratio (whole run, est.)": round(r["run_ratio_to_raw"], 3),
-                    "8M-step run (min, est.)": round(r["est_8M_minutes"], 1),
-                    "Fisher (s)": round(r["fisher_s"], 3),
-                    "peak memory (MB)": round(r["peak_rss_mb"]),
-                    "target: minutes": target.get("minutes") if side == "after" else None,
-                    "target: ratio": target.get("ratio") if side == "after" else None,
+                    "run": f"{robot} {algo}",
+                    "version": f"{BENCHMARK_VERSIONS[side]}, {r['cores']} core"
+                               + ("s" if r["cores"] > 1 else ""),
+                    "raw/s": round(r["raw_steps_per_s"]),
+                    "train/s": round(r["train_steps_per_s"]),
+                    "ratio": round(r["ratio_to_raw"], 3),
+                    "run ratio": round(r["run_ratio_to_raw"], 3),
+                    "target ratio": target.get("ratio") if side == "after" else None,
+                    "8M min": round(r["est_8M_minutes"], 1),
+                    "target min": target.get("minutes") if side == "after" else None,
+                    "Fisher s": round(r["fisher_s"], 3),
+                    "peak MB": round(r["peak_rss_mb"]),
                     "met": (r["est_8M_minutes"] <= target["minutes"]
                             and r["run_ratio_to_raw"] >= target["ratio"]
                             and r["fisher_s"] < FISHER_TARGET_S
                             and r["peak_rss_mb"] < MEMORY_TARGET_MB)
                     if side == "after" and target else None,
                 })
-    return pd.DataFrame(rows).set_index(["robot", "algo", "version"])
+    return pd.DataFrame(rows).set_index(["run", "version"])
 
 
 def benchmark_breakdown(doc: dict) -> pd.DataFrame:
@@ -296,3 +299,31 @@ def benchmark_caption(doc: dict, path: str | Path) -> str:
     if epochs["before"]:
         parts.append(f"plain reference: {', '.join(map(str, epochs['before']))} epochs measured")
     return "; ".join(parts)
+
+
+def latest_levers(folder: str | Path | None = None) -> Path | None:
+    """The newest ``<date>-<k>core-levers.json`` of ``benchmarks/levers.py``, or ``None``."""
+    folder = Path(folder) if folder is not None else project_root() / "benchmarks" / "results"
+    files = sorted(folder.glob("*-*core-levers.json"))
+    return files[-1] if files else None
+
+
+def levers_table(path: str | Path) -> tuple[pd.DataFrame, str]:
+    """The speed settings added one at a time (rows in order) and a caption saying on what."""
+    import json
+
+    doc = json.loads(Path(path).read_text())
+    rows = []
+    for label, r in doc["settings"].items():
+        rows.append({
+            "settings": label, "cores": r["cores"],
+            "update s/pass": round(r["update_s_per_pass"], 3),
+            "rollout steps/s": round(r["rollout_steps_per_s"]),
+            "raw steps/s": round(r["raw_steps_per_s"]),
+            "whole-run ratio to raw": round(r["run_ratio_to_raw"], 3),
+            "8M-step run (min, est.)": round(r["est_8M_minutes"], 1),
+        })
+    machine = doc["machine"]
+    caption = (f"`{Path(path).name}`: {doc['robot']} {doc['algo']}, {doc['epochs']} epochs of "
+               f"20,000 steps per setting, {machine['cpu']}, {machine['cores']} cores")
+    return pd.DataFrame(rows).set_index("settings"), caption

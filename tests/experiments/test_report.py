@@ -101,19 +101,19 @@ def _bench_doc():
 
 def test_benchmark_summary_checks_every_target_on_the_fast_path_only():
     table = report.benchmark_summary(_bench_doc())
-    after, before = "fast path", "plain reference"
-    assert table.loc[("ant", "safe-ewc", after), "met"]  # 40 <= 45 min and 61% >= 60%
-    assert not table.loc[("ant", "cpo", after), "met"]  # 55% < 60%
-    assert not table.loc[("halfcheetah", "safe-ewc", after), "met"]  # 1600 MB >= 1500 MB
-    assert table.loc[("ant", "safe-ewc", before), "met"] is None
-    assert table.loc[("ant", "safe-ewc", after), "target: ratio"] == 0.6
-    assert table.loc[("ant", "safe-ewc", before), "epochs measured"] == 5
+    after, before = "fast, 2 cores", "plain, 1 core"
+    assert table.loc[("ant safe-ewc", after), "met"]  # 40 <= 45 min and 61% >= 60%
+    assert not table.loc[("ant cpo", after), "met"]  # 55% < 60%
+    assert not table.loc[("halfcheetah safe-ewc", after), "met"]  # 1600 MB >= 1500 MB
+    assert table.loc[("ant safe-ewc", before), "met"] is None
+    assert table.loc[("ant safe-ewc", after), "target ratio"] == 0.6
+    assert table.loc[("ant safe-ewc", before), "8M min"] == 300.0
 
 
 def test_benchmark_breakdown_has_a_row_per_run_and_side(tmp_path):
     breakdown = report.benchmark_breakdown(_bench_doc())
-    assert list(breakdown.index) == ["ant safe-ewc: plain reference", "ant safe-ewc: fast path",
-                                     "ant cpo: fast path", "halfcheetah safe-ewc: fast path"]
+    assert list(breakdown.index) == ["ant safe-ewc: plain", "ant safe-ewc: fast",
+                                     "ant cpo: fast", "halfcheetah safe-ewc: fast"]
     assert breakdown.sum(axis=1).iloc[0] == pytest.approx(3.44)
     caption = report.benchmark_caption(_bench_doc(), tmp_path / "2026-01-01-2core.json")
     assert "2026-01-01-2core.json" in caption and "20 epochs" in caption and "5 epochs" in caption
@@ -130,3 +130,23 @@ def test_latest_benchmark_is_the_newest_file_and_a_file_without_after_is_refused
     (tmp_path / "9999-01-01-2core.json").write_text(json.dumps({"ant": {}}))
     with pytest.raises(ValueError, match="no 'after'"):
         report.load_benchmark(report.latest_benchmark(tmp_path))
+
+
+def test_levers_table_keeps_the_settings_in_order(tmp_path):
+    import json
+
+    assert report.latest_levers(tmp_path) is None
+    entry = _bench_entry("ant", 40.0, 0.5)
+    entry.update(update_s_per_pass=0.1, rollout_steps_per_s=5000.0)
+    doc = {"machine": {"cpu": "Test CPU", "cores": 2}, "robot": "ant", "algo": "safe-ewc",
+           "epochs": 6, "settings": {"plain": {**entry, "est_8M_minutes": 100.0},
+                                     "compiled, processes=2": entry}}
+    (tmp_path / "2026-01-01-2core-levers.json").write_text(json.dumps(doc))
+    (tmp_path / "2026-01-01-2core.json").write_text(json.dumps(_bench_doc()))
+    path = report.latest_levers(tmp_path)
+    assert path.name == "2026-01-01-2core-levers.json"
+    assert report.latest_benchmark(tmp_path).name == "2026-01-01-2core.json"  # not the levers
+    table, caption = report.levers_table(path)
+    assert list(table.index) == ["plain", "compiled, processes=2"]
+    assert table.loc["plain", "8M-step run (min, est.)"] == 100.0
+    assert "ant safe-ewc" in caption and "6 epochs" in caption
