@@ -14,7 +14,9 @@ to it. The plain update is slow (a first epoch runs 40 passes of ~3 ms minibatch
 Every number records the load average around it: on a busy machine they are pessimistic.
 
 Usage: ``python benchmarks/before_after.py [--robot halfcheetah,ant] [--algo safe-ewc,cpo]
-[--epochs 20] [--before-epochs 5] [--out-dir benchmarks/results]``.
+[--epochs 20] [--before-epochs 5] [--repeat 3] [--skip-before] [--out-dir benchmarks/results]``.
+A shared or virtualised machine's speed drifts by tens of percent within minutes; ``--repeat``
+shows how much that moves the numbers.
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ def _targets_table(after: dict) -> str:
     return "\n".join(lines)
 
 
+def _median_run(runs: list[dict]) -> dict:
+    """The run of median whole-run ratio to the raw rate (the lower middle one of an even count)."""
+    return sorted(runs, key=lambda r: r["run_ratio_to_raw"])[(len(runs) - 1) // 2]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default="halfcheetah,ant")
@@ -48,15 +55,25 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--before-epochs", type=int, default=None)
     parser.add_argument("--out-dir", default=str(Path(__file__).parent / "results"))
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="benchmark the fast path this many times (interleaved); 'after' is "
+                             "the run of median whole-run ratio, 'after_repeats' keeps them all")
     parser.add_argument("--skip-before", action="store_true",
                         help="only the fast path; the plain reference's section of an existing "
                              "results file of today is carried over")
     args = parser.parse_args()
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
     robots, algos = args.robot.split(","), args.algo.split(",")
     info = machine_info()
     cores = info["cores"]
     doc = {"machine": info, "load": {"start": os.getloadavg()}}
-    doc["after"] = run_bench(robots, algos, args.epochs, "compiled", cores)
+    repeats = [run_bench(robots, algos, args.epochs, "compiled", cores) for _ in range(args.repeat)]
+    doc["after"] = {robot: {algo: _median_run([rep[robot][algo] for rep in repeats])
+                            for algo in algos} for robot in robots}
+    if args.repeat > 1:
+        doc["after_repeats"] = {robot: {algo: [rep[robot][algo] for rep in repeats]
+                                        for algo in algos} for robot in robots}
     doc["load"]["after_done"] = os.getloadavg()
     stem = f"{datetime.date.today().isoformat()}-{cores}core"
     out = Path(args.out_dir)

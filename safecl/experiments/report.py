@@ -287,6 +287,28 @@ def benchmark_breakdown(doc: dict) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("run") if rows else pd.DataFrame()
 
 
+def benchmark_spread(doc: dict) -> pd.DataFrame:
+    """Lowest, median and highest whole-run ratio and 8M-step minutes over the fast path's
+    repeated benchmarks (``after_repeats``, from ``before_after.py --repeat``); empty without."""
+    rows = []
+    for robot, by_algo in doc.get("after_repeats", {}).items():
+        for algo, runs in by_algo.items():
+            ratios = np.array([r["run_ratio_to_raw"] for r in runs])
+            minutes = np.array([r["est_8M_minutes"] for r in runs])
+            rows.append({("run", ""): f"{robot} {algo}", ("repeats", ""): len(runs),
+                         ("run ratio", "lowest"): round(ratios.min(), 3),
+                         ("run ratio", "median"): round(float(np.median(ratios)), 3),
+                         ("run ratio", "highest"): round(ratios.max(), 3),
+                         ("8M min", "lowest"): round(minutes.min(), 1),
+                         ("8M min", "median"): round(float(np.median(minutes)), 1),
+                         ("8M min", "highest"): round(minutes.max(), 1)})
+    if not rows:
+        return pd.DataFrame()
+    table = pd.DataFrame(rows)
+    table.columns = pd.MultiIndex.from_tuples(table.columns)
+    return table.set_index(("run", "")).rename_axis("run")
+
+
 def benchmark_caption(doc: dict, path: str | Path) -> str:
     """Where and how the benchmark was made, for the figure and table captions."""
     machine = doc["machine"]

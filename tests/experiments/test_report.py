@@ -150,3 +150,15 @@ def test_levers_table_keeps_the_settings_in_order(tmp_path):
     assert list(table.index) == ["plain", "compiled, processes=2"]
     assert table.loc["plain", "8M-step run (min, est.)"] == 100.0
     assert "ant safe-ewc" in caption and "6 epochs" in caption
+
+
+def test_benchmark_spread_of_repeated_runs():
+    doc = _bench_doc()
+    assert report.benchmark_spread(doc).empty
+    runs = [_bench_entry("ant", m, ratio) for m, ratio in ((30.0, 0.5), (40.0, 0.62), (35.0, 0.55))]
+    doc["after_repeats"] = {"ant": {"safe-ewc": runs}}
+    spread = report.benchmark_spread(doc)
+    row = spread.loc["ant safe-ewc"]
+    assert row[("repeats", "")] == 3
+    assert tuple(row["run ratio"]) == (0.5, 0.55, 0.62)  # lowest, median, highest
+    assert tuple(row["8M min"]) == (30.0, 35.0, 40.0)
