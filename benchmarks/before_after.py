@@ -84,7 +84,8 @@ def main() -> None:
         doc["load"]["before_done"] = os.getloadavg()
     elif previous and "before" in previous:
         doc["before"] = previous["before"]
-        doc["load"]["before"] = previous.get("load", {})
+        previous_load = previous.get("load", {})
+        doc["load"]["before"] = previous_load.get("before", previous_load)
         doc["before_from"] = previous.get("made_at", "an earlier run of today")
     doc["made_at"] = datetime.datetime.now().isoformat(timespec="seconds")
     if previous is not None:  # kept beside the new file, never overwritten
@@ -97,6 +98,14 @@ def main() -> None:
     for name in ("before", "after"):
         if name in doc:
             parts += [f"## {name}", "", format_table(doc[name], markdown=True), ""]
+    if "after_repeats" in doc:
+        parts += [f"## after, all {args.repeat} repeats (run ratio, 8M-step minutes)", ""]
+        for robot, by_algo in doc["after_repeats"].items():
+            for algo, runs in by_algo.items():
+                cells = ", ".join(f"{r['run_ratio_to_raw']:.1%} / {r['est_8M_minutes']:.1f} min"
+                                  for r in runs)
+                parts.append(f"- {robot} {algo}: {cells}")
+        parts.append("")
     parts += ["## targets (after)", "", _targets_table(doc["after"]), "",
               f"Load averages (1, 5, 15 min): {json.dumps(doc['load'])}", ""]
     (out / f"{stem}.md").write_text("\n".join(parts))
