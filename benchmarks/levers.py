@@ -22,9 +22,10 @@ import json
 import os
 from pathlib import Path
 
-from safecl.bench import bench_config, bench_one, machine_info
+from safecl.bench import bench_config, bench_one, format_rows, machine_info
 
 COLUMNS = (
+    ("raw_steps_per_s", "raw steps/s", "{:.0f}"),
     ("rollout_steps_per_s", "rollout steps/s", "{:.0f}"),
     ("update_s_per_pass", "update s/pass", "{:.3f}"),
     ("update_s_per_epoch", "update s/epoch (measured)", "{:.2f}"),
@@ -33,18 +34,6 @@ COLUMNS = (
     ("est_8M_minutes", "8M-step run (min)", "{:.1f}"),
     ("peak_rss_mb", "peak MB", "{:.0f}"),
 )
-
-
-def _table(rows: dict[str, dict]) -> str:
-    header = ["settings", "raw steps/s", *(name for _, name, _ in COLUMNS)]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for label, r in rows.items():
-        cells = [label, f"{r['raw_steps_per_s']:.0f}"]
-        for key, _, fmt in COLUMNS:
-            value = r.get(key)
-            cells.append("-" if value is None or value != value else fmt.format(value))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
 
 
 def main() -> None:
@@ -81,7 +70,8 @@ def main() -> None:
         f"Paper hyperparameters, {args.epochs} epochs of 20,000 steps per setting (the first "
         "excluded from the rates), the settings added one at a time. Raw: the simulator alone "
         "on as many processes as the setting steps environments with.", "",
-        _table(doc["settings"]), ""])
+        format_rows(("settings",), [((label,), r) for label, r in doc["settings"].items()],
+                    COLUMNS, markdown=True), ""])
     (out / f"{stem}.md").write_text(text)
     print(text)
 

@@ -49,6 +49,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from safecl._processes import join_or_terminate
 from safecl.config import TrainConfig, profile_config
 
 PUBLISHED_MEAN_PASSES = {
@@ -116,9 +117,7 @@ def raw_env_rate(robot: str, processes: int = 1, steps: int = 20_000,
         times = [out.get(timeout=600) for _ in procs]
     finally:
         for p in procs:
-            p.join(timeout=10)
-            if p.is_alive():
-                p.terminate()
+            join_or_terminate(p, timeout=10)
     return processes * steps / max(times)
 
 
@@ -297,7 +296,7 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
     load_after = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
 
     col = lambda key: np.array([float(r[key]) for r in rows])  # noqa: E731
-    rollout, update, total = col("Time/Rollout"), col("Time/Update"), col("Time/Total")
+    rollout, update = col("Time/Rollout"), col("Time/Update")
     passes = col("Train/StopIter")
     walls = np.diff([t_start, *stamps])
     measured = slice(1, None) if len(rows) > 1 else slice(None)  # epoch 1 warms up
@@ -314,20 +313,19 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         warmup = float(update[0] - np.mean(update[measured]))
     startup = float(walls[0] - rollout[0] - update[0] - per_epoch_other)
     visits = len(cfg.tasks)
-    est_s = (startup + max(warmup, 0.0)
-             + cfg.total_epochs * (float(np.mean(rollout[measured])) + per_epoch_other)
-             + update_run + visits * (t_fisher + t_eval))
+    rollout_s = float(np.mean(rollout[measured]))
     env_s = float(np.mean(col("Time/Env")[measured]))
     inference_s = float(np.mean(col("Time/Inference")[measured]))
-    breakdown = {  # the estimated run's mean epoch, phase by phase (sums to est_s less startup)
+    breakdown = {  # the estimated run's mean epoch, phase by phase
         "physics": env_s,
         "inference": inference_s,
-        "buffer": float(np.mean(rollout[measured])) - env_s - inference_s,
+        "buffer": rollout_s - env_s - inference_s,
         "update": (update_run + max(warmup, 0.0)) / cfg.total_epochs,
         "fisher": visits * t_fisher / cfg.total_epochs,
         "evaluation": visits * t_eval / cfg.total_epochs,
         "logging": per_epoch_other,
     }
+    est_s = startup + cfg.total_epochs * sum(breakdown.values())
     steps_measured = cfg.steps_per_epoch * len(rows[measured])
     train_rate = steps_measured / float(walls[measured].sum())
     run_rate = cfg.total_steps / est_s
@@ -342,8 +340,8 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         "peak_pss_mb": memory.peak_pss_mb,
         "run_steps_per_s": run_rate,
         "run_ratio_to_raw": run_rate / raw,
-        "rollout_steps_per_s": cfg.steps_per_epoch / float(np.mean(rollout[measured])),
-        "rollout_s_per_epoch": float(np.mean(rollout[measured])),
+        "rollout_steps_per_s": cfg.steps_per_epoch / rollout_s,
+        "rollout_s_per_epoch": rollout_s,
         "env_s_per_epoch": env_s,
         "inference_s_per_epoch": inference_s,
         "breakdown_s_per_epoch": breakdown,
@@ -413,16 +411,26 @@ COLUMNS = (
 
 def format_table(results: dict[str, dict[str, dict[str, Any]]], markdown: bool = False) -> str:
     """The results as an aligned text table (or a Markdown one)."""
-    header = ["robot", "algo", *(name for _, name, _ in COLUMNS)]
+    rows = [((robot, algo), r) for robot, by_algo in results.items() for algo, r in by_algo.items()]
+    return format_rows(("robot", "algo"), rows, COLUMNS, markdown)
+
+
+def format_rows(label_names: Sequence[str], rows: Sequence[tuple[Sequence[str], dict[str, Any]]],
+                columns: Sequence[tuple[str, str, str]], markdown: bool = False) -> str:
+    """Rows of benchmark results as an aligned text table (or a Markdown one).
+
+    Each row is (its labels, one per ``label_names``, a result dict); ``columns`` are
+    ``(key, header, format)``; a missing, ``None`` or NaN value prints as ``-``.
+    """
+    header = [*label_names, *(name for _, name, _ in columns)]
     lines = []
-    for robot, by_algo in results.items():
-        for algo, r in by_algo.items():
-            cells = [robot, algo]
-            for key, _, fmt in COLUMNS:
-                value = r.get(key, math.nan)
-                cells.append("-" if value is None or (isinstance(value, float) and math.isnan(value))
-                             else fmt.format(value))
-            lines.append(cells)
+    for labels, r in rows:
+        cells = list(labels)
+        for key, _, fmt in columns:
+            value = r.get(key, math.nan)
+            cells.append("-" if value is None or (isinstance(value, float) and math.isnan(value))
+                         else fmt.format(value))
+        lines.append(cells)
     if markdown:
         out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         out += ["| " + " | ".join(cells) + " |" for cells in lines]

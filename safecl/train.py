@@ -595,6 +595,7 @@ def train(
     ckpt_path = out / "checkpoints" / "last.pt"
 
     start_epoch = 0
+    fast = cfg.compute_backend is not None  # the fast path's updates flush subnormals
     if has_checkpoint:
         state = torch.load(ckpt_path, weights_only=True)
         start_epoch = int(state["epoch"])
@@ -649,7 +650,6 @@ def train(
 
             batch, row_stats = collector.collect(visit_ids[(task, visit)])
             t_rollout = time.perf_counter() - t_start
-            fast = cfg.compute_backend is not None
             try:
                 with subnormals_flushed(fast):
                     update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from safecl._processes import join_or_terminate
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC, diagonal_fisher, diagonal_fisher_by_layers
 from safecl.agents.networks import (
@@ -615,8 +616,5 @@ def _stop_process(conn: Any, proc: Any) -> None:
         conn.send(("close",))
     except (OSError, ValueError):
         pass
-    proc.join(timeout=5)
-    if proc.is_alive():
-        proc.terminate()
-        proc.join()
+    join_or_terminate(proc)
     conn.close()

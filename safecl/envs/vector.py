@@ -34,6 +34,7 @@ import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from safecl._processes import join_or_terminate
 from safecl.envs.faults import TaskEdits
 from safecl.envs.make import make_env
 from safecl.envs.robots import check_fault_model, check_task, get_robot
@@ -360,10 +361,7 @@ class ProcessVectorEnv(VectorEnv):
                         conn.recv_bytes()
             except Exception:  # noqa: BLE001 - a broken worker is terminated below
                 pass
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
+            join_or_terminate(proc)
             conn.close()
         if self._affinity is not None:
             os.sched_setaffinity(0, self._affinity)

@@ -222,12 +222,18 @@ BENCHMARK_VERSIONS = {"before": "plain", "after": "fast"}
 (``compute_backend=None``, ``processes=None``), ``after`` the compiled fast path on every core."""
 
 
+def _newest(pattern: str, folder: str | Path | None) -> Path | None:
+    """The last file matching ``pattern`` in ``folder`` (default ``benchmarks/results/``) in name
+    order (names start with the date), or ``None``."""
+    folder = Path(folder) if folder is not None else project_root() / "benchmarks" / "results"
+    files = sorted(folder.glob(pattern))
+    return files[-1] if files else None
+
+
 def latest_benchmark(folder: str | Path | None = None) -> Path | None:
     """The newest ``<date>-<k>core.json`` results file in ``folder`` (default
     ``benchmarks/results/``), or ``None`` when there is none."""
-    folder = Path(folder) if folder is not None else project_root() / "benchmarks" / "results"
-    files = sorted(folder.glob("*-*core.json"))
-    return files[-1] if files else None
+    return _newest("*-*core.json", folder)
 
 
 def load_benchmark(path: str | Path) -> dict:
@@ -325,9 +331,7 @@ def benchmark_caption(doc: dict, path: str | Path) -> str:
 
 def latest_levers(folder: str | Path | None = None) -> Path | None:
     """The newest ``<date>-<k>core-levers.json`` of ``benchmarks/levers.py``, or ``None``."""
-    folder = Path(folder) if folder is not None else project_root() / "benchmarks" / "results"
-    files = sorted(folder.glob("*-*core-levers.json"))
-    return files[-1] if files else None
+    return _newest("*-*core-levers.json", folder)
 
 
 def levers_table(path: str | Path) -> tuple[pd.DataFrame, str]:
