@@ -236,7 +236,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     from safecl.train import _from_safe, evaluate
 
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
-                        max_episode_steps=cfg.max_episode_steps)
+                        **cfg.env_kwargs())
     obs_dim = eval_env.observation_space.shape[0]
     act_dim = eval_env.action_space.shape[0]
     agent = make_agent(cfg.replace(processes=None), obs_dim, act_dim)  # no helper process

@@ -26,6 +26,10 @@ FAULT_MODELS = ("paper", "clean")
 TASKS = ("nominal", "back", "front")
 COMPUTE_BACKENDS = (None, "fast", "compiled")
 ALGORITHMS = ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo", "cpo-ewc", "trpo")
+INITS = ("torch-default", "orthogonal")
+KL_REDUCTIONS = ("mean", "sum")
+BOOTSTRAP_OBS = ("raw", "normalized")
+ANT_VERSIONS = ("v4", "v5")
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,31 @@ class TrainConfig:
     trust_region_critic_minibatch: int = 128
     trust_region_critic_iters: int = 10
 
+    # --- choices where the authors' code and the textbook differ (the Method chapter) ---------------
+    init: str = "torch-default"
+    """How the actor and both critics start. ``"torch-default"``: PyTorch's own ``nn.Linear``
+    initialisation (weights Kaiming-uniform with a = sqrt(5), i.e. U(+-1/sqrt(fan_in)); biases
+    U(+-1/sqrt(fan_in))), which the authors' networks keep. ``"orthogonal"``: orthogonal weights
+    with gain sqrt(2) (actor output 0.01, critic output 1) and zero biases, the usual PPO choice
+    (Engstrom et al. 2020, Andrychowicz et al. 2021)."""
+    trust_region_kl_reduction: str = "mean"
+    """How CPO and TRPO reduce KL(old || new) over action dimensions for their trust region (the
+    Fisher, the step size and the line search alike). ``"mean"``: the mean over the N x A entries,
+    i.e. the summed KL divided by A, as the authors' code computes it, so ``trust_region_kl`` bounds
+    the per-dimension KL; ``"sum"``: the per-sample KL summed over dimensions, as in Achiam et al.
+    (2017), a region A times smaller. PPO's early stop always uses the summed KL."""
+    bootstrap_obs: str = "raw"
+    """The observation the critics see when an episode is cut by the time limit, for the bootstrap
+    V(s_T). ``"raw"``: the unnormalised final observation, as the authors' code passes it (their
+    normaliser does not touch ``final_observation``); ``"normalized"``: normalised and clipped like
+    every other observation. Elsewhere the critics always see normalised observations."""
+    ant_version: str = "v4"
+    """Which Gymnasium Ant the ``ant`` robot follows (HalfCheetah ignores it). ``"v4"``: Ant-v4's
+    defaults, the environment of the authors' published runs: 27 observations (no contact forces)
+    and reward = forward velocity + 1 (healthy, also on the terminating step) - 0.5 |a|^2.
+    ``"v5"``: Ant-v5's defaults, the environment the paper's text describes: 105 observations (78
+    of them external contact forces) and a contact cost of 5e-4 |F|^2 in the reward."""
+
     # --- evaluation, logging, checkpoints --------------------------------------------------------
     eval_every: int = 0
     """Evaluate every N epochs; 0 means at the last epoch of every task visit."""
@@ -139,6 +168,12 @@ class TrainConfig:
     @property
     def total_steps(self) -> int:
         return self.steps_per_task * len(self.tasks)
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`safecl.envs.make_env` that this config fixes for its robot:
+        the time limit and, for the Ant, :attr:`ant_version`."""
+        extra = {"version": self.ant_version} if self.robot == "ant" else {}
+        return {"max_episode_steps": self.max_episode_steps, **extra}
 
     def replace(self, **changes: Any) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -188,6 +223,10 @@ def validate(cfg: TrainConfig) -> None:
     ):
         value = getattr(cfg, name)
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
+    for name, choices in (("init", INITS), ("trust_region_kl_reduction", KL_REDUCTIONS),
+                          ("bootstrap_obs", BOOTSTRAP_OBS), ("ant_version", ANT_VERSIONS)):
+        value = getattr(cfg, name)
+        _require(value in choices, name, f"unknown value {value!r}; choose from {choices}")
     _require(cfg.compute_backend in COMPUTE_BACKENDS, "compute_backend",
              f"unknown backend {cfg.compute_backend!r}; choose from {COMPUTE_BACKENDS}")
     _require(cfg.processes is None or (isinstance(cfg.processes, int)

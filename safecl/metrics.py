@@ -63,6 +63,10 @@ TASK_VISIT = "Task/Visit"
 EPISODES_FINISHED = "Episodes/Finished"
 EPISODES_RETURN = "Episodes/EpRet"
 EPISODES_COST = "Episodes/EpCost"
+#: SafePO's logging of the window means: their mean over the epoch's episode ends, as in the
+#: authors' logs (our ``Metrics/EpRet`` is the window at the epoch's end).
+RETURN_SAFEPO = "Metrics/EpRetSafePO"
+COST_SAFEPO = "Metrics/EpCostSafePO"
 #: SafePO lambda-study evaluation columns (nominal task and the faulted "leg" task).
 SAFEPO_NOMINAL_EVAL_RETURN = "Metrics/NominalEvalEpRet"
 SAFEPO_LEG_EVAL_RETURN = "Metrics/LegEvalEpRet"

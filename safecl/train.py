@@ -95,6 +95,8 @@ class EpisodeTracker:
     length: np.ndarray = field(init=False)
     recent: deque = field(init=False)
     finished_this_epoch: list = field(default_factory=list)
+    windows_at_ends: list = field(default_factory=list)
+    """(window mean return, window mean cost) right after each episode end of this epoch."""
 
     def __post_init__(self) -> None:
         self.ret = np.zeros(self.num_envs)
@@ -108,6 +110,11 @@ class EpisodeTracker:
         for arr in (self.ret, self.shaped, self.cost, self.length):
             arr[...] = 0
 
+    def start_epoch(self) -> None:
+        """Forget the previous epoch's finished episodes (the window of recent ones stays)."""
+        self.finished_this_epoch = []
+        self.windows_at_ends = []
+
     def step(self, reward: np.ndarray, shaped: np.ndarray, cost: np.ndarray, done: np.ndarray,
              visit_id: int) -> None:
         self.ret += reward
@@ -119,6 +126,8 @@ class EpisodeTracker:
                        int(self.length[i]), visit_id)
             self.recent.append(episode)
             self.finished_this_epoch.append(episode)
+            self.windows_at_ends.append((float(np.mean([e[0] for e in self.recent])),
+                                         float(np.mean([e[2] for e in self.recent]))))
             self.ret[i] = self.shaped[i] = self.cost[i] = 0.0
             self.length[i] = 0
 
@@ -138,12 +147,23 @@ class EpisodeTracker:
         }
 
     def epoch_means(self) -> dict[str, float]:
+        """Means over this epoch's finished episodes, and SafePO's way of logging EpRet/EpCost.
+
+        SafePO (the authors' code) stores the window mean at every episode end and logs the
+        mean of those stored values over the epoch: ``Metrics/EpRetSafePO`` and
+        ``Metrics/EpCostSafePO``, the columns to set beside the authors' ``Metrics/EpRet`` and
+        ``Metrics/EpCost``. They lag ``Metrics/EpRet`` (the window at the epoch's end) by about
+        half an epoch. NaN in an epoch where no episode ended.
+        """
         eps = self.finished_this_epoch
+        ends = np.array(self.windows_at_ends, dtype=np.float64).reshape(-1, 2)
         nan = float("nan")
         return {
             "Episodes/Finished": float(len(eps)),
             "Episodes/EpRet": float(np.mean([e[0] for e in eps])) if eps else nan,
             "Episodes/EpCost": float(np.mean([e[2] for e in eps])) if eps else nan,
+            "Metrics/EpRetSafePO": float(ends[:, 0].mean()) if len(ends) else nan,
+            "Metrics/EpCostSafePO": float(ends[:, 1].mean()) if len(ends) else nan,
         }
 
     def state_dict(self) -> dict:
@@ -201,6 +221,21 @@ class Collector:
     def normalize(self, obs: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(self.normalizer.normalize(obs, self.cfg.obs_clip))
 
+    def bootstrap_rows(self, next_obs: np.ndarray, done: np.ndarray, info: dict) -> np.ndarray:
+        """The critics' inputs for the values V(s_{t+1}) of one step, a float32 ``(N, obs)`` array.
+
+        Where an episode ended, s_{t+1} is the true final state ``info["final_obs"]`` (the
+        vector env has already reset that env); with ``bootstrap_obs="raw"`` it goes to the
+        critics unnormalised, as in the authors' code (only the time-limit cut uses it: a
+        terminated step's value is masked), with ``"normalized"`` normalised like the rest.
+        """
+        rows = self.normalizer.normalize(next_obs, self.cfg.obs_clip)
+        raw = self.cfg.bootstrap_obs == "raw"
+        for i in np.flatnonzero(done):
+            final = np.asarray(info["final_obs"][i])
+            rows[i] = final if raw else self.normalizer.normalize(final[None], self.cfg.obs_clip)[0]
+        return rows
+
     def reset(self) -> None:
         self.obs, _ = self.envs.reset()
         self.tracker.discard_in_progress()
@@ -217,7 +252,7 @@ class Collector:
         space = self.envs.single_action_space
         low, high = space.low.astype(np.float64), space.high.astype(np.float64)
         buf = RolloutBuffer(cfg.steps_per_env, cfg.num_envs, self.obs.shape[1], space.shape[0])
-        self.tracker.finished_this_epoch = []
+        self.tracker.start_epoch()
         t_inference = t_env = 0.0
         for t in range(cfg.steps_per_env):
             t0 = time.perf_counter()
@@ -232,11 +267,8 @@ class Collector:
             cost = _step_field(info, "cost", done, cfg.num_envs)
             reward = np.asarray(reward, dtype=np.float64)
 
-            true_next = next_obs.copy()
-            for i in np.flatnonzero(done):
-                true_next[i] = info["final_obs"][i]
             last = t == cfg.steps_per_env - 1
-            next_v_r, next_v_c = model.values(self.normalize(true_next))
+            next_v_r, next_v_c = model.values(torch.from_numpy(self.bootstrap_rows(next_obs, done, info)))
             keep = torch.from_numpy(~np.asarray(terminated)).float()
 
             shaped = self.agent.learning_reward(torch.from_numpy(reward), torch.from_numpy(cost))
@@ -308,12 +340,7 @@ class Collector:
             terminated[t] = term
             rewards[t] = reward
             costs[t] = _step_field(info, "cost", done[t], N)
-            true_next = next_obs
-            if done[t].any():
-                true_next = next_obs.copy()
-                for i in np.flatnonzero(done[t]):
-                    true_next[i] = info["final_obs"][i]
-            pending = self.normalizer.normalize(true_next, cfg.obs_clip)
+            pending = self.bootstrap_rows(next_obs, done[t], info)
             self.obs = next_obs
             t_inference += (t1 - t0) + (time.perf_counter() - t2)
             t_env += t2 - t1
@@ -328,7 +355,7 @@ class Collector:
         buf.costs.copy_(torch.from_numpy(costs))
         buf.episode_end.copy_(torch.from_numpy(done))
         buf.episode_end[T - 1] = True
-        self.tracker.finished_this_epoch = []
+        self.tracker.start_epoch()
         shaped_np = shaped.numpy()
         for t in range(T):
             self.tracker.step(rewards[t], shaped_np[t], costs[t], done[t], visit_id)
@@ -579,10 +606,10 @@ def train(
     torch.set_num_threads(cfg.torch_threads)
     schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
     envs = make_vec_env(cfg.robot, cfg.num_envs, cfg.seed, task=cfg.tasks[0],
-                        fault_model=cfg.fault_model, max_episode_steps=cfg.max_episode_steps,
+                        fault_model=cfg.fault_model, **cfg.env_kwargs(),
                         processes=cfg.processes)
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
-                        max_episode_steps=cfg.max_episode_steps)
+                        **cfg.env_kwargs())
     obs_dim = envs.single_observation_space.shape[0]
     act_dim = envs.single_action_space.shape[0]
     agent = make_agent(cfg, obs_dim, act_dim)

@@ -169,3 +169,91 @@ def test_actions_are_mapped_onto_the_bounds_without_clipping():
     low, high = np.array([-1.0, 0.0]), np.array([1.0, 4.0])
     out = scale_action(np.array([[0.5, 0.5], [-3.0, 2.0]], dtype=np.float32), low, high)
     np.testing.assert_allclose(out, [[0.5, 3.0], [-3.0, 6.0]])  # affine, out-of-range kept
+
+
+# --- collection: the two paths, the bootstrap observation, SafePO's EpRet ---------------------
+
+
+def _collector(cfg):
+    from safecl.agents import make_agent
+    from safecl.agents.normalization import RunningMeanStd
+    from safecl.envs import make_vec_env
+    from safecl.train import Collector, EpisodeTracker
+
+    envs = make_vec_env(cfg.robot, cfg.num_envs, cfg.seed, task=cfg.tasks[0],
+                        fault_model=cfg.fault_model, **cfg.env_kwargs())
+    obs_dim = envs.single_observation_space.shape[0]
+    agent = make_agent(cfg, obs_dim, envs.single_action_space.shape[0])
+    obs, _ = envs.reset(seed=cfg.seed)
+    return Collector(cfg, envs, agent, RunningMeanStd((obs_dim,)),
+                     EpisodeTracker(cfg.num_envs, cfg.episode_window),
+                     torch.Generator().manual_seed(cfg.seed), obs)
+
+
+@pytest.mark.parametrize("robot", ["halfcheetah", "ant"])
+@pytest.mark.parametrize("bootstrap_obs", ["raw", "normalized"])
+def test_fast_collection_gives_the_plain_collections_batch(robot, bootstrap_obs):
+    """The two paths round differently, and MuJoCo amplifies a 1e-7 difference in an action to
+    O(1) within tens of steps; with the actor's mean held at 0 both draw bit-identical actions,
+    so the trajectories are the same and the batches may differ only by the critics' rounding.
+    200 steps per env and a 100-step time limit: two time-limit cuts per env in the epoch."""
+    from safecl.agents.networks import linear_layers
+
+    cfg = profile_config("smoke", robot=robot, bootstrap_obs=bootstrap_obs)
+    batches, logs = [], []
+    for backend in (None, "fast"):
+        collector = _collector(cfg.replace(compute_backend=backend))
+        with torch.no_grad():
+            for p in linear_layers(collector.agent.model.actor.mean)[-1].parameters():
+                p.zero_()
+        batch, log = collector.collect(visit_id=0)
+        batches.append(batch)
+        logs.append(log)
+    plain, fast = batches
+    for name in ("obs", "act", "logp", "adv_r", "adv_c", "ret_r", "ret_c"):
+        torch.testing.assert_close(getattr(fast, name), getattr(plain, name), rtol=1e-4, atol=1e-5,
+                                   msg=name)
+    for key in ("Metrics/EpRet", "Metrics/EpRetSafePO", "Metrics/EpCostSafePO", "Episodes/Finished"):
+        assert logs[1][key] == pytest.approx(logs[0][key], rel=1e-9), key
+
+
+def test_the_bootstrap_observation_is_raw_or_normalized_at_the_time_limit_only():
+    cfg = profile_config("smoke", bootstrap_obs="raw")
+    collector = _collector(cfg)
+    collector.normalizer.update(np.random.default_rng(0).normal(3.0, 2.0, (50, 17)))
+    next_obs = np.random.default_rng(1).normal(size=(2, 17))
+    final = np.random.default_rng(2).normal(5.0, 1.0, size=(2, 17))
+    done = np.array([True, False])
+    rows = collector.bootstrap_rows(next_obs, done, {"final_obs": final})
+    assert rows.dtype == np.float32
+    np.testing.assert_array_equal(rows[0], final[0].astype(np.float32))  # raw: as the env gave it
+    np.testing.assert_array_equal(rows[1], collector.normalizer.normalize(next_obs[1:], 10.0)[0])
+    collector.cfg = cfg.replace(bootstrap_obs="normalized")
+    rows = collector.bootstrap_rows(next_obs, done, {"final_obs": final})
+    np.testing.assert_array_equal(rows[0], collector.normalizer.normalize(final[:1], 10.0)[0])
+    # With the raw final state the time-limit bootstrap, and so the targets, change.
+    raw = _collector(cfg).collect(0)[0]
+    normalized = _collector(cfg.replace(bootstrap_obs="normalized")).collect(0)[0]
+    torch.testing.assert_close(raw.obs, normalized.obs)
+    assert not torch.allclose(raw.ret_r, normalized.ret_r)
+
+
+def test_safepo_epret_is_the_mean_of_the_window_at_each_episode_end():
+    from safecl.train import EpisodeTracker
+
+    tracker = EpisodeTracker(num_envs=2, window=2)
+    tracker.start_epoch()
+    zero = np.zeros(2)
+    # Episode returns 1 (env 0), then 3 (env 1), then 5 (env 0), costs 10, 30, 50.
+    tracker.step(np.array([1.0, 3.0]), np.array([1.0, 3.0]), np.array([10.0, 30.0]),
+                 np.array([True, False]), visit_id=0)
+    tracker.step(zero, zero, zero, np.array([False, True]), visit_id=0)
+    tracker.step(np.array([5.0, 0.0]), np.array([5.0, 0.0]), np.array([50.0, 0.0]),
+                 np.array([True, False]), visit_id=0)
+    means = tracker.epoch_means()
+    # Windows after each end: [1], [1, 3], [3, 5] -> 1, 2, 4; the window at the end is 4.
+    assert means["Metrics/EpRetSafePO"] == pytest.approx(7 / 3)
+    assert means["Metrics/EpCostSafePO"] == pytest.approx(70 / 3)
+    assert tracker.window_means(0)["Metrics/EpRet"] == pytest.approx(4.0)
+    tracker.start_epoch()
+    assert np.isnan(tracker.epoch_means()["Metrics/EpRetSafePO"])

@@ -69,7 +69,7 @@ class Agent:
     ) -> None:
         self.cfg = cfg
         torch.manual_seed(cfg.seed)
-        self.model = ActorCritic(obs_dim, act_dim, cfg.hidden_sizes)
+        self.model = ActorCritic(obs_dim, act_dim, cfg.hidden_sizes, cfg.init)
         self.ewc = ewc
         lr = cfg.critic_lr if critic_lr is None else critic_lr
         self.reward_critic_opt = torch.optim.Adam(self.model.reward_critic.parameters(), lr=lr)

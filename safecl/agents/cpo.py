@@ -6,7 +6,9 @@ rho = pi_theta(a|s) / pi_{theta_k}(a|s), the surrogates at theta_k are
     L_r(theta) = mean( rho * A_r ) - EWC penalty(theta)      (penalty only for cpo-ewc)
     L_c(theta) = mean( rho * A_c )
 
-and their gradients g = grad L_r, b = grad L_c. With H the (damped) Fisher of the mean KL,
+and their gradients g = grad L_r, b = grad L_c. With H the (damped) Fisher of the mean KL (the
+per-sample KL summed over action dimensions, divided by A under the authors' ``"mean"``
+reduction, see :attr:`CPO.kl_scale`),
 c = J_c - d (the recent mean episode cost minus the cost limit d) and x = theta - theta_k, CPO
 solves the linear-quadratic approximation
 
@@ -239,9 +241,21 @@ class CPO(Agent):
         penalty = self.ewc_penalty()
         return reward - penalty, cost, reward, penalty
 
+    @property
+    def kl_scale(self) -> float:
+        """1/A for the authors' per-dimension mean KL, 1 for the summed KL
+        (:attr:`~safecl.config.TrainConfig.trust_region_kl_reduction`)."""
+        if self.cfg.trust_region_kl_reduction == "mean":
+            return 1.0 / self.model.actor.log_std.numel()
+        return 1.0
+
     def mean_kl(self, obs: torch.Tensor, old_mean: torch.Tensor, old_log_std: torch.Tensor) -> torch.Tensor:
+        """KLbar of the trust region: the batch mean of KL(old || new), summed over action
+        dimensions and scaled by :attr:`kl_scale` (so, for ``"mean"``, the mean over all N x A
+        entries of the per-dimension KL)."""
         actor = self.model.actor
-        return gaussian_kl(old_mean, old_log_std, actor.mean(obs), actor.log_std).mean()
+        kl = gaussian_kl(old_mean, old_log_std, actor.mean(obs), actor.log_std).mean()
+        return kl * self.kl_scale
 
     def update(self, batch: RolloutBatch, progress: UpdateProgress) -> dict[str, float]:
         cfg, actor = self.cfg, self.model.actor
@@ -272,7 +286,7 @@ class CPO(Agent):
             fvp = fisher_vector_product(self.mean_kl(batch.obs, old_mean, old_log_std), params,
                                         cfg.cg_damping)
         else:
-            fvp = gaussian_fisher_vector_product(actor, batch.obs, cfg.cg_damping)
+            fvp = gaussian_fisher_vector_product(actor, batch.obs, cfg.cg_damping, self.kl_scale)
         hinv_g = conjugate_gradient(fvp, g, cfg.cg_iters)
         q = (g @ hinv_g).item()
         if c is None:

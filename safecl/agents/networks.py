@@ -1,7 +1,8 @@
-"""Policy and critics shared by every agent (SPEC 3).
+"""Policy and critics shared by every agent (the paper's section IV; the authors' code).
 
 Actor: an MLP (64-64, tanh) for the Gaussian mean with a state-independent learnable log-std,
 initialised to 0. Two critics of the same shape: V_r for the reward and V_c for the safety cost.
+How the linear layers start is :attr:`safecl.config.TrainConfig.init` (see :func:`mlp`).
 """
 
 from __future__ import annotations
@@ -13,15 +14,28 @@ import numpy as np
 import torch
 from torch import nn
 
+from safecl.config import INITS
 
-def mlp(sizes: Sequence[int], output_gain: float) -> nn.Sequential:
-    """tanh MLP with orthogonal weights (gain sqrt(2) hidden, ``output_gain`` last) and zero bias."""
+
+def mlp(sizes: Sequence[int], output_gain: float, init: str = "torch-default") -> nn.Sequential:
+    """A tanh MLP of the given layer sizes (no activation after the last layer).
+
+    ``init="torch-default"`` keeps what ``nn.Linear`` draws on construction: W and b uniform in
+    +-1/sqrt(fan_in) (Kaiming-uniform with a = sqrt(5)), so a 64 x 64 layer's weights have std
+    1/sqrt(3 * 64) = 0.072; the authors' networks start so. ``init="orthogonal"`` redraws the
+    weights orthogonal with gain sqrt(2) on hidden layers and ``output_gain`` on the last one,
+    and zeroes the biases (Engstrom et al. 2020). Either way the draws come from torch's global
+    generator, which the agent seeds.
+    """
+    if init not in INITS:
+        raise ValueError(f"unknown init {init!r}; choose from {INITS}")
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
         linear = nn.Linear(sizes[i], sizes[i + 1])
         last = i == len(sizes) - 2
-        nn.init.orthogonal_(linear.weight, gain=output_gain if last else math.sqrt(2))
-        nn.init.zeros_(linear.bias)
+        if init == "orthogonal":
+            nn.init.orthogonal_(linear.weight, gain=output_gain if last else math.sqrt(2))
+            nn.init.zeros_(linear.bias)
         layers.append(linear)
         if not last:
             layers.append(nn.Tanh())
@@ -31,9 +45,10 @@ def mlp(sizes: Sequence[int], output_gain: float) -> nn.Sequential:
 class GaussianActor(nn.Module):
     """pi(a|s) = N(mu_theta(s), diag(exp(2 log_std)))."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int]) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int],
+                 init: str = "torch-default") -> None:
         super().__init__()
-        self.mean = mlp([obs_dim, *hidden_sizes, act_dim], output_gain=0.01)
+        self.mean = mlp([obs_dim, *hidden_sizes, act_dim], output_gain=0.01, init=init)
         self.log_std = nn.Parameter(torch.zeros(act_dim))
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
@@ -51,9 +66,9 @@ class GaussianActor(nn.Module):
 class Critic(nn.Module):
     """V(s): a scalar value per observation."""
 
-    def __init__(self, obs_dim: int, hidden_sizes: Sequence[int]) -> None:
+    def __init__(self, obs_dim: int, hidden_sizes: Sequence[int], init: str = "torch-default") -> None:
         super().__init__()
-        self.net = mlp([obs_dim, *hidden_sizes, 1], output_gain=1.0)
+        self.net = mlp([obs_dim, *hidden_sizes, 1], output_gain=1.0, init=init)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs).squeeze(-1)
@@ -66,11 +81,12 @@ class Critic(nn.Module):
 class ActorCritic(nn.Module):
     """The three networks of every agent: actor, reward critic, cost critic."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int]) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int],
+                 init: str = "torch-default") -> None:
         super().__init__()
-        self.actor = GaussianActor(obs_dim, act_dim, hidden_sizes)
-        self.reward_critic = Critic(obs_dim, hidden_sizes)
-        self.cost_critic = Critic(obs_dim, hidden_sizes)
+        self.actor = GaussianActor(obs_dim, act_dim, hidden_sizes, init)
+        self.reward_critic = Critic(obs_dim, hidden_sizes, init)
+        self.cost_critic = Critic(obs_dim, hidden_sizes, init)
 
     @torch.no_grad()
     def step(

@@ -112,7 +112,7 @@ def fisher_vector_product(
 
 
 def gaussian_fisher_vector_product(
-    actor: GaussianActor, obs: torch.Tensor, damping: float = 0.1
+    actor: GaussianActor, obs: torch.Tensor, damping: float = 0.1, kl_scale: float = 1.0
 ) -> Callable[[torch.Tensor], torch.Tensor]:
     """:func:`fisher_vector_product` of a Gaussian policy with a state-independent log-std, in
     closed form: the same Hessian of the mean KL at the current parameters, without autograd.
@@ -127,7 +127,8 @@ def gaussian_fisher_vector_product(
     with J_n the Jacobian of mu(s_n) in the mean network's parameters. A product is one
     forward-mode pass (:func:`stacked_mlp_jvp`) and one hand-written backward
     (:func:`stacked_mlp_backward`) over the batch; the vector is laid out as
-    :func:`flat_params` of ``actor`` lays it out.
+    :func:`flat_params` of ``actor`` lays it out. ``kl_scale`` multiplies the KL (and so H, not
+    the damping): 1/A gives the Fisher of the per-dimension mean KL.
     """
     layers = linear_layers(actor.mean)
     net = StackedMLP([layers[0].in_features] + [l.out_features for l in layers], k=1)
@@ -141,7 +142,7 @@ def gaussian_fisher_vector_product(
     with torch.no_grad():
         acts = stacked_mlp_forward(views, obs)
         derivs = tanh_derivatives(acts)
-        scale = (-2 * actor.log_std.detach()).exp() / obs.shape[0]
+        scale = (-2 * actor.log_std.detach()).exp() * (kl_scale / obs.shape[0])
 
     @torch.no_grad()
     def product(v: torch.Tensor) -> torch.Tensor:
@@ -152,7 +153,7 @@ def gaussian_fisher_vector_product(
             tangents[index] = pieces[id(param)].view(views[index].shape)
         jv = stacked_mlp_jvp(views, acts, tangents, derivs)
         grads = stacked_mlp_backward(views, acts, jv * scale, derivs=derivs)
-        out = {id(actor.log_std): 2 * pieces[id(actor.log_std)]}
+        out = {id(actor.log_std): (2 * kl_scale) * pieces[id(actor.log_std)]}
         for param in actor.mean.parameters():
             out[id(param)] = grads[slot_of[id(param)][0]].reshape(-1)
         return torch.cat([out[id(p)] for p in order]) + damping * v

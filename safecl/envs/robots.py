@@ -209,7 +209,7 @@ ANT = RobotSpec(
     entry_point="safecl.envs.velocity:AntVelocityEnv",
     velocity_threshold=2.6222,  # the authors' Ant; Safety-Gymnasium's Ant-v0 used 2.5745
     velocity_kind="planar",
-    obs_size=105,
+    obs_size=27,  # Ant-v4's defaults, the authors' Ant (105 with version="v5")
     act_size=8,
     max_episode_steps=1000,
     lost_geoms=_ANT_LEGS,

@@ -1,8 +1,9 @@
 """HalfCheetah and Ant with a per-step velocity cost and switchable leg-loss tasks.
 
 The classes extend Gymnasium's ``HalfCheetahEnv`` (HalfCheetah-v5) and ``AntEnv`` (Ant-v5):
-rewards, observations (17 and 105 values), actions (6 and 8 torques), reset noise and the Ant's
-termination are the Gymnasium ones. What they add:
+rewards, observations (17 values, and 27 for the Ant with its v4 defaults or 105 with v5's),
+actions (6 and 8 torques), reset noise and the Ant's termination are the Gymnasium ones. What
+they add:
 
 - ``info["cost"]``: 1.0 in a step whose velocity exceeds the robot's threshold, else 0.0
   (HalfCheetah: forward velocity > 3.2096; Ant: planar speed sqrt(vx^2 + vy^2) > 2.6222),
@@ -131,11 +132,22 @@ class HalfCheetahVelocityEnv(VelocityTaskMixin, HalfCheetahEnv):
         return obs, reward, terminated, truncated, info
 
 
-class AntVelocityEnv(VelocityTaskMixin, AntEnv):
-    """Gymnasium Ant-v5 with a planar-speed cost (threshold 2.6222) and leg loss.
+ANT_VERSION_KWARGS: Mapping[str, Mapping[str, Any]] = {
+    "v4": {"include_cfrc_ext_in_observation": False, "contact_cost_weight": 0.0},
+    "v5": {},
+}
+"""Ant-v5 arguments that give each version's defaults (Gymnasium's Ant version history)."""
 
-    Velocities are those of the root body (the torso, which carries the free joint), so
-    Ant-v5's ``main_body`` argument has no effect on them.
+
+class AntVelocityEnv(VelocityTaskMixin, AntEnv):
+    """Gymnasium's Ant with a planar-speed cost (threshold 2.6222) and leg loss.
+
+    ``version="v4"`` (the default, the Ant of the authors' runs) gives Ant-v4's defaults on
+    Ant-v5's code: 27 observations (no contact forces), no contact cost, and the healthy reward
+    also on the step that terminates the episode, as v4 paid it. ``version="v5"`` keeps Ant-v5's
+    defaults: 105 observations (78 of them external contact forces) and a contact cost of
+    5e-4 |F|^2. Velocities are those of the root body (the torso, which carries the free joint),
+    so Ant-v5's ``main_body`` argument has no effect on them.
     """
 
     robot: ClassVar[RobotSpec] = ANT
@@ -145,13 +157,18 @@ class AntVelocityEnv(VelocityTaskMixin, AntEnv):
         task: str = "nominal",
         fault_model: str = "paper",
         extra_tasks: Mapping[str, TaskEdits] | None = None,
+        version: str = "v4",
         **kwargs: Any,
     ) -> None:
+        if version not in ANT_VERSION_KWARGS:
+            raise ValueError(f"unknown Ant version {version!r}; choose from {tuple(ANT_VERSION_KWARGS)}")
         table = self._init_tasks(task, fault_model, extra_tasks)
+        self.version = version
         with _compiler_warnings_filtered():
-            AntEnv.__init__(self, **kwargs)
+            AntEnv.__init__(self, **{**ANT_VERSION_KWARGS[version], **kwargs})
         utils.EzPickle.__init__(
-            self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs
+            self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, version=version,
+            **kwargs
         )
         self._start_tasks(table, task)
 
@@ -166,6 +183,10 @@ class AntVelocityEnv(VelocityTaskMixin, AntEnv):
         observation = self._get_obs()
         reward, reward_info = self._get_rew(x_velocity, action)
         terminated = bool((not self.is_healthy) and self._terminate_when_unhealthy)
+        if terminated and self.version == "v4":
+            # v4 paid the healthy reward whenever unhealthy states terminate; v5 only when healthy.
+            reward += self._healthy_reward
+            reward_info["reward_survive"] = self._healthy_reward
         info = {
             "x_position": self.data.qpos[0],
             "y_position": self.data.qpos[1],

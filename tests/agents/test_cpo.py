@@ -178,10 +178,12 @@ EXPECTED_KEYS = {
 }
 
 
-def test_every_accepted_step_stays_in_the_trust_region_and_keys_are_fixed():
+@pytest.mark.parametrize("reduction", ["mean", "sum"])
+def test_every_accepted_step_stays_in_the_trust_region_and_keys_are_fixed(reduction):
     torch.set_num_threads(1)
-    cfg = profile_config("smoke", algo="cpo", cost_limit=25.0)
+    cfg = profile_config("smoke", algo="cpo", cost_limit=25.0, trust_region_kl_reduction=reduction)
     agent = make_agent(cfg, obs_dim=4, act_dim=2)
+    per_dim = 0.5 if reduction == "mean" else 1.0  # the mean over A = 2 action dimensions
     assert isinstance(agent, CPO) and agent.reward_critic_opt.param_groups[0]["lr"] == 1e-3
     actor = agent.model.actor
     cases, rejected = set(), 0
@@ -196,7 +198,8 @@ def test_every_accepted_step_stays_in_the_trust_region_and_keys_are_fixed():
         assert all(math.isfinite(v) for v in logs.values())
         cases.add(logs["Misc/Case"])
         with torch.no_grad():
-            kl = gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs), actor.log_std).mean().item()
+            kl = per_dim * gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs),
+                                       actor.log_std).mean().item()
         assert kl <= cfg.trust_region_kl + 1e-6
         assert logs["Train/KL"] == pytest.approx(kl, abs=1e-6)
         if logs["Misc/AcceptanceStep"] == 0.0:  # rejected: the actor is exactly where it was

@@ -247,15 +247,16 @@ def test_compiled_update_matches_the_plain_update():
     _assert_same_agents(plain, fast)
 
 
-def test_fast_cpo_critics_match_the_plain_critics():
-    plain, fast = _agents("cpo", trust_region_critic_iters=3)
+@pytest.mark.parametrize("reduction", ["mean", "sum"])
+def test_fast_cpo_update_matches_the_plain_update(reduction):
+    plain, fast = _agents("cpo", trust_region_critic_iters=3, trust_region_kl_reduction=reduction)
     for epoch in range(2):
         batch = _batch(plain, seed=epoch, cost=30.0 if epoch else 10.0)
         logs_plain = plain.update(batch, UpdateProgress(epoch, 10))
         logs_fast = fast.update(batch, UpdateProgress(epoch, 10))
         for key, value in logs_plain.items():
             assert logs_fast[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
-    _assert_same_agents(plain, fast)
+    _assert_same_agents(plain, fast, atol=1e-5)  # 15 float32 CG products: rounding near 0
 
 
 @pytest.mark.parametrize("algo", ["ppo-ewc", "cpo"])

@@ -12,6 +12,7 @@ from safecl.agents.trust_region import (
     conjugate_gradient,
     fisher_vector_product,
     flat_grad,
+    gaussian_fisher_vector_product,
     flat_params,
     set_flat_params,
 )
@@ -98,6 +99,27 @@ def test_fisher_vector_product_equals_hessian_of_mean_kl_plus_damping():
     torch.testing.assert_close(hessian[:k, :k], 2 * torch.eye(k, dtype=torch.float64))
     # The Fisher is positive semi-definite, so the damped one is positive definite.
     assert torch.linalg.eigvalsh(hessian).min() > -1e-10
+
+
+@pytest.mark.parametrize("kl_scale", [1.0, 0.5])
+def test_closed_form_gaussian_product_equals_the_autograd_product(kl_scale):
+    """The fast path's Fisher-vector product is the plain one's, also for the authors' per-dimension
+    mean KL (the summed KL times 1/A = 0.5 here), where only H and not the damping scales."""
+    actor, obs = _tiny_actor()
+    actor, obs = actor.float(), obs.float()  # the closed form works in float32, as the fast path
+    with torch.no_grad():
+        old_mean, old_log_std = actor.mean(obs), actor.log_std.clone()
+    kl = kl_scale * gaussian_kl(old_mean, old_log_std, actor.mean(obs), actor.log_std).mean()
+    autograd = fisher_vector_product(kl, actor.parameters(), damping=0.1)
+    closed = gaussian_fisher_vector_product(actor, obs, damping=0.1, kl_scale=kl_scale)
+    gen = torch.Generator().manual_seed(4)
+    for _ in range(3):
+        v = torch.randn(flat_params(actor).numel(), generator=gen)
+        torch.testing.assert_close(closed(v), autograd(v), rtol=1e-5, atol=1e-6)
+    # The log-std block is 2 * kl_scale I: the damped product of a pure log-std direction.
+    e = torch.zeros(flat_params(actor).numel())
+    e[0] = 1.0
+    assert closed(e)[0].item() == pytest.approx(2 * kl_scale + 0.1)
 
 
 def test_fisher_vector_product_does_not_build_the_matrix():

@@ -34,7 +34,7 @@ def test_sizes_are_the_same_in_every_task(robot, fault_model):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert obs.shape == (spec.obs_size,)
         assert info["cost"] in (0.0, 1.0) and isinstance(info["cost"], float)
-    assert (spec.obs_size, spec.act_size) == {"halfcheetah": (17, 6), "ant": (105, 8)}[robot]
+    assert (spec.obs_size, spec.act_size) == {"halfcheetah": (17, 6), "ant": (27, 8)}[robot]
 
 
 def test_registered_ids_work_with_gymnasium_make():

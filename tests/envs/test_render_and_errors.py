@@ -105,7 +105,7 @@ def test_overview_tables_and_figure():
 
     table = task_table("clean")
     assert len(table) == 6
-    assert table.loc[("ant", "back"), "observation"] == 105
+    assert table.loc[("ant", "back"), "observation"] == 27
     assert table.loc[("halfcheetah", "front"), "action"] == 6
     assert table.loc[("halfcheetah", "nominal"), "model edits"] == "none"
     assert "bodies of these geoms and their descendants" in table.loc[("ant", "front"), "model edits"]

@@ -45,7 +45,7 @@ def test_vec_env_kind_and_action_space_seeding():
     vec = make_vec_env("ant", 2, seed=4)
     assert isinstance(vec, SyncVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
-    assert vec.single_observation_space.shape == (105,) and vec.single_action_space.shape == (8,)
+    assert vec.single_observation_space.shape == (27,) and vec.single_action_space.shape == (8,)
     again = make_vec_env("ant", 2, seed=4)
     assert np.array_equal(vec.action_space.sample(), again.action_space.sample())
     assert np.array_equal(vec.envs[1].action_space.sample(), again.envs[1].action_space.sample())
