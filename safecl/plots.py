@@ -449,39 +449,61 @@ def save_figure(fig: Figure, path_stem: str | Path, dpi: int = 150) -> list[Path
     return out
 
 
-def plot_against_published(
-    ours: Mapping[str, M.Run],
+VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType({
+    "return": (M.RETURN_SAFEPO, M.RETURN, RETURN_LABEL),
+    "cost": (M.COST_SAFEPO, M.COST, COST_LABEL),
+    "stop_iter": ("Train/StopIter", "Train/StopIter", "PPO passes (StopIter)"),
+    "kl": ("Train/KL", "Train/KL", "KL of the update"),
+    "policy_std": ("Train/PolicyStd", None, "Policy std (mean over actions)"),
+    "reward_critic_loss": ("Loss/Loss_reward_critic", "Loss/Loss_reward_critic",
+                           "Reward critic loss"),
+})
+"""Panels of :func:`plot_validation`: (our column, the authors' column or None, axis label)."""
+
+
+def plot_validation(
+    ours: Mapping[str, Sequence[M.Run]],
     published: Mapping[str, Sequence[M.Run]],
-    epochs: int,
-    steps_per_epoch: int = 20_000,
+    panels: Sequence[str] = ("return", "cost", "kl", "policy_std"),
+    epochs: int = 50,
     cost_limit: float | None = 25.0,
 ) -> Figure:
-    """Our curve (one run per agent) over the published ones (mean ± std over their seeds).
+    """Our seeds against the authors' seeds over the first ``epochs`` epochs, one row per agent.
 
-    Two panels, return and cost of the 20-episode window, for the first ``epochs`` epochs: the
-    check that the implementation learns like the authors' on the same task and budget.
+    Each panel shows the authors' mean (dashed) and their range over seeds (band), our mean
+    (solid) and each of our seeds (thin). Our return and cost are logged as SafePO logs them
+    (:data:`safecl.metrics.RETURN_SAFEPO`); panels the authors did not log show ours alone.
     """
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    for agent, run in ours.items():
+    agents = list(ours)
+    fig, axes = plt.subplots(len(agents), len(panels), figsize=(3.6 * len(panels), 2.7 * len(agents)),
+                             squeeze=False)
+    for row, agent in enumerate(agents):
         color = agent_color(agent)
-        label = M.agent_label(agent)
-        for ax, column in ((axes[0], "Metrics/EpRet"), (axes[1], "Metrics/EpCost")):
-            theirs = np.stack([r.progress[column].to_numpy()[:epochs] for r in published[agent]])
-            mine = run.progress[column].to_numpy()[:epochs]
-            x_theirs = np.arange(1, theirs.shape[1] + 1) * steps_per_epoch / 1e6
-            x_mine = np.arange(1, len(mine) + 1) * steps_per_epoch / 1e6
-            mean, std = theirs.mean(0), theirs.std(0)
-            ax.plot(x_theirs, mean, color=color, ls="--", label=f"{label}: published ({len(theirs)} seeds)")
-            ax.fill_between(x_theirs, mean - std, mean + std, color=color, alpha=0.15, lw=0)
-            ax.plot(x_mine, mine, color=color, lw=2, label=f"{label}: safecl")
-    axes[0].set_ylabel(RETURN_LABEL)
-    axes[1].set_ylabel(COST_LABEL)
-    if cost_limit is not None:
-        axes[1].axhline(cost_limit, color="firebrick", ls=":", lw=1, label=f"cost limit d = {cost_limit:g}")
-    for ax in axes:
-        ax.set_xlabel(STEPS_LABEL)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        for col, panel in enumerate(panels):
+            ax = axes[row, col]
+            mine_col, their_col, label = VALIDATION_PANELS[panel]
+            theirs = [r for r in published.get(agent, ()) if their_col and their_col in r.progress]
+            if theirs:
+                x, ys = _stack(theirs, their_col)
+                x, ys = x[:epochs] / 1e6, ys[:, :epochs]
+                ax.fill_between(x, ys.min(0), ys.max(0), color="0.6", alpha=0.3, lw=0,
+                                label=f"authors: range of {len(theirs)} seeds")
+                ax.plot(x, ys.mean(0), color="0.25", ls="--", lw=1.5, label="authors: mean")
+            mine = [r for r in ours[agent] if mine_col in r.progress]
+            if mine:
+                x, ys = _stack(mine, mine_col)
+                x, ys = x[:epochs] / 1e6, ys[:, :epochs]
+                for y in ys:
+                    ax.plot(x, y, color=color, lw=0.6, alpha=0.6)
+                ax.plot(x, ys.mean(0), color=color, lw=2, label=f"safecl: mean of {len(mine)} seeds")
+            if panel == "cost" and cost_limit is not None:
+                ax.axhline(cost_limit, color="firebrick", ls=":", lw=1)
+            ax.set_title(f"{M.agent_label(agent)}: {label}", fontsize=9)
+            ax.grid(alpha=0.3)
+            if row == len(agents) - 1:
+                ax.set_xlabel(STEPS_LABEL, fontsize=8)
+            if row == 0 and col == 0:
+                ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
 

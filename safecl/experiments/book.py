@@ -57,7 +57,9 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
                     read_globs=("benchmarks/results/*core.json",
                                 "benchmarks/results/*core-levers.json")),
-        NotebookJob("validation", "validation", read_globs=("results/validation/*/*/progress.csv",)),
+        NotebookJob("validation", "validation",
+                    read_globs=("results/validation/*/*/*/progress.csv",
+                                "results/validation-ablations/*/*/*/*/progress.csv")),
     ]
 
 

@@ -191,30 +191,6 @@ def raw_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
     return rate
 
 
-def against_published(ours: dict[str, M.Run], published: dict[str, list[M.Run]],
-                      epochs: int) -> pd.DataFrame:
-    """Return and cost at epoch ``epochs``: ours next to the published mean ± std over seeds."""
-    rows = []
-    for agent, run in ours.items():
-        row = {"agent": M.agent_label(agent), "epochs": min(len(run.progress), epochs)}
-        for column, name in (("Metrics/EpRet", "return"), ("Metrics/EpCost", "cost")):
-            theirs = np.array([r.progress[column].to_numpy()[epochs - 1] for r in published[agent]])
-            row[f"{name} (safecl)"] = float(run.progress[column].to_numpy()[: epochs][-1])
-            row[f"{name} (published mean)"] = float(theirs.mean())
-            row[f"{name} (published std)"] = float(theirs.std())
-        rows.append(row)
-    return pd.DataFrame(rows).set_index("agent")
-
-
-def load_validation_runs(folder: str | Path) -> dict[str, M.Run]:
-    """``{algo: Run}`` of the committed validation runs in ``folder/<robot>/<algo>/``."""
-    folder = Path(folder)
-    runs = {}
-    for progress in sorted(folder.glob("*/*/progress.csv")):
-        runs[progress.parent.name] = M.load_run(progress.parent)
-    return runs
-
-
 # --- the paper-scale benchmark (``safecl bench``, ``benchmarks/before_after.py``) ----------------
 
 BENCHMARK_VERSIONS = {"before": "plain", "after": "fast"}

@@ -58,22 +58,6 @@ def test_lambda_study_specs_use_the_cache_layout(tmp_path):
     assert report.load_runs(study_specs("smoke"), tmp_path) == {}
 
 
-def test_against_published_compares_the_same_epoch():
-    def run(ret, cost):
-        return M.Run(progress=pd.DataFrame({"Metrics/EpRet": ret, "Metrics/EpCost": cost}))
-
-    ours = {"cpo": run([1.0, 2.0, 3.0], [0.0, 1.0, 2.0])}
-    published = {"cpo": [run([0, 10, 99], [0, 4, 9]), run([0, 20, 99], [0, 6, 9])]}
-    table = report.against_published(ours, published, epochs=2)
-    row = table.loc["CPO"]
-    assert row["return (safecl)"] == 2.0 and row["return (published mean)"] == 15.0
-    assert row["return (published std)"] == 5.0 and row["cost (published mean)"] == 5.0
-    from safecl.plots import plot_against_published
-
-    fig = plot_against_published(ours, published, epochs=2)
-    assert len(fig.axes) == 2 and len(fig.axes[0].lines) == 2
-
-
 def test_ensure_runs_without_training_names_what_is_missing(tmp_path):
     specs = study_specs("smoke", robots=("ant",), algos=("cpo", "ppo-lag"))
     summary = report.ensure_runs(specs, tmp_path, train=False)

@@ -1,0 +1,192 @@
+"""The validation runs: the first task (1M steps, 50 epochs) of paper-profile runs, set beside
+the first 50 epochs of the authors' published runs (the book's Validation chapter).
+
+Running them is :func:`main`; comparing them is :func:`parity_table`: at chosen epochs, our mean
+over seeds against the authors' mean and sample standard deviation over their five seeds, in units
+of that deviation (``z``), with Welch's t statistic and its Welch-Satterthwaite degrees of freedom.
+A check passes when |z| <= 2, i.e. our mean lies within the authors' mean +- 2 std.
+
+Each run is the paper profile's full 8-task run stopped after ``--epochs`` epochs, so it is the
+beginning of the very run the study makes. Runs go one after another into
+``OUT/<robot>/<algo>/seed<k>/``; a folder that already holds ``--epochs`` epochs is skipped, a
+shorter one is resumed from its checkpoint. SIGTERM or Ctrl-C stops at the next epoch boundary
+with a checkpoint written, so rerunning the same command carries on.
+
+    python -m safecl.experiments.validation --robots halfcheetah,ant --seeds 0-2
+    python -m safecl.experiments.validation --robots halfcheetah --algos ppo-ewc \\
+        --set bootstrap_obs=normalized --out results/validation-ablations/bootstrap-normalized
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from safecl import metrics as M
+from safecl.config import ROBOTS, TrainConfig, parse_override, profile_config
+from safecl.experiments.grid import PAPER_ALGOS, parse_seeds
+
+DEFAULT_OUT = Path("results") / "validation"
+EPOCHS = 50
+"""The first task of the paper's schedule: 1M steps of 20,000-step epochs."""
+
+
+def validation_configs(robots: Sequence[str], algos: Sequence[str], seeds: Sequence[int],
+                       overrides: dict[str, Any], processes: int | None) -> list[TrainConfig]:
+    """The paper-profile config of every (robot, algorithm, seed), with ``overrides`` applied."""
+    return [profile_config("paper", robot=robot, algo=algo, seed=seed, processes=processes,
+                           **overrides)
+            for robot in robots for algo in algos for seed in seeds]
+
+
+def run_folder(out: Path, cfg: TrainConfig) -> Path:
+    return out / cfg.robot / cfg.algo / f"seed{cfg.seed}"
+
+
+CHECK_EPOCHS = (10, 20, 30, 40, 50)
+"""The epochs at which the returns are checked."""
+
+QUANTITIES: Mapping[str, tuple[str, str]] = {
+    "return": (M.RETURN_SAFEPO, M.RETURN),
+    "cost": (M.COST_SAFEPO, M.COST),
+    "stop_iter": ("Train/StopIter", "Train/StopIter"),
+    "kl": ("Train/KL", "Train/KL"),
+    "step_norm": ("Misc/FinalStepNorm", "Misc/FinalStepNorm"),
+    "reward_critic_loss": ("Loss/Loss_reward_critic", "Loss/Loss_reward_critic"),
+}
+"""What can be compared: (our column, the authors' column). Our return and cost are logged the
+way SafePO logs them (:data:`safecl.metrics.RETURN_SAFEPO`), so both sides mean the same thing."""
+
+
+def load_validation_runs(folder: str | Path) -> dict[tuple[str, str], list[M.Run]]:
+    """``{(robot, algo): [Run per seed]}`` of the runs in ``folder/<robot>/<algo>/seed<k>/``."""
+    runs: dict[tuple[str, str], list[M.Run]] = {}
+    for progress in sorted(Path(folder).glob("*/*/seed*/progress.csv")):
+        run = M.load_run(progress.parent)
+        runs.setdefault((progress.parent.parent.parent.name, progress.parent.parent.name), []).append(run)
+    return runs
+
+
+def column_at(run: M.Run, column: str, epoch: int) -> float:
+    """The value of ``column`` in the row of ``epoch`` (1-based); NaN if the run is shorter."""
+    values = run.progress[column].to_numpy(dtype=float) if column in run.progress else np.array([])
+    return float(values[epoch - 1]) if len(values) >= epoch else float("nan")
+
+
+def welch(ours: np.ndarray, theirs: np.ndarray) -> tuple[float, float]:
+    """Welch's t = (m1 - m2) / sqrt(s1^2/n1 + s2^2/n2) and its Welch-Satterthwaite degrees of
+    freedom (sample variances, ddof = 1)."""
+    v1, v2 = ours.var(ddof=1) / len(ours), theirs.var(ddof=1) / len(theirs)
+    if v1 + v2 == 0:
+        return float("nan"), float("nan")
+    t = (ours.mean() - theirs.mean()) / np.sqrt(v1 + v2)
+    df = (v1 + v2) ** 2 / (v1**2 / (len(ours) - 1) + v2**2 / (len(theirs) - 1))
+    return float(t), float(df)
+
+
+def parity_table(ours: Mapping[tuple[str, str], Sequence[M.Run]],
+                 published: Mapping[tuple[str, str], Sequence[M.Run]],
+                 quantity: str = "return", epochs: Sequence[int] = CHECK_EPOCHS) -> pd.DataFrame:
+    """One row per (robot, algorithm, epoch) present on both sides: our mean and std over seeds,
+    theirs, ``z`` = (ours - theirs) / their std, ``within`` = |z| <= 2, Welch's t and df."""
+    ours_column, their_column = QUANTITIES[quantity]
+    rows = []
+    for key in (k for k in ours if k in published):
+        for epoch in epochs:
+            mine = np.array([column_at(r, ours_column, epoch) for r in ours[key]])
+            theirs = np.array([column_at(r, their_column, epoch) for r in published[key]])
+            mine, theirs = mine[np.isfinite(mine)], theirs[np.isfinite(theirs)]
+            if len(mine) == 0 or len(theirs) < 2:
+                continue
+            spread = theirs.std(ddof=1)
+            z = (mine.mean() - theirs.mean()) / spread if spread > 0 else float("nan")
+            t, df = welch(mine, theirs) if len(mine) >= 2 else (float("nan"), float("nan"))
+            rows.append({"robot": key[0], "agent": key[1], "epoch": epoch,
+                         "ours": mine.mean(), "ours std": mine.std(ddof=1) if len(mine) > 1 else 0.0,
+                         "seeds": len(mine), "authors": theirs.mean(), "authors std": spread,
+                         "authors seeds": len(theirs), "z": z, "within": bool(abs(z) <= 2),
+                         "welch t": t, "welch df": df})
+    return pd.DataFrame(rows)
+
+
+def parity_pivot(table: pd.DataFrame, digits: int = 0) -> pd.DataFrame:
+    """:func:`parity_table` as one row per (robot, agent) and one column per epoch, each cell
+    ``ours / authors +- std (z)`` with a mark when |z| > 2."""
+    def cell(row: pd.Series) -> str:
+        mark = "" if row["within"] else " **"
+        return (f"{row['ours']:.{digits}f} / {row['authors']:.{digits}f} ± "
+                f"{row['authors std']:.{digits}f} (z {row['z']:+.1f}){mark}")
+
+    if table.empty:
+        return pd.DataFrame()
+    cells = table.assign(cell=table.apply(cell, axis=1))
+    return cells.pivot(index=["robot", "agent"], columns="epoch", values="cell")
+
+
+def load_published(reference_dir: str | Path, robots: Sequence[str] = ROBOTS
+                   ) -> dict[tuple[str, str], list[M.Run]]:
+    """The authors' published runs keyed as :func:`load_validation_runs` keys ours."""
+    return {(robot, agent): runs for robot in robots
+            for agent, runs in M.load_published_runs(reference_dir, robot).items()}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m safecl.experiments.validation",
+        description=__doc__.split("\n\n")[0] + " Runs one after another; resumable.",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: both)")
+    parser.add_argument("--algos", default=",".join(PAPER_ALGOS),
+                        help="comma list (default: the paper's three agents)")
+    parser.add_argument("--seeds", default="0-2", help="e.g. 0-2 or 0,2 (default 0-2)")
+    parser.add_argument("--epochs", type=int, default=EPOCHS, help=f"epochs per run (default {EPOCHS})")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config field of every run (repeatable)")
+    parser.add_argument("--processes", type=int, default=2,
+                        help="processes per run (default 2: one run uses both cores)")
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"results folder (default {DEFAULT_OUT})")
+    args = parser.parse_args(argv)
+    try:
+        overrides = dict(parse_override(text) for text in args.overrides)
+        configs = validation_configs(args.robots.split(","), args.algos.split(","),
+                                     parse_seeds(args.seeds), overrides, args.processes)
+    except ValueError as exc:
+        parser.error(str(exc))
+    if args.epochs < 1:
+        parser.error("--epochs must be at least 1")
+
+    from safecl.train import run_status, train
+
+    stop = {"now": False}
+
+    def request_stop(signum: int, _frame: Any) -> None:
+        stop["now"] = True
+        print(f"\nvalidation: {signal.Signals(signum).name}: stopping after this epoch", flush=True)
+
+    signal.signal(signal.SIGTERM, request_stop)
+    signal.signal(signal.SIGINT, request_stop)
+    out = Path(args.out)
+    for index, cfg in enumerate(configs, 1):
+        folder = run_folder(out, cfg)
+        done = run_status(folder)["epoch"] if (folder / "status.json").exists() else 0
+        label = f"[{index}/{len(configs)}] {cfg.robot} {cfg.algo} seed {cfg.seed}"
+        if done >= args.epochs:
+            print(f"{label}: {done} epochs already in {folder}", flush=True)
+            continue
+        print(f"{label}: epochs {done + 1}-{args.epochs} into {folder}", flush=True)
+        train(cfg, folder, resume=done > 0, stop_after_epochs=args.epochs - done,
+              should_stop=lambda: stop["now"])
+        if stop["now"]:
+            print("validation: stopped; rerun the same command to continue", flush=True)
+            return 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

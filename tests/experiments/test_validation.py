@@ -1,0 +1,76 @@
+"""The validation comparison: hand-computed z and Welch statistics, the folder layout, the figure,
+and the runner's skip-or-resume bookkeeping."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from safecl import metrics as M
+from safecl.experiments import validation as V
+
+
+def _run(ret, cost=None, **extra):
+    n = len(ret)
+    df = pd.DataFrame({M.RETURN_SAFEPO: ret, M.COST_SAFEPO: cost or [0.0] * n,
+                       M.RETURN: ret, M.COST: cost or [0.0] * n,
+                       M.TOTAL_STEPS: np.arange(1, n + 1) * 20_000.0, **extra})
+    return M.Run(progress=df)
+
+
+def test_parity_table_by_hand():
+    ours = {("halfcheetah", "cpo"): [_run([0, 10.0]), _run([0, 14.0])]}
+    # The authors' logs carry Metrics/EpRet; their mean 20, sample std 10 at epoch 2.
+    theirs = {("halfcheetah", "cpo"): [M.Run(progress=pd.DataFrame({M.RETURN: [0, v]}))
+                                       for v in (10.0, 20.0, 30.0)]}
+    table = V.parity_table(ours, theirs, "return", epochs=(2, 3))
+    assert len(table) == 1  # epoch 3 exists on neither side
+    row = table.iloc[0]
+    assert row["ours"] == 12.0 and row["ours std"] == pytest.approx(np.sqrt(8))
+    assert row["authors"] == 20.0 and row["authors std"] == 10.0
+    assert row["z"] == pytest.approx(-0.8) and row["within"]
+    # Welch: t = (12 - 20) / sqrt(8/2 + 100/3); df by Welch-Satterthwaite.
+    v1, v2 = 8 / 2, 100 / 3
+    assert row["welch t"] == pytest.approx(-8 / np.sqrt(v1 + v2))
+    assert row["welch df"] == pytest.approx((v1 + v2) ** 2 / (v1**2 / 1 + v2**2 / 2))
+    far = V.parity_table({("halfcheetah", "cpo"): [_run([0, 50.0])]}, theirs, "return", (2,))
+    assert far.iloc[0]["z"] == pytest.approx(3.0) and not far.iloc[0]["within"]
+
+
+def test_load_validation_runs_groups_seeds_by_robot_and_agent(tmp_path):
+    for robot, algo, seed in (("ant", "cpo", 0), ("ant", "cpo", 1), ("halfcheetah", "ppo-ewc", 0)):
+        folder = tmp_path / robot / algo / f"seed{seed}"
+        folder.mkdir(parents=True)
+        _run([1.0, 2.0]).progress.to_csv(folder / "progress.csv", index=False)
+    runs = V.load_validation_runs(tmp_path)
+    assert sorted(runs) == [("ant", "cpo"), ("halfcheetah", "ppo-ewc")]
+    assert len(runs[("ant", "cpo")]) == 2
+
+
+def test_validation_figure_has_a_row_per_agent_and_a_panel_per_quantity():
+    from safecl.plots import plot_validation
+
+    ours = {"cpo": [_run([1.0, 2.0], **{"Train/KL": [0.01, 0.01], "Train/PolicyStd": [1.0, 0.9]})]}
+    theirs = {"cpo": [M.Run(progress=pd.DataFrame({M.RETURN: [0, 1.0], M.COST: [0, 0.0],
+                                                   M.TOTAL_STEPS: [2e4, 4e4], "Train/KL": [0.0, 0.0]}))
+                      for _ in range(2)]}
+    fig = plot_validation(ours, theirs, epochs=2)
+    assert len(fig.axes) == 4
+    assert len(fig.axes[0].lines) == 3  # the authors' mean, our seed, our mean
+    assert len(fig.axes[3].lines) == 2  # policy std: ours only
+
+
+def test_runner_skips_done_runs_and_rejects_bad_values(tmp_path, capsys):
+    folder = tmp_path / "halfcheetah" / "cpo" / "seed0"
+    folder.mkdir(parents=True)
+    (folder / "status.json").write_text(json.dumps({"state": "running", "epoch": 3, "total_epochs": 400}))
+    assert V.main(["--robots", "halfcheetah", "--algos", "cpo", "--seeds", "0", "--epochs", "3",
+                   "--out", str(tmp_path)]) == 0
+    assert "3 epochs already" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        V.main(["--robots", "walker", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        V.main(["--set", "init=xavier", "--out", str(tmp_path)])
