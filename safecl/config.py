@@ -30,6 +30,7 @@ INITS = ("torch-default", "orthogonal")
 KL_REDUCTIONS = ("mean", "sum")
 BOOTSTRAP_OBS = ("raw", "normalized")
 ANT_VERSIONS = ("v4", "v5")
+COST_ESTIMATES = ("epoch-mean", "window-end")
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,11 @@ class TrainConfig:
     V(s_T). ``"raw"``: the unnormalised final observation, as the authors' code passes it (their
     normaliser does not touch ``final_observation``); ``"normalized"``: normalised and clipped like
     every other observation. Elsewhere the critics always see normalised observations."""
+    cost_estimate: str = "epoch-mean"
+    """J_c, the recent mean episode cost that CPO's constraint c = J_c - d and PPO-Lagrangian's
+    multiplier use. ``"epoch-mean"``: the mean, over the epoch's episode ends, of the 20-episode
+    window at each end, as the authors' code reads it from SafePO's logger (about half an epoch
+    behind); ``"window-end"``: the 20-episode window at the epoch's end."""
     ant_version: str = "v4"
     """Which Gymnasium Ant the ``ant`` robot follows (HalfCheetah ignores it). ``"v4"``: Ant-v4's
     defaults, the environment of the authors' published runs: 27 observations (no contact forces)
@@ -224,7 +230,8 @@ def validate(cfg: TrainConfig) -> None:
         value = getattr(cfg, name)
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
     for name, choices in (("init", INITS), ("trust_region_kl_reduction", KL_REDUCTIONS),
-                          ("bootstrap_obs", BOOTSTRAP_OBS), ("ant_version", ANT_VERSIONS)):
+                          ("bootstrap_obs", BOOTSTRAP_OBS), ("ant_version", ANT_VERSIONS),
+                          ("cost_estimate", COST_ESTIMATES)):
         value = getattr(cfg, name)
         _require(value in choices, name, f"unknown value {value!r}; choose from {choices}")
     _require(cfg.compute_backend in COMPUTE_BACKENDS, "compute_backend",

@@ -287,13 +287,16 @@ class Collector:
     def _finish(self, buf: RolloutBuffer, visit_id: int, t_env: float,
                 t_inference: float) -> tuple[RolloutBatch, dict[str, float]]:
         cfg = self.cfg
-        window = self.tracker.window_means(visit_id)
-        mean_cost = window["Metrics/EpCost"]
+        logs = {**self.tracker.window_means(visit_id), **self.tracker.epoch_means(),
+                "Time/Env": t_env, "Time/Inference": t_inference}
+        # J_c for the constrained agents (TrainConfig.cost_estimate); an epoch in which no
+        # episode ended falls back on the window, and a run that has finished none on 0.
+        mean_cost = logs["Metrics/EpCostSafePO"] if cfg.cost_estimate == "epoch-mean" else math.nan
+        if math.isnan(mean_cost):
+            mean_cost = logs["Metrics/EpCost"]
         batch = buf.finish(cfg.gamma, cfg.gae_lambda, cfg.cost_gae_lambda,
                            0.0 if math.isnan(mean_cost) else mean_cost,
                            fast=cfg.compute_backend is not None)
-        logs = {**window, **self.tracker.epoch_means(),
-                "Time/Env": t_env, "Time/Inference": t_inference}
         return batch, logs
 
     @torch.no_grad()

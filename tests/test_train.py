@@ -257,3 +257,16 @@ def test_safepo_epret_is_the_mean_of_the_window_at_each_episode_end():
     assert tracker.window_means(0)["Metrics/EpRet"] == pytest.approx(4.0)
     tracker.start_epoch()
     assert np.isnan(tracker.epoch_means()["Metrics/EpRetSafePO"])
+
+
+@pytest.mark.parametrize("estimate", ["epoch-mean", "window-end"])
+def test_the_constraint_reads_the_cost_estimate_the_config_names(estimate, monkeypatch):
+    from safecl.envs.robots import RobotSpec
+
+    # A low speed limit, so that a random policy's episodes cost different amounts.
+    monkeypatch.setattr(RobotSpec, "cost", lambda self, velocity: float(abs(velocity) > 0.3))
+    cfg = profile_config("smoke", algo="cpo", cost_estimate=estimate, max_episode_steps=50)
+    batch, logs = _collector(cfg).collect(visit_id=0)
+    assert logs["Episodes/Finished"] > 2 and logs["Metrics/EpCostSafePO"] != logs["Metrics/EpCost"]
+    key = "Metrics/EpCostSafePO" if estimate == "epoch-mean" else "Metrics/EpCost"
+    assert batch.mean_episode_cost == logs[key]
