@@ -53,7 +53,7 @@ from safecl.agents.base import Agent, subnormals_flushed
 from safecl.agents.buffer import RolloutBatch, RolloutBuffer
 from safecl.agents.networks import FusedActorCritic
 from safecl.agents.normalization import RunningMeanStd
-from safecl.config import TrainConfig, config_hash
+from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
 from safecl.envs import (
     TaskSchedule,
     get_vec_env_state,
@@ -495,8 +495,9 @@ def _prepare_run_folder(cfg: TrainConfig, out: Path, resume: bool, overwrite: bo
         else:
             existing = load_run_config(out)
             status = run_status(out)
-            if existing != cfg:
-                diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
+            if config_hash(existing) != config_hash(cfg):  # speed fields may differ
+                diff = sorted(k for k, v in cfg.to_dict().items()
+                              if existing.to_dict().get(k) != v and k not in SPEED_FIELDS)
                 raise RunFolderError(
                     f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it"
                 )
