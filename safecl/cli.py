@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from safecl.reference import add_command as _add_reference
+
 
 class UsageError(ValueError):
     """A bad command-line value; printed as ``safecl: error: ...`` with exit status 2."""
@@ -339,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_render(sub)
     _add_metrics(sub)
     _add_bench(sub)
+    _add_reference(sub)
     return parser
 
 
