@@ -172,10 +172,12 @@ def find_logs(explicit: str | Path | None = None,
     return None
 
 
-def fetch(dest: str | Path | None = None, base_url: str = BASE_URL,
+def fetch(dest: str | Path | None = None, base_url: str | None = None,
           registry: Mapping[str, str] = REGISTRY, log: Callable[[str], None] | None = None,
           timeout: float = 30.0) -> Path:
     """Download into ``dest`` (default :func:`cache_dir`) every log not already there and valid.
+
+    ``base_url`` defaults to :data:`BASE_URL` (the tests point it at a local server).
 
     Files already present with the right sha256 are reused without any request. Returns the
     folder. Raises :class:`ReferenceLogsError` (one line) when offline, when the server fails or
@@ -186,6 +188,7 @@ def fetch(dest: str | Path | None = None, base_url: str = BASE_URL,
     import requests
 
     dest = Path(dest).expanduser() if dest else cache_dir()
+    base_url = base_url or BASE_URL
     missing = [name for name in registry
                if not (dest / name).is_file() or sha256(dest / name) != registry[name]]
     if not missing:

@@ -10,19 +10,20 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
-def _published_logs_dir() -> Path:
-    env = os.environ.get("SAFECL_REFERENCE_DIR")
-    if env:
-        base = Path(env)
-        # accept either the reference folder or the published-logs folder itself
-        return base / "published-logs" if (base / "published-logs").is_dir() else base
-    return Path(__file__).parents[1].parent / "shared" / "reference" / "published-logs"
-
-
 @pytest.fixture(scope="session")
 def published_logs() -> Path:
-    """Folder of the authors' published progress logs; the test is skipped when it is absent."""
-    path = _published_logs_dir()
-    if not (path / "cheetah_cpo_seed0.csv").is_file():
-        pytest.skip(f"published logs not found at {path} (set SAFECL_REFERENCE_DIR)")
+    """A verified copy of the authors' published logs (see :mod:`safecl.reference`).
+
+    Looked for in ``$SAFECL_REFERENCE_DIR``, ``../shared/reference/published-logs`` beside the
+    repository, then the cache; the tests never download. Without any copy the test is skipped
+    with the reason and the way to get one.
+    """
+    from safecl import reference
+
+    try:
+        path = reference.find_logs()
+    except reference.ReferenceLogsError as exc:
+        pytest.skip(f"published logs unusable: {exc}")
+    if path is None:
+        pytest.skip(f"published logs not found: {reference.HOW_TO_GET}")
     return path
