@@ -2,6 +2,8 @@
 
 1. every run of the profile's study and lambda study that is not finished is trained (the run
    cache of :mod:`safecl.experiments.grid`: finished runs are reused, half-done ones resumed);
+   the authors' published logs are located, or fetched into the cache when missing
+   (:mod:`safecl.reference`; offline, the chapters say how to get them);
 2. each notebook of ``notebooks/`` is executed with papermill into ``book/generated/`` with the
    profile's parameters; a notebook whose inputs (its source, its parameters, the logs it reads
    and the library's source) are unchanged since its last execution is not executed again;
@@ -26,7 +28,7 @@ from typing import Any
 from safecl.config import PROFILES
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
-from safecl.experiments.report import default_reference_dir, project_root
+from safecl.experiments.report import project_root
 
 
 @dataclass(frozen=True)
@@ -69,10 +71,12 @@ def _library_fingerprint(root: Path) -> str:
     return digest.hexdigest()
 
 
-def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, library: str) -> str:
+def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, library: str,
+             published: bool = False) -> str:
     digest = hashlib.sha256()
     digest.update((root / "notebooks" / f"{job.source}.ipynb").read_bytes())
-    digest.update(json.dumps({"parameters": parameters, "title": job.title}, sort_keys=True).encode())
+    digest.update(json.dumps({"parameters": parameters, "title": job.title,
+                              "published_logs": published}, sort_keys=True).encode())
     digest.update(library.encode())
     for spec in job.reads:
         progress = spec.folder(results) / "progress.csv"
@@ -83,6 +87,31 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def _hide_injected_parameters(path: Path) -> None:
+    """Keep papermill's injected-parameters cell out of the page (it may hold machine paths).
+
+    The chapter states its profile, scale and results folder itself, relative to the repository.
+    """
+    import nbformat
+
+    notebook = nbformat.read(path, as_version=4)
+    for cell in notebook.cells:
+        tags = cell.metadata.setdefault("tags", [])
+        if "injected-parameters" in tags and "remove-cell" not in tags:
+            tags.append("remove-cell")
+    nbformat.write(notebook, path)
+
+
+def _notebook_path(path: Path, root: Path) -> str:
+    """A notebook parameter for a folder: relative to ``notebooks/`` (the kernel's working
+    folder) when inside the repository, so the executed notebook holds no machine path."""
+    path = path.resolve()
+    try:
+        return Path("..", path.relative_to(root.resolve())).as_posix()
+    except ValueError:
+        return str(path)
 
 
 def _retitle(path: Path, title: str) -> None:
@@ -99,8 +128,13 @@ def _retitle(path: Path, title: str) -> None:
 
 
 def execute_notebooks(profile: str, results: Path, reference: Path | None, root: Path,
-                      log=print, train: bool = True) -> list[str]:
-    """Execute each notebook whose inputs changed; returns the names executed."""
+                      log=print, train: bool = True, published: bool | None = None) -> list[str]:
+    """Execute each notebook whose inputs changed; returns the names executed.
+
+    ``reference`` is passed to the notebooks only when given (else they look in the usual
+    places themselves); ``published`` says whether the published logs were found, which
+    changes the chapters and so is part of each notebook's execution key.
+    """
     import papermill
 
     out_dir = root / "book" / "generated"
@@ -114,12 +148,14 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
         if job.source != "validation":
             parameters["profile"] = profile
         if job.source not in ("tasks", "validation"):
-            parameters["results_dir"] = str(results)
+            parameters["results_dir"] = _notebook_path(results, root)
         if job.source in ("results", "lambda_study", "validation"):
-            parameters["reference_dir"] = str(reference) if reference else None
+            parameters["reference_dir"] = _notebook_path(reference, root) if reference else None
         if job.source in ("results", "lambda_study", "performance"):
             parameters["train_missing"] = train
-        key = _job_key(job, root, parameters, results, library)
+        if published is None:
+            published = reference is not None
+        key = _job_key(job, root, parameters, results, library, published)
         target = out_dir / f"{job.output}.ipynb"
         if keys.get(job.output) == key and target.exists():
             log(f"book: {job.output} unchanged, not executed again")
@@ -130,6 +166,7 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
             str(root / "notebooks" / f"{job.source}.ipynb"), str(target), parameters=parameters,
             kernel_name="python3", cwd=str(root / "notebooks"), progress_bar=False,
         )
+        _hide_injected_parameters(target)
         if job.title:
             _retitle(target, job.title)
         log(f"book: {job.output} done in {time.perf_counter() - start:.0f} s")
@@ -149,6 +186,27 @@ def build_html(root: Path) -> Path:
     return root / "_build" / "html" / "index.html"
 
 
+def _published_logs(reference: str | Path | None, log=print) -> Path | None:
+    """A verified copy of the published logs, fetched into the cache when there is none.
+
+    A failed fetch (offline, a bad checksum, a cut-off download) is reported and the book is
+    built all the same: its comparison sections then say how to get the logs. A named copy
+    (``--reference`` or ``$SAFECL_REFERENCE_DIR``) that is incomplete is an error.
+    """
+    from safecl import reference as ref
+
+    found = ref.find_logs(reference)
+    if found is None:
+        try:
+            found = ref.fetch(log=lambda m: log(f"book: {m}"))
+        except ref.ReferenceLogsError as exc:
+            log(f"book: the published logs are not available ({exc}); "
+                "the chapters' comparisons with them are left out")
+            return None
+    log(f"book: published logs: {found}")
+    return found
+
+
 def build_book(profile: str = "quick", results: str | Path | None = None,
                reference: str | Path | None = None, backend: str = "local",
                max_parallel: int | None = None, address: str | None = None, log=print,
@@ -157,8 +215,8 @@ def build_book(profile: str = "quick", results: str | Path | None = None,
         raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
     root = project_root()
     results = Path(results) if results else root / "results" / profile
-    reference = Path(reference) if reference else default_reference_dir()
     start = time.perf_counter()
+    published = _published_logs(reference, log)
     specs = study_specs(profile) + lambda_specs(profile)
     log(f"book: profile {profile!r}, {len(specs)} runs in {results}")
     if train:
@@ -169,7 +227,8 @@ def build_book(profile: str = "quick", results: str | Path | None = None,
             raise RuntimeError("not every run finished; rerun `make book` to continue")
     else:
         log("book: training skipped (--no-train); the chapters show the finished runs only")
-    execute_notebooks(profile, results, reference, root, log=log, train=train)
+    execute_notebooks(profile, results, Path(reference) if reference else None, root, log=log,
+                      train=train, published=published is not None)
     index = build_html(root)
     log(f"book: built in {time.perf_counter() - start:.0f} s: {index}")
     return index
@@ -182,7 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     parser.add_argument("--results", default=None, help="results folder (default results/<profile>)")
     parser.add_argument("--reference", default=None,
-                        help="folder with published-logs/ (default ../shared/reference when present)")
+                        help="folder of the authors' published logs (default: $SAFECL_REFERENCE_DIR, "
+                             "../shared/reference/published-logs when present, else the cache, "
+                             "fetched when missing; see `safecl reference --help`)")
     parser.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)}")
     parser.add_argument("--address", default=None, help="Ray address for --backend ray")
     parser.add_argument("--max-parallel", type=int, default=None)

@@ -32,10 +32,32 @@ def default_results_dir(profile: str) -> Path:
     return project_root() / "results" / profile
 
 
-def default_reference_dir() -> Path | None:
-    """``../shared/reference`` beside the repository, where the published logs live (if any)."""
-    candidate = project_root().parent / "shared" / "reference"
-    return candidate if candidate.exists() else None
+def published_logs_dir(reference_dir: str | Path | None = None) -> Path | None:
+    """The folder of a verified copy of the authors' published logs, or ``None`` when there is none.
+
+    ``reference_dir`` (a notebook parameter) names a copy; without it the usual places are
+    looked in (:func:`safecl.reference.find_logs`). Nothing is downloaded here: ``make book``
+    and ``safecl reference fetch`` do that.
+    """
+    from safecl import reference
+
+    return reference.find_logs(reference_dir)
+
+
+def published_logs_missing() -> str:
+    """The note a chapter shows in place of a comparison when the published logs are missing."""
+    from safecl import reference
+
+    return f"*The authors' published logs are not available here: {reference.HOW_TO_GET}.*"
+
+
+def shown_path(path: str | Path) -> str:
+    """``path`` as a chapter shows it: relative to the repository, never this machine's layout."""
+    path = Path(path).resolve()
+    try:
+        return path.relative_to(project_root().resolve()).as_posix()
+    except ValueError:
+        return f"<outside the repository>/{path.name}"
 
 
 def check_notebook_parameters(profile: str, robot: str | None = None, **typed: tuple[object, type]) -> None:

@@ -162,3 +162,21 @@ def test_benchmark_spread_of_repeated_runs():
     assert row[("repeats", "")] == 3
     assert tuple(row["run ratio"]) == (0.5, 0.55, 0.62)  # lowest, median, highest
     assert tuple(row["8M min"]) == (30.0, 35.0, 40.0)
+
+
+def test_shown_path_is_relative_to_the_repository(tmp_path):
+    root = report.project_root()
+    assert report.shown_path(root / "results" / "quick") == "results/quick"
+    shown = report.shown_path(tmp_path / "elsewhere")
+    assert shown == "<outside the repository>/elsewhere" and str(tmp_path) not in shown
+
+
+def test_published_logs_dir_and_the_note_without_them(tmp_path, monkeypatch):
+    from safecl import reference
+
+    monkeypatch.setenv(reference.ENV_CACHE, str(tmp_path / "cache"))
+    monkeypatch.setattr(reference, "candidates",
+                        lambda explicit=None: [("cache", reference.cache_dir())])
+    assert report.published_logs_dir() is None
+    note = report.published_logs_missing()
+    assert "safecl reference fetch" in note and reference.ENV_MIRROR in note
