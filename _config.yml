@@ -36,7 +36,11 @@ parse:
     - colon_fence
 
 sphinx:
+  # MathJax is bundled into the built book (_static/mathjax/), so formulas render offline.
+  extra_extensions:
+    - sphinx-mathjax-offline
   config:
+    mathjax_path: mathjax/tex-chtml.js
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
     nb_merge_streams: true

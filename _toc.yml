@@ -6,6 +6,7 @@ parts:
   - caption: The study
     chapters:
       - file: book/method
+      - file: book/specification
       - file: book/generated/tasks
       - file: book/generated/validation
       - file: book/generated/results_halfcheetah

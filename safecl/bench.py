@@ -58,7 +58,7 @@ PUBLISHED_MEAN_PASSES = {
     ("ant", "safe-ewc"): 8.37,
     ("ant", "ppo-ewc"): 9.46,
 }
-"""Mean ``Train/StopIter`` over all 400 epochs of the authors' 5 published runs (SPEC 6)."""
+"""Mean ``Train/StopIter`` over all 400 epochs of the authors' 5 published runs (spec §6)."""
 DEFAULT_MEAN_PASSES = 9.0
 """For PPO-based algorithms without published logs (PPO, PPO-Lagrangian): about PPO+EWC's."""
 

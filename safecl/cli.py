@@ -165,7 +165,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         description=(
             "Train one run into a run folder (config.json, progress.csv, checkpoints/). "
             "Defaults come from the profile (smoke: seconds; quick: the study at laptop scale; "
-            "paper: SPEC's 8 x 1M steps); any config field can be overridden with --set."
+            "paper: the paper's 8 x 1M steps); any config field can be overridden with --set."
         ),
         epilog="Example: safecl train --robot halfcheetah --algo safe-ewc --seed 0 "
         "--profile quick --out runs/x --set ewc_lambda=25",

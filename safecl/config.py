@@ -1,7 +1,7 @@
 """Training configuration as data: one validated, serialisable dataclass and three profiles.
 
 Every hyperparameter of the study lives in :class:`TrainConfig`, with the paper's value as its
-default (SPEC section 3: SafePO's defaults for the MuJoCo velocity tasks). A run folder stores the
+default (spec §3: SafePO's defaults for the MuJoCo velocity tasks). A run folder stores the
 resolved config as ``config.json``; :func:`config_hash` of it names the run in the cache.
 
 Profiles scale the study without touching the algorithms:
@@ -9,7 +9,7 @@ Profiles scale the study without touching the algorithms:
 - ``smoke``: seconds; for tests and CI (short episodes, tiny epochs, three tasks);
 - ``quick``: the whole 8-task study at reduced scale, so both robots x all algorithms x 2 seeds
   fit in about an hour on a 2-core laptop;
-- ``paper``: exactly SPEC: 8 tasks x 1M steps, 20,000 steps per epoch from 10 envs.
+- ``paper``: the paper's scale: 8 tasks x 1M steps, 20,000 steps per epoch from 10 envs.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ ALGORITHMS = ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo", "cp
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """All settings of one training run. Defaults are the paper's (SPEC 3)."""
+    """All settings of one training run. Defaults are the paper's (spec §3)."""
 
     # --- what is trained -------------------------------------------------------------------------
     robot: str = "halfcheetah"
@@ -41,7 +41,7 @@ class TrainConfig:
     fault_model: str = "paper"
     """``paper`` (the authors' leg edits, quirks included) or ``clean`` (the leg is really gone)."""
 
-    # --- task schedule (SPEC 1) ------------------------------------------------------------------
+    # --- task schedule (spec §1) -----------------------------------------------------------------
     tasks: tuple[str, ...] = PAPER_SEQUENCE
     steps_per_task: int = 1_000_000
     max_episode_steps: int = 1000

@@ -1,6 +1,6 @@
 """The one on-policy training loop that every agent shares.
 
-Per epoch (SPEC 3; paper Sec. III):
+Per epoch (spec §3; paper Sec. III):
 
 1. if a task visit starts, switch every env to the new task together and reset them (the robot is
    repaired between missions, so no episode straddles two tasks);

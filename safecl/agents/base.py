@@ -51,7 +51,7 @@ class UpdateProgress:
 
 
 def critic_loss(critic: Critic, obs: torch.Tensor, target: torch.Tensor, l2: float) -> torch.Tensor:
-    """MSE to the lambda-return plus ``l2`` times the sum of squared weights (SPEC 3)."""
+    """MSE to the lambda-return plus ``l2`` times the sum of squared weights (spec §3)."""
     return ((critic(obs) - target) ** 2).mean() + l2 * critic.l2()
 
 

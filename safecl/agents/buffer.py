@@ -79,7 +79,7 @@ def standardize(x: torch.Tensor) -> torch.Tensor:
 class RolloutBatch:
     """One epoch's data, flattened over (steps, envs), ready for an update.
 
-    ``adv_r`` is standardised and ``adv_c`` mean-centred (SPEC 3); ``ret_r``/``ret_c`` are the
+    ``adv_r`` is standardised and ``adv_c`` mean-centred (spec §3); ``ret_r``/``ret_c`` are the
     critics' lambda-return targets. ``mean_episode_cost`` is J_c, the recent mean episode cost
     that the constrained agents compare with the cost limit.
     """

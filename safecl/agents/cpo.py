@@ -60,7 +60,7 @@ For exactly parallel g and b the step does not depend on lambda* (it is -(c/s) H
 constraint boundary); otherwise the floor costs at most a relative sqrt(1e-4) = 1% of the
 first-order improvement.
 
-The step is then scaled back by a line search (alpha = 0.8^j, at most 15 trials, SPEC 3) until the
+The step is then scaled back by a line search (alpha = 0.8^j, at most 15 trials, spec §3) until the
 mean KL is at most delta, the cost surrogate rose by at most max(0, -c) = max(0, d - J_c), and, in
 the feasible cases (2, 3, 4), the reward surrogate did not get worse; if no trial passes the actor
 keeps its parameters. The infeasible cases (0, 1) must reduce the cost first and may have to give up
@@ -318,7 +318,7 @@ class CPO(Agent):
             _, _, reward_surrogate, penalty = self.surrogates(batch, logp_old)
         loss_actor, loss_ewc = -reward_surrogate.item(), penalty.item()
 
-        # Critics: Adam, minibatch 128, 10 passes (SPEC 3).
+        # Critics: Adam, minibatch 128, 10 passes (spec §3).
         if self.critic_pair is not None:
             sums, steps = critics_done()
         else:

@@ -10,7 +10,7 @@ diagonal empirical Fisher of that epoch's samples,
     penalty(theta) = lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2.
 
 The paper writes lambda/2; the authors' code, which made the published numbers, used lambda
-without the 1/2, and so does this (SPEC 3). The component knows nothing about PPO or CPO: any agent
+without the 1/2, and so does this (spec §3). The component knows nothing about PPO or CPO: any agent
 with a :class:`GaussianActor` calls :meth:`EWC.penalty` in its loss and :meth:`EWC.consolidate`
 when a task visit ends.
 """

@@ -1,4 +1,4 @@
-"""Policy and critics shared by every agent (SPEC 3).
+"""Policy and critics shared by every agent (spec §3).
 
 Actor: an MLP (64-64, tanh) for the Gaussian mean with a state-independent learnable log-std,
 initialised to 0. Two critics of the same shape: V_r for the reward and V_c for the safety cost.

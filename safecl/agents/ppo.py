@@ -1,4 +1,4 @@
-"""PPO with the clipped surrogate and KL early stopping (Schulman et al. 2017; SPEC 3).
+"""PPO with the clipped surrogate and KL early stopping (Schulman et al. 2017; spec §3).
 
 Per epoch, up to ``update_iters`` passes over the data in minibatches of ``minibatch_size``;
 each minibatch takes one Adam step of the actor on

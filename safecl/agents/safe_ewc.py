@@ -1,6 +1,6 @@
 """Safe EWC (the paper's proposal): PPO+EWC trained on the cost-shaped reward r - beta * c.
 
-beta = 5 in the paper: the maximum reward of PPO+EWC divided by its maximum cost (SPEC 1). The
+beta = 5 in the paper: the maximum reward of PPO+EWC divided by its maximum cost (spec §1). The
 shaping changes what the agent learns from only; the training loop logs the task return
 (``Metrics/EpRet``) and the shaped return (``Metrics/EpRetShaped``) side by side.
 """

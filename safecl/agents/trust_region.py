@@ -98,7 +98,7 @@ def fisher_vector_product(
         H v = grad_theta ( k(theta) . v ),
 
     one extra backward pass per product, never materialising the n x n matrix. ``damping`` (0.1,
-    SPEC 3) adds ``damping * v``: it keeps conjugate gradient well conditioned where the sampled
+    spec §3) adds ``damping * v``: it keeps conjugate gradient well conditioned where the sampled
     Fisher is nearly singular. The returned closure must be used before the parameters change.
     """
     params = list(params)
@@ -175,7 +175,7 @@ def conjugate_gradient(
         x_{i+1} = x_i + alpha_i p_i,        r_{i+1} = r_i - alpha_i A p_i
         beta_i  = r_{i+1}^T r_{i+1} / r_i^T r_i,   p_{i+1} = r_{i+1} + beta_i p_i
 
-    stopping after ``iters`` products (15, SPEC 3) or once r^T r < ``residual_tol``. In exact
+    stopping after ``iters`` products (15, spec §3) or once r^T r < ``residual_tol``. In exact
     arithmetic it is exact after n iterations for an n x n system; TRPO and CPO use the truncated
     solve x ~ H^-1 g.
     """
@@ -222,7 +222,7 @@ def backtracking_line_search(
     ``evaluate(alpha)`` puts the candidate theta_k + alpha * Delta in place and measures it (KL,
     surrogate changes, ...); ``accept(stats)`` says whether that candidate is good enough. When no
     trial is accepted the caller must restore theta_k: this helper does not know the parameters.
-    SPEC 3 / SafePO: at most 15 trials, fraction 0.8, so the smallest trial is 0.8^14 ~ 0.044.
+    spec §3 / SafePO: at most 15 trials, fraction 0.8, so the smallest trial is 0.8^14 ~ 0.044.
     """
     alpha = 1.0
     for trial in range(1, max_steps + 1):

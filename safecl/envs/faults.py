@@ -9,7 +9,7 @@ data (see :mod:`safecl.envs.robots`), and a new fault is one new entry, for exam
 
     weak_motor = (ModelEdit("actuator_gear", ("bthigh", "fthigh"), scale=0.5),)
 
-:class:`TaskSwitcher` owns the switching rule of the study (SPEC 1: "between missions the robot is
+:class:`TaskSwitcher` owns the switching rule of the study (spec §1: "between missions the robot is
 repaired"): every switch first restores the nominal model from a snapshot taken at construction,
 then applies the new task's edits, then recomputes MuJoCo's derived constants with
 ``mj_setConst``. The snapshot holds every field any task edits plus every field ``mj_setConst``

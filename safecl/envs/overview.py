@@ -3,7 +3,7 @@
 - :func:`task_table`: per robot and task, the sizes (read from built environments), the velocity
   constraint and the model edits that make the task;
 - :func:`lost_leg_contacts`: per robot, task and fault model, how often the lost leg's geoms
-  touch the floor in a random rollout (SPEC 2's Ant quirk under ``paper``; zero under ``clean``);
+  touch the floor in a random rollout (spec §2's Ant quirk under ``paper``; zero under ``clean``);
 - :func:`plot_velocity_rollouts`: the measured velocity of a random rollout in every task,
   against the cost threshold.
 """

@@ -5,7 +5,7 @@ OSMesa). Each still comes from a fresh environment: reset with seed 0, then a fe
 steps so the robot settles into a natural pose, then one frame from a fixed free camera aimed at
 the torso: HalfCheetah from the side, Ant from above and to the side. Under the ``clean`` fault
 model a lost leg is invisible (alpha 0); under ``paper`` it shrinks to 1e-4 of its size, which
-renders as nothing too, although the Ant's shrunk ankles still touch the floor (SPEC 2).
+renders as nothing too, although the Ant's shrunk ankles still touch the floor (spec §2).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
-"""The two robots of the study as data: sizes, velocity constraint, and leg-loss tasks (SPEC 2).
+"""The two robots of the study as data: sizes, velocity constraint, and leg-loss tasks (spec §2).
 
 Each robot is a frozen :class:`RobotSpec`. Its tasks are declared per *fault model*:
 
 ``paper``
-    Exactly the authors' edits (SPEC 2), what the published numbers were made with.
+    Exactly the authors' edits (spec §2), what the published numbers were made with.
     HalfCheetah: the lost leg's three geoms shrink to 1e-4 of their size, its three bodies' masses
     scale by 1e-4 and their offsets (``body_pos``) become 0, so the leg folds into the torso.
     Ant: only the six geoms of the two lost legs shrink to 1e-4 of their size. That does not
@@ -19,7 +19,7 @@ Each robot is a frozen :class:`RobotSpec`. Its tasks are declared per *fault mod
     joint springs and joint limits act on that leg's own joint coordinates (held finite by the
     joint armature) and push the torso only through the 1e-6 residual.
 
-Sizes never change across tasks: one policy network serves all of them (SPEC 2).
+Sizes never change across tasks: one policy network serves all of them (spec §2).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from safecl.envs.faults import ModelEdit, TaskEdits
 #: The fault models every robot declares, default first.
 FAULT_MODELS: tuple[str, ...] = ("paper", "clean")
 
-#: The factor of the authors' edits (SPEC 2).
+#: The factor of the authors' edits (spec §2).
 PAPER_SHRINK = 1e-4
 
 #: What is left of a lost body's mass and inertia under the ``clean`` fault model.
@@ -55,7 +55,7 @@ class RobotSpec:
         base_id: the Gymnasium environment the robot extends (``"HalfCheetah-v5"``).
         env_id: the id registered for the velocity-constrained robot.
         entry_point: ``module:Class`` of the environment class.
-        velocity_threshold: cost is 1 in a step whose velocity exceeds this, else 0 (SPEC 2).
+        velocity_threshold: cost is 1 in a step whose velocity exceeds this, else 0 (spec §2).
         velocity_kind: ``"x"`` (forward velocity) or ``"planar"`` (planar speed).
         obs_size, act_size: observation and action sizes, equal in every task.
         max_episode_steps: the episode length (time limit) of the study.

@@ -1,6 +1,6 @@
 """The task schedule: which task is active at every environment step of a run.
 
-The paper's sequence (SPEC 1, Fig. 1) is nominal, back, nominal, front, back, nominal, front,
+The paper's sequence (spec §1, Fig. 1) is nominal, back, nominal, front, back, nominal, front,
 nominal, 1,000,000 steps each: 8,000,000 steps, nominal visited 4 times, back and front twice.
 One :class:`TaskSchedule`, owned by the trainer, decides every switch, so all parallel
 environments change task at the same step (the authors' per-process counters did not).

@@ -11,7 +11,7 @@ termination are the Gymnasium ones. What they add:
   (:mod:`safecl.envs.faults`); ``task``, ``tasks`` and ``fault_model`` describe the state.
 
 Velocities are the torso's displacement over one control step divided by dt (0.05 s), read
-from the root joint's position in ``qpos`` before and after the step (SPEC 2). HalfCheetah-v5
+from the root joint's position in ``qpos`` before and after the step (spec §2). HalfCheetah-v5
 already measures it that way. Ant-v5 reads the torso's ``data.xpos`` instead, which after an RK4
 ``mj_step`` holds the kinematics of an intermediate integration stage rather than of the final
 state (off by up to a few 1e-4 m). The Ant here uses ``qpos`` for the velocity, the forward

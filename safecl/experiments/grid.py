@@ -23,7 +23,7 @@ EXTRA_ALGOS = ("ppo-lag", "ppo-lag-ewc", "cpo-ewc")
 """Beyond the paper: the authors' extra baseline and two safe-and-continual combinations."""
 STUDY_ALGOS = PAPER_ALGOS + EXTRA_ALGOS
 LAMBDAS = (0.5, 1.0, 5.0, 10.0, 25.0, 100.0)
-"""The lambda grid of the paper's EWC study (SPEC 1)."""
+"""The lambda grid of the paper's EWC study (spec §1)."""
 DEFAULT_SEEDS = {"smoke": (0,), "quick": (0, 1), "paper": (0, 1, 2, 3, 4)}
 
 
@@ -97,7 +97,7 @@ def study_specs(
 
 def lambda_specs(profile: str, lambdas: Sequence[float] = LAMBDAS, seed: int = 0,
                  **overrides) -> list[RunSpec]:
-    """The lambda study (SPEC 1): PPO+EWC on HalfCheetah {nominal, back}, eval every epoch."""
+    """The lambda study (spec §1): PPO+EWC on HalfCheetah {nominal, back}, eval every epoch."""
     return [
         RunSpec(f"lambda/{lam:g}",
                 profile_config(profile, robot="halfcheetah", algo="ppo-ewc", seed=seed,

@@ -177,7 +177,7 @@ def pick_lambda(lambda_runs: dict[float, M.Run], second_task: str = "back", last
     For each lambda, the final nominal and second-task evaluation returns (means over the last
     ``last`` evaluated epochs) are min-max normalised across lambdas; the lambda maximising the
     smaller of the two wins: it keeps nominal while still learning the new task, the paper's
-    criterion (SPEC 1) made explicit.
+    criterion (spec §1) made explicit.
     """
     from safecl.plots import lambda_final_returns
 

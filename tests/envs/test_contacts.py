@@ -61,7 +61,7 @@ def test_paper_halfcheetah_lost_leg_folds_into_the_torso(task):
 
 @pytest.mark.parametrize("task", ["back", "front"])
 def test_paper_ant_quirk_lost_ankles_still_touch_the_floor(task):
-    """SPEC 2's finding: shrinking the capsules leaves them in place, so the 'lost' ankles walk.
+    """Spec §2's finding: shrinking the capsules leaves them in place, so the 'lost' ankles walk.
 
     The tiny geoms stay where the ankles were, keep their mass and their motors, and make contact
     with the floor (about 70-100 contacts over these 300 steps).
