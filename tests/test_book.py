@@ -9,6 +9,8 @@ link may be broken. A screenshot of the results page is kept in the repository's
 from __future__ import annotations
 
 import http.server
+import os
+import re
 import shutil
 import subprocess
 import threading
@@ -18,8 +20,17 @@ from urllib.parse import urljoin, urlparse
 
 import pytest
 
+from safecl import reference
+
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
+
+
+def _published_logs_or_none() -> Path | None:
+    try:
+        return reference.find_logs()
+    except reference.ReferenceLogsError:
+        return None
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +44,13 @@ def built_book(tmp_path_factory) -> Path:
             shutil.copy2(ROOT / name, checkout / name)
     (checkout / ".venv").symlink_to(ROOT / ".venv")
     (checkout / "results" / "smoke").mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    logs = _published_logs_or_none()
+    if logs is not None:
+        # the copy has no ../shared/ beside it: hand it the mirror as a user would
+        env[reference.ENV_MIRROR] = str(logs)
     result = subprocess.run(["make", "book", "PROFILE=smoke"], cwd=checkout, capture_output=True,
-                            text=True, timeout=1500, stdin=subprocess.DEVNULL)
+                            text=True, timeout=1500, stdin=subprocess.DEVNULL, env=env)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     index = checkout / "_build" / "html" / "index.html"
     assert index.exists() and str(index) in result.stdout
@@ -50,8 +66,21 @@ def test_pipeline_builds_every_chapter(built_book):
     assert "profile <code" in text or "profile `smoke`" in text or "smoke" in text
 
 
-@pytest.fixture(scope="module")
-def browser():
+def test_every_chapter_is_complete_and_shows_no_machine_path(built_book):
+    checkout = built_book.parents[1]
+    files = {p.relative_to(built_book).as_posix(): p.read_text(errors="replace")
+             for p in built_book.rglob("*") if p.suffix in (".html", ".ipynb", ".md", ".txt")}
+    leaked = sorted(name for name, text in files.items() if str(checkout) in text)
+    assert not leaked, f"pages showing this machine's checkout path: {leaked}"
+    if _published_logs_or_none() is None:
+        pytest.skip(f"published logs not found, the comparisons are left out: {reference.HOW_TO_GET}")
+    note = re.compile(r"<em>[^<]*not available here")  # a rendered note, not the cell's source
+    incomplete = sorted(name for name, text in files.items()
+                        if name.endswith(".html") and note.search(text))
+    assert not incomplete, f"chapters without their comparisons: {incomplete}"
+
+
+def _chrome(*extra_flags: str):
     chromium, driver_path = shutil.which("chromium"), shutil.which("chromedriver")
     if not (chromium and driver_path):
         pytest.skip("chromium and chromedriver are not installed (make test installs them)")
@@ -62,11 +91,51 @@ def browser():
     options.binary_location = chromium
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-quic", "--no-first-run", "--disable-component-update", "--disable-sync",
-                 "--window-size=1280,1600"):
+                 "--window-size=1280,1600", *extra_flags):
         options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(driver_path), options=options)
+    return webdriver.Chrome(service=Service(driver_path), options=options)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    driver = _chrome()
     yield driver
     driver.quit()
+
+
+@pytest.fixture()
+def offline_browser():
+    """Chromium with networking off: no host name resolves, and the page's network is offline."""
+    driver = _chrome("--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=http://127.0.0.1:9")
+    driver.execute_cdp_cmd("Network.enable", {})
+    driver.execute_cdp_cmd("Network.emulateNetworkConditions", {
+        "offline": True, "latency": 0, "downloadThroughput": 0, "uploadThroughput": 0})
+    yield driver
+    driver.quit()
+
+
+def formulas_typeset(driver, page: Path, timeout: float = 30.0) -> tuple[int, int, str]:
+    """Open ``page`` (a file) and wait for MathJax: (formulas, typeset formulas, page text)."""
+    from selenium.common.exceptions import TimeoutException
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    driver.get(page.as_uri())
+    count = ("return [document.querySelectorAll('.math').length, "
+             "document.querySelectorAll('.math mjx-container').length]")
+    try:
+        WebDriverWait(driver, timeout).until(
+            lambda d: (lambda n: n[0] > 0 and n[0] == n[1])(d.execute_script(count)))
+    except TimeoutException:
+        pass
+    total, typeset = driver.execute_script(count)
+    return total, typeset, driver.execute_script("return document.body.innerText")
+
+
+def test_method_formulas_are_typeset_without_network(built_book, offline_browser):
+    total, typeset, text = formulas_typeset(offline_browser, built_book / "book" / "method.html")
+    assert total >= 5, "the Method page should hold formulas"
+    assert typeset == total, f"{total - typeset} of {total} formulas not typeset offline"
+    assert "\\(" not in text and "\\mathcal" not in text
 
 
 @pytest.fixture(scope="module")

@@ -89,10 +89,12 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
     return digest.hexdigest()
 
 
-def _hide_injected_parameters(path: Path) -> None:
-    """Keep papermill's injected-parameters cell out of the page (it may hold machine paths).
+def _hide_machine_paths(path: Path, root: Path) -> None:
+    """Keep this machine's paths out of an executed chapter and its downloadable source.
 
-    The chapter states its profile, scale and results folder itself, relative to the repository.
+    Papermill's injected-parameters cell is removed from the page (the chapter states its
+    profile, scale and results folder itself, relative to the repository), and the input and
+    output paths papermill records in the notebook's metadata are made relative to ``root``.
     """
     import nbformat
 
@@ -101,7 +103,18 @@ def _hide_injected_parameters(path: Path) -> None:
         tags = cell.metadata.setdefault("tags", [])
         if "injected-parameters" in tags and "remove-cell" not in tags:
             tags.append("remove-cell")
+    recorded = notebook.metadata.get("papermill", {})
+    for key in ("input_path", "output_path"):
+        if recorded.get(key):
+            recorded[key] = _relative(Path(recorded[key]), root)
     nbformat.write(notebook, path)
+
+
+def _relative(path: Path, root: Path) -> str:
+    try:
+        return path.resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        return path.name
 
 
 def _notebook_path(path: Path, root: Path) -> str:
@@ -166,7 +179,7 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
             str(root / "notebooks" / f"{job.source}.ipynb"), str(target), parameters=parameters,
             kernel_name="python3", cwd=str(root / "notebooks"), progress_bar=False,
         )
-        _hide_injected_parameters(target)
+        _hide_machine_paths(target, root)
         if job.title:
             _retitle(target, job.title)
         log(f"book: {job.output} done in {time.perf_counter() - start:.0f} s")
