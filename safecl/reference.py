@@ -196,6 +196,7 @@ def fetch(dest: str | Path | None = None, base_url: str | None = None,
     if log:
         log(f"fetching {len(missing)} of {len(registry)} published logs from {REPOSITORY} "
             f"at {COMMIT[:12]} into {dest}")
+    created = not dest.exists()
     store = pooch.create(
         path=dest, base_url=base_url, retry_if_failed=0,
         registry={name: f"sha256:{digest}" for name, digest in registry.items()},
@@ -222,6 +223,10 @@ def fetch(dest: str | Path | None = None, base_url: str | None = None,
                 raise ReferenceLogsError(
                     f"{name} from {url} does not match its sha256 in safecl/reference.py; "
                     f"nothing was kept") from exc
+    except ReferenceLogsError:
+        if created and dest.is_dir() and not any(dest.iterdir()):
+            dest.rmdir()  # leave no empty cache folder behind a fetch that got nothing
+        raise
     finally:
         quiet.setLevel(level)
     return dest

@@ -147,7 +147,7 @@ def test_offline_says_how_to_get_the_logs(tmp_path):
         R.fetch(tmp_path / "cache", base_url=url, registry=registry, timeout=5)
     assert "cannot reach" in str(err.value) and "safecl reference fetch" in str(err.value)
     assert R.ENV_MIRROR in str(err.value)
-    assert _leftovers(tmp_path / "cache", registry) == []
+    assert not (tmp_path / "cache").exists()  # not even an empty cache folder
 
 
 def test_find_logs_prefers_the_named_mirror_and_rejects_a_broken_one(tmp_path, monkeypatch):
