@@ -1,5 +1,6 @@
 # The two commands of the README: `make book` (build the HTML book) and `make test`.
-# Both create or reuse .venv and install what they need (scripts/setup.sh).
+# Both create or reuse .venv and install what they need (scripts/setup.sh). `make book` also
+# fetches the authors' published logs when no copy is found (see `safecl reference --help`).
 PROFILE ?= quick
 TRAIN ?= yes
 PY := .venv/bin/python

@@ -58,7 +58,7 @@ def built_book(tmp_path_factory) -> Path:
 
 
 def test_pipeline_builds_every_chapter(built_book):
-    for page in ("index", "book/method", "book/generated/tasks", "book/generated/results_halfcheetah",
+    for page in ("index", "book/method", "book/specification", "book/generated/tasks", "book/generated/results_halfcheetah",
                  "book/generated/results_ant", "book/generated/lambda_study",
                  "book/generated/performance", "book/reproducing"):
         assert (built_book / f"{page}.html").exists(), page
