@@ -103,9 +103,11 @@ def cache_dir() -> Path:
     base = os.environ.get(ENV_CACHE)
     if base:
         return Path(base).expanduser() / "published-logs"
-    import pooch
+    # the user cache folder of the platform, as pooch's own default (pooch itself is not
+    # imported here: it imports tqdm, which warns inside a notebook kernel)
+    import platformdirs
 
-    return Path(pooch.os_cache("safecl")) / "published-logs"
+    return Path(platformdirs.user_cache_dir("safecl")) / "published-logs"
 
 
 def sha256(path: str | Path) -> str:
