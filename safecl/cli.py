@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from safecl.reference import add_command as _add_reference
+
 
 class UsageError(ValueError):
     """A bad command-line value; printed as ``safecl: error: ...`` with exit status 2."""
@@ -163,7 +165,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         description=(
             "Train one run into a run folder (config.json, progress.csv, checkpoints/). "
             "Defaults come from the profile (smoke: seconds; quick: the study at laptop scale; "
-            "paper: SPEC's 8 x 1M steps); any config field can be overridden with --set."
+            "paper: the paper's 8 x 1M steps); any config field can be overridden with --set."
         ),
         epilog="Example: safecl train --robot halfcheetah --algo safe-ewc --seed 0 "
         "--profile quick --out runs/x --set ewc_lambda=25",
@@ -339,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_render(sub)
     _add_metrics(sub)
     _add_bench(sub)
+    _add_reference(sub)
     return parser
 
 
