@@ -22,7 +22,8 @@ for its config and resumes exactly.
 
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
-and ``checkpoints/last.pt``. Checkpoints hold everything the next epoch depends on (networks,
+``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the end of every
+task visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`). Checkpoints hold everything the next epoch depends on (networks,
 optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
 position), are written atomically, and load with ``torch.load(weights_only=True)``; a run killed
 at any moment and resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns
@@ -62,6 +63,7 @@ from safecl.envs import (
     set_vec_env_state,
     set_vec_task,
 )
+from safecl.policy import POLICY_DIR, policy_state, save_policy, snapshot_name
 
 TIMING_PREFIX = "Time/"
 """Columns that measure wall time; everything else in progress.csv is deterministic."""
@@ -623,9 +625,19 @@ def train(
         buf = io.BytesIO()
         torch.save(state, buf)
         _atomic_write_bytes(ckpt_path, buf.getvalue())
+        save_policy_snapshot("last", epochs_done, task)
         _atomic_write_text(out / "status.json", json.dumps(
             {"state": "finished" if epochs_done == cfg.total_epochs else "running",
              "epoch": epochs_done, "total_epochs": cfg.total_epochs}))
+
+    def save_policy_snapshot(name: str, epochs_done: int, task: str) -> None:
+        # The actor and normaliser alone, small enough to commit (see safecl.policy).
+        space = envs.single_action_space
+        save_policy(policy_state(agent.model, normalizer, cfg, space.low, space.high, task=task,
+                                 visit=name, epoch=epochs_done,
+                                 total_steps=epochs_done * cfg.steps_per_epoch,
+                                 config_hash=config_hash(cfg)),
+                    out / POLICY_DIR / f"{name}.pt")
 
     segments = schedule.segments()
     visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(segments)}
@@ -695,6 +707,8 @@ def train(
             done = epoch + 1 == cfg.total_epochs
             stopping = (stop_after_epochs is not None and epochs_run >= stop_after_epochs) or (
                 should_stop is not None and should_stop())
+            if last_of_visit:
+                save_policy_snapshot(snapshot_name(index, task), epoch + 1, task)
             if done or last_of_visit or stopping or (epoch + 1) % cfg.checkpoint_every == 0:
                 save_checkpoint(epoch + 1, task)
             if on_epoch is not None:
