@@ -26,3 +26,15 @@ def published_logs() -> Path:
     if not (path / "cheetah_cpo_seed0.csv").is_file():
         pytest.skip(f"published logs not found at {path} (set SAFECL_REFERENCE_DIR)")
     return path
+
+
+@pytest.fixture(scope="session")
+def trained_run(tmp_path_factory):
+    """A smoke-scale HalfCheetah run (3 visits of 2 epochs, seconds) with its policy snapshots."""
+    from safecl.config import profile_config
+    from safecl.train import train
+
+    cfg = profile_config("smoke", robot="halfcheetah", algo="ppo-lag")
+    out = tmp_path_factory.mktemp("trained") / "run"
+    train(cfg, out, progress_bar=False)
+    return cfg, out
