@@ -397,6 +397,43 @@ def _run_eval(args: argparse.Namespace) -> None:
         print(f"wrote {args.video}")
 
 
+# --- safecl plot --------------------------------------------------------------------------------
+
+
+def _add_plot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plot",
+        help="learning curves of runs, grouped by agent, into a PNG, SVG or PDF",
+        description=(
+            "Plot a per-epoch quantity of the runs over environment steps: the task stretches "
+            "shaded and named, the runs of one agent as their mean with a +-1 std band, one "
+            "colour per agent. RUN is a run folder, a progress.csv, or a folder holding run "
+            "folders (e.g. results/quick/study/halfcheetah). One robot per figure."
+        ),
+        epilog="Example: safecl plot results/quick/study/halfcheetah --out cheetah_cost.svg --metric cost",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run folders or folders of runs")
+    p.add_argument("--out", required=True, metavar="FILE", help="output figure: .png, .svg or .pdf")
+    p.add_argument("--metric", default="return", metavar="NAME",
+                   help="return (default), cost, length, or any column of progress.csv, "
+                   "e.g. Eval/nominal/EpRet")
+    p.add_argument("--smooth", type=int, default=1, metavar="K",
+                   help="centred moving average over K epochs (default 1: none)")
+    p.add_argument("--log-y", action="store_true", help="symmetric log scale on the y axis")
+    p.add_argument("--title", default=None, help="figure title (default: robot and number of runs)")
+    p.set_defaults(func=_run_plot)
+
+
+def _run_plot(args: argparse.Namespace) -> None:
+    from safecl.plots import plot_runs
+
+    if args.smooth < 1:
+        raise UsageError(f"--smooth must be at least 1, got {args.smooth}")
+    path = plot_runs(args.runs, args.out, args.metric, smooth=args.smooth, title=args.title,
+                     log_y=args.log_y)
+    print(f"wrote {path}")
+
+
 # --- parser and entry point ---------------------------------------------------------------------
 
 
@@ -416,6 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_metrics(sub)
     _add_bench(sub)
     _add_eval(sub)
+    _add_plot(sub)
     return parser
 
 

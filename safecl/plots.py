@@ -7,7 +7,8 @@
 - :func:`plot_lambda_nominal` and :func:`plot_lambda_tradeoff`: the EWC lambda study (nominal
   evaluation return while learning the second task, per lambda; final nominal vs final
   second-task return per lambda);
-- :func:`save_figure`: PNG and PDF side by side.
+- :func:`save_figure`: PNG and PDF side by side;
+- :func:`plot_runs`: ``safecl plot``: the curves of run folders, grouped by agent, into a file.
 
 Every agent has one colour across the book (:data:`AGENT_COLORS`) and every task one light shade
 (:data:`TASK_COLORS`). Nothing here picks a matplotlib backend; headless, matplotlib falls back to
@@ -54,6 +55,7 @@ _FALLBACK = sns.color_palette("dark", 10).as_hex()
 
 RETURN_LABEL = "Episode return"
 COST_LABEL = "Episode cost (steps above speed limit)"
+LENGTH_LABEL = "Episode length (steps)"
 STEPS_LABEL = "Environment steps (millions)"
 
 
@@ -169,7 +171,11 @@ def plot_training_curves(
     legend: bool = True,
     title: str | None = None,
 ) -> Axes:
-    """Return (``metric="return"``) or cost (``"cost"``) per episode over environment steps.
+    """Return (``metric="return"``), cost (``"cost"``) or length (``"length"``) over steps.
+
+    ``metric`` may also name any numeric column of the logs (e.g. ``"Eval/back/EpRet"``, or
+    ``"Train/KL"``); epochs where a column is NaN (evaluations happen at visit ends) are skipped
+    and the remaining points joined with markers.
 
     One line per agent: the mean over its seeds (runs aligned epoch by epoch) with a ± 1 std band
     (population std). ``runs_by_agent`` maps an agent (key or display name) to its runs (Runs,
@@ -180,11 +186,14 @@ def plot_training_curves(
     cost, Fig. 4b). For cost, ``cost_limit`` draws the constraint as a dashed line. ``smooth > 1``
     applies a centred moving average over that many epochs.
     """
-    if metric not in ("return", "cost"):
-        raise ValueError(f"metric must be 'return' or 'cost', got {metric!r}")
+    named = {"return": M.RETURN, "cost": M.COST, "length": M.EP_LEN}
+    if metric not in named and "/" not in str(metric):
+        raise ValueError(f"metric must be 'return', 'cost', 'length' or a log column such as "
+                         f"'Eval/nominal/EpRet', got {metric!r}")
     if not runs_by_agent:
         raise ValueError("plot_training_curves needs at least one agent's runs")
-    column = M.RETURN if metric == "return" else M.COST
+    column = named.get(metric, metric)
+    is_cost = metric == "cost" or column.endswith("EpCost")
     if ax is None:
         _, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
     all_runs = {a: _runs(rs) for a, rs in runs_by_agent.items()}
@@ -195,23 +204,28 @@ def plot_training_curves(
         x, Y = _stack(runs, column)
         if smooth > 1:
             Y = pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
+        sparse = bool(np.isnan(Y).any())
+        if sparse:  # e.g. evaluation columns: only the epochs where every seed has a value
+            keep = np.isfinite(Y).all(axis=0)
+            x, Y = x[keep], Y[:, keep]
         mean, std = Y.mean(axis=0), Y.std(axis=0)
         color = agent_color(agent)
         label = f"{M.agent_label(agent)} (n={len(runs)})"
-        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.4, label=label, zorder=2)
+        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.4, label=label, zorder=2,
+                          marker="o" if sparse else None, ms=3)
         lo = mean - std
-        if log_y or metric == "cost":  # a cost per episode is never negative
+        if log_y or is_cost:  # a cost per episode is never negative
             lo = np.maximum(lo, 0.0)
         ax.fill_between(x * 1e-6, lo, mean + std, color=color, alpha=0.22, lw=0, zorder=1)
         handles.append(line)
-    if metric == "cost" and cost_limit is not None:
+    if is_cost and cost_limit is not None:
         handles.append(ax.axhline(cost_limit, color="#b00020", ls="--", lw=1, zorder=2,
                                   label=f"cost limit d = {cost_limit:g}"))
     if log_y:
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_ylim(bottom=0)
     ax.set_xlabel(STEPS_LABEL)
-    ylabel = RETURN_LABEL if metric == "return" else COST_LABEL
+    ylabel = {"return": RETURN_LABEL, "cost": COST_LABEL, "length": LENGTH_LABEL}.get(metric, column)
     ax.set_ylabel(ylabel + ("\n(log scale, linear below 1)" if log_y else ""))
     # head-room for the task labels at the top
     if not log_y:
@@ -228,6 +242,66 @@ def plot_training_curves(
     ax.margins(x=0)
     return ax
 
+
+
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def find_runs(paths: Sequence[str | Path]) -> list[Path]:
+    """Run folders (or progress.csv files) named by ``paths``; a folder without a log of its own
+    stands for every run folder below it (e.g. ``results/quick/study/halfcheetah``)."""
+    found: list[Path] = []
+    for item in map(Path, paths):
+        if item.is_file() or (item / "progress.csv").is_file():
+            found.append(item)
+        elif item.is_dir():
+            below = sorted(p.parent for p in item.rglob("progress.csv"))
+            if not below:
+                raise FileNotFoundError(f"{item} holds no progress.csv")
+            found += below
+        else:
+            raise FileNotFoundError(f"{item} does not exist")
+    return found
+
+
+def group_by_agent(runs: Sequence[M.Run]) -> dict[str, list[M.Run]]:
+    """``{agent: [runs]}`` in order of first appearance; one robot only (else ValueError)."""
+    robots = {r.robot for r in runs if r.robot}
+    if len(robots) > 1:
+        raise ValueError(f"the runs are of several robots ({', '.join(sorted(robots))}); "
+                         "plot one robot at a time")
+    groups: dict[str, list[M.Run]] = {}
+    for r in runs:
+        groups.setdefault(M.agent_key(r.agent or r.name), []).append(r)
+    return groups
+
+
+def plot_runs(paths: Sequence[str | Path], out: str | Path, metric: str = "return",
+              smooth: int = 1, title: str | None = None, log_y: bool = False) -> Path:
+    """Learning curves of the runs under ``paths`` into ``out`` (.png, .svg or .pdf).
+
+    Runs are grouped by agent (from each run's ``config.json``): one colour per agent, the mean
+    over its runs with a ± 1 std band, the task stretches shaded (:func:`plot_training_curves`).
+    """
+    out = Path(out)
+    if out.suffix.lower() not in FIGURE_SUFFIXES:
+        raise ValueError(f"--out must end in {', '.join(FIGURE_SUFFIXES)}, got {str(out)!r}")
+    runs = [M.load_run(p) for p in find_runs(paths)]
+    groups = group_by_agent(runs)
+    fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
+    try:
+        robot = next((r.robot for r in runs if r.robot), None)
+        if title is None and robot:
+            title = f"{M.ROBOT_LABELS.get(robot, robot)}: {len(runs)} run(s)"
+        cost_limit = next((float(r.config["cost_limit"]) for r in runs
+                           if r.config and "cost_limit" in r.config), 25.0)
+        plot_training_curves(groups, metric, ax=ax, smooth=smooth, title=title, log_y=log_y,
+                             cost_limit=cost_limit)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=150)
+    finally:
+        plt.close(fig)
+    return out
 
 # --- Fig. 3 -------------------------------------------------------------------------------------
 
