@@ -100,8 +100,13 @@ def _add_metrics(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--format", choices=("table", "markdown", "html", "latex", "json"), default="table",
         help="output: aligned text (default), Markdown, HTML, LaTeX (booktabs), or JSON "
-        '{task: {metric: {"mean", "std", "n"}}}',
+        '{task: {metric: {"mean", "std", "n", "ci_low", "ci_high"}}}',
     )
+    p.add_argument(
+        "--confidence", type=float, default=0.95, metavar="C",
+        help="level of the percentile bootstrap interval of the mean over seeds (default 0.95)",
+    )
+    p.add_argument("--no-ci", action="store_true", help="tables without the confidence intervals")
     p.add_argument(
         "--ddof", type=int, default=0, choices=(0, 1),
         help="delta degrees of freedom of the std over seeds (default 0, as the paper)",
@@ -135,7 +140,9 @@ def _run_metrics(args: argparse.Namespace) -> None:
     if epochs is None and not any(M.TASK_INDEX in r.progress.columns for r in runs):
         epochs = M.PAPER_EPOCHS_PER_TASK
     per_seed = [M.task_metrics(r, sequence, epochs, args.convention) for r in runs]
-    agg = M.aggregate(per_seed, ddof=args.ddof)
+    if not 0 < args.confidence < 1:
+        raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
+    agg = M.aggregate(per_seed, ddof=args.ddof, confidence=args.confidence)
     if args.format == "json":
         print(json.dumps(M.to_json_summary(agg), indent=2))
         return
@@ -145,9 +152,12 @@ def _run_metrics(args: argparse.Namespace) -> None:
     caption = (
         f"{M.agent_label(agent)}"
         + (f" on {M.ROBOT_LABELS.get(robot, robot)}" if robot else "")
-        + f": mean ± std (ddof={args.ddof}) over {len(runs)} seed(s), convention {args.convention}"
+        + f": mean ± std (ddof={args.ddof})"
+        + ("" if args.no_ci else f" [{args.confidence:.0%} bootstrap CI of the mean]")
+        + f" over {len(runs)} seed(s), convention {args.convention}"
     )
-    table = M.metrics_table(frame, metrics=M.METRICS, bold_best=False, caption=caption)
+    table = M.metrics_table(frame, metrics=M.METRICS, bold_best=False, caption=caption,
+                            show_ci=not args.no_ci)
     print(table.to(args.format), end="")
 
 

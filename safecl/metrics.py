@@ -1109,11 +1109,13 @@ def metrics_table(
     decimals: int = 1,
     bold_best: bool = True,
     caption: str | None = None,
+    show_ci: bool = False,
 ) -> Table:
     """The paper's table from a :func:`tidy` frame: rows agent, columns task, a block per metric.
 
-    Cells read ``mean ± std``; the best mean of each column within a metric block is bold
-    (lowest Total Cost and Forget %, highest Final Reward).
+    Cells read ``mean ± std``, with ``show_ci`` followed by the bootstrap confidence interval
+    of the mean, ``[ci_low, ci_high]``; the best mean of each column within a metric block is
+    bold (lowest Total Cost and Forget %, highest Final Reward).
     """
     df = _select(frame, robot)
     tasks = list(tasks) if tasks is not None else [t for t in TASKS if t in set(df["task"])] + [
@@ -1121,6 +1123,8 @@ def metrics_table(
     agents = list(agents) if agents is not None else list(dict.fromkeys(df["agent"]))
     metrics = [m for m in metrics if m in set(df["metric"])]
     cell = {(r.agent, r.task, r.metric): (r.mean, r.std) for r in df.itertuples()}
+    interval = {(r.agent, r.task, r.metric): (getattr(r, "ci_low", math.nan), getattr(r, "ci_high", math.nan))
+                for r in df.itertuples()}
     groups, labels, rows, bold = [], [], [], []
     for m in metrics:
         best = {}
@@ -1135,7 +1139,11 @@ def metrics_table(
             r, b = [], []
             for t in tasks:
                 mean, std = cell.get((agent_key(a), t, m), (math.nan, math.nan))
-                r.append(f"{_fmt(mean, decimals)} ± {_fmt(std, decimals)}" if np.isfinite(mean) else "n/a")
+                text = f"{_fmt(mean, decimals)} ± {_fmt(std, decimals)}" if np.isfinite(mean) else "n/a"
+                if show_ci and np.isfinite(mean):
+                    lo, hi = interval.get((agent_key(a), t, m), (math.nan, math.nan))
+                    text += f" [{_fmt(lo, decimals)}, {_fmt(hi, decimals)}]"
+                r.append(text)
                 b.append(t in best and np.isfinite(mean) and round(mean, decimals) == round(best[t], decimals))
             rows.append(r)
             bold.append(b)
@@ -1215,11 +1223,17 @@ def comparison_table(frame: pd.DataFrame, robot: str, decimals: int = 1) -> Tabl
 
 
 def to_json_summary(aggregated: Mapping[str, Mapping[str, Mapping[str, float]]]) -> dict:
-    """``{task: {metric: {"mean", "std", "n"}}}`` with NaN as None (valid JSON)."""
+    """``{task: {metric: {"mean", "std", "n", "ci_low", "ci_high"}}}`` with NaN as None.
+
+    ``ci_low``/``ci_high`` are :func:`aggregate`'s percentile bootstrap interval of the mean over
+    seeds (95 % unless aggregated otherwise); None where it was not computed.
+    """
     def clean(x):
         return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
     return {
-        task: {m: {"mean": clean(float(s["mean"])), "std": clean(float(s["std"])), "n": int(s["n"])}
+        task: {m: {"mean": clean(float(s["mean"])), "std": clean(float(s["std"])), "n": int(s["n"]),
+                   "ci_low": clean(float(s.get("ci_low", math.nan))),
+                   "ci_high": clean(float(s.get("ci_high", math.nan)))}
                for m, s in by_metric.items()}
         for task, by_metric in aggregated.items()
     }
