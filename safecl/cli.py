@@ -444,6 +444,65 @@ def _run_plot(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
+# --- safecl compare -----------------------------------------------------------------------------
+
+
+def _add_compare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="compare agents: IQM, mean, median with stratified bootstrap CIs, P(improvement)",
+        description=(
+            "Compare agents over their runs with the aggregate statistics of Agarwal et al. "
+            "(2021, rliable): per run and task one score (a per-task metric of safecl metrics), "
+            "then per agent the interquartile mean, mean and median over all run-task scores "
+            "with stratified bootstrap confidence intervals, and for each pair of agents the "
+            "probability that a run of one does better than a run of the other on a task. "
+            "RUN is a run folder or a folder holding run folders; runs are grouped by the "
+            "agent in their config.json. One robot at a time."
+        ),
+        epilog="Example: safecl compare results/quick/study/halfcheetah --metric total_cost --json cmp.json",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run folders or folders of runs")
+    p.add_argument("--metric", default="final_reward", metavar="NAME",
+                   help="per-task metric: final_reward (default), total_cost, forget_pct, "
+                   "cost_forget, forward_transfer, backward_transfer")
+    p.add_argument("--convention", choices=("paper", "clean", "clean-train"), default="clean",
+                   help="row convention of the metrics (default clean; see safecl metrics --help)")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    p.add_argument("--confidence", type=float, default=0.95, help="interval level (default 0.95)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
+    p.add_argument("--format", choices=("table", "json"), default="table", help="output (default table)")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
+    p.set_defaults(func=_run_compare)
+
+
+def _run_compare(args: argparse.Namespace) -> None:
+    import json
+
+    from safecl import metrics as M
+    from safecl.plots import find_runs, group_by_agent
+    from safecl.stats import compare, run_scores
+
+    if args.reps < 100:
+        raise UsageError(f"--reps must be at least 100, got {args.reps}")
+    if not 0 < args.confidence < 1:
+        raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
+    if args.metric not in M.METRICS:
+        raise UsageError(f"unknown --metric {args.metric!r}; choose from {', '.join(M.METRICS)}")
+    groups = group_by_agent([M.load_run(p) for p in find_runs(args.runs)])
+    scores, tasks = run_scores(groups, args.metric, args.convention)
+    result = compare(scores, tasks, args.metric,
+                     higher_is_better=M.METRIC_BETTER.get(args.metric, "higher") == "higher",
+                     reps=args.reps, confidence=args.confidence, seed=args.seed)
+    text = json.dumps(result.to_json(), indent=2)
+    print(text if args.format == "json" else result.table(), end="\n" if args.format == "json" else "")
+    if args.json:
+        from pathlib import Path
+
+        Path(args.json).write_text(text + "\n")
+        print(f"wrote {args.json}")
+
+
 # --- parser and entry point ---------------------------------------------------------------------
 
 
@@ -464,6 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_eval(sub)
     _add_plot(sub)
+    _add_compare(sub)
     return parser
 
 
