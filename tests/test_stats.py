@@ -12,7 +12,7 @@ def test_iqm_drops_a_quarter_at_each_end():
     assert stats.iqm(np.arange(1, 9)) == pytest.approx(4.5)  # mean of 3..6
     # one wild run moves the mean, not the IQM
     scores = np.array([[10.0, 11.0], [12.0, 13.0], [11.0, 12.0], [1e6, 12.0]])
-    assert stats.iqm(scores) == pytest.approx(np.mean([11, 11, 12, 12]))
+    assert stats.iqm(scores) == pytest.approx(np.mean([11, 12, 12, 12]))  # sorted: 10 11 [11 12 12 12] 13 1e6
     assert np.isnan(stats.iqm(np.array([np.nan])))
 
 
