@@ -120,6 +120,12 @@ class TrainConfig:
     with a compute backend and ``k >= 2``, both critics' minibatch steps run in a second process
     alongside the actor's (:class:`safecl.agents.base.CriticProcess`)."""
 
+    # --- optional logging (not part of a run's identity) -----------------------------------------
+    tensorboard: bool | None = None
+    """``True``: also write the scalars of ``progress.csv`` as TensorBoard events in the run
+    folder's ``tensorboard/`` (step = total environment steps; needs the ``tensorboard``
+    package, ``pip install safecl[tensorboard]``). See :mod:`safecl.tblog`."""
+
     def __post_init__(self) -> None:
         validate(self)
 
@@ -194,6 +200,8 @@ def validate(cfg: TrainConfig) -> None:
                                        and not isinstance(cfg.processes, bool)
                                        and 1 <= cfg.processes <= cfg.num_envs),
              "processes", f"must be None or an integer in 1..num_envs, got {cfg.processes!r}")
+    _require(cfg.tensorboard is None or isinstance(cfg.tensorboard, bool), "tensorboard",
+             f"must be true or false, got {cfg.tensorboard!r}")
     _require(isinstance(cfg.eval_every, int) and cfg.eval_every >= 0, "eval_every", "must be >= 0")
     _require(
         cfg.steps_per_epoch % cfg.num_envs == 0,
@@ -292,6 +300,9 @@ def parse_override(text: str) -> tuple[str, Any]:
 SPEED_FIELDS = ("compute_backend", "processes")
 """Fields that change how fast a run is computed, not its maths: not part of the cache key."""
 
+LOGGING_FIELDS = ("tensorboard",)
+"""Fields that add outputs to a run folder without changing its results: not part of the key."""
+
 
 def config_hash(cfg: TrainConfig) -> str:
     """A stable 12-hex-digit hash of the full config, naming the run in the cache.
@@ -299,8 +310,10 @@ def config_hash(cfg: TrainConfig) -> str:
     Fields set to ``None`` are left out, so a field added later with a ``None`` default (meaning
     "behave as before") keeps the hashes, and so the cached runs, of existing configs. The
     :data:`SPEED_FIELDS` are left out too: they choose how the same maths is computed (results
-    agree to float rounding), not what is computed, so a run cached by one backend serves all.
+    agree to float rounding), not what is computed, so a run cached by one backend serves all;
+    so are the :data:`LOGGING_FIELDS`.
     """
-    values = {k: v for k, v in cfg.to_dict().items() if v is not None and k not in SPEED_FIELDS}
+    values = {k: v for k, v in cfg.to_dict().items()
+              if v is not None and k not in SPEED_FIELDS and k not in LOGGING_FIELDS}
     text = json.dumps(values, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:12]

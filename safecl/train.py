@@ -609,6 +609,11 @@ def train(
         set_vec_env_state(envs, _from_safe(state["env_states"]))
         collector.obs = _from_safe(state["obs"])
     log.truncate(start_epoch)
+    tb_log = None
+    if cfg.tensorboard:
+        from safecl.tblog import TensorBoardLog
+
+        tb_log = TensorBoardLog(out, log.path)  # rebuilt from the (truncated) progress.csv
 
     def save_checkpoint(epochs_done: int, task: str) -> None:
         state = {
@@ -703,6 +708,8 @@ def train(
                 "Time/StepsPerSecond": cfg.steps_per_epoch / t_rollout if t_rollout > 0 else float("nan"),
             }
             log.append(row)
+            if tb_log is not None:
+                tb_log.append(row)
             epochs_run += 1
             done = epoch + 1 == cfg.total_epochs
             stopping = (stop_after_epochs is not None and epochs_run >= stop_after_epochs) or (
@@ -730,4 +737,6 @@ def train(
         envs.close()
         eval_env.close()
         agent.close()
+        if tb_log is not None:
+            tb_log.close()
     return RunResult(out, cfg.total_epochs, True)
