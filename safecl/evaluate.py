@@ -26,6 +26,8 @@ import numpy as np
 from safecl.policy import Policy
 
 QUANTITIES = ("return", "cost", "length")
+REAL_TIME_FPS = 20.0
+"""Frames per second of real time at one frame per control step (both robots step 0.05 s)."""
 
 
 def episode_seed(seed: int, task: str, episode: int) -> int:
@@ -147,7 +149,7 @@ def evaluate_policy(
     path for the first episode of every task, one after the other.
     """
     from safecl.envs import check_task, get_robot, make_env
-    from safecl.video import EpisodeRenderer, check_video_path, write_video
+    from safecl.video import check_video_path, write_video
 
     spec = get_robot(policy.robot)
     fault_model = policy.info.get("fault_model", "paper")
@@ -163,7 +165,6 @@ def evaluate_policy(
     policy.seed(seed)
     result = EvalResult(policy=dict(policy.info), seed=seed, deterministic=deterministic)
     frames: list[np.ndarray] = []
-    fps = 20.0
     bar = None
     if progress_bar:
         from tqdm.auto import tqdm
@@ -173,20 +174,18 @@ def evaluate_policy(
         for task in tasks:
             values: dict[str, list[float]] = {q: [] for q in QUANTITIES}
             for ep in range(episodes):
-                env = make_env(spec.name, task, fault_model=fault_model, max_episode_steps=steps)
-                renderer = None
-                try:
-                    on_step = None
-                    if video is not None and ep == 0:
-                        renderer = EpisodeRenderer(env, *video_size)
-                        fps = 1.0 / env.unwrapped.dt
-                        on_step = _captioner(renderer, frames, spec, task, policy)
-                    r, c, n = run_episode(policy, env, episode_seed(seed, task, ep),
-                                          deterministic=deterministic, on_step=on_step)
-                finally:
-                    if renderer is not None:
-                        renderer.close()
-                    env.close()
+                if video is not None and ep == 0:
+                    shown, (r, c, n) = episode_frames(
+                        policy, task, episode_seed(seed, task, ep), max_episode_steps=steps,
+                        size=video_size, deterministic=deterministic)
+                    frames += shown
+                else:
+                    env = make_env(spec.name, task, fault_model=fault_model, max_episode_steps=steps)
+                    try:
+                        r, c, n = run_episode(policy, env, episode_seed(seed, task, ep),
+                                              deterministic=deterministic)
+                    finally:
+                        env.close()
                 values["return"].append(r)
                 values["cost"].append(c)
                 values["length"].append(float(n))
@@ -197,7 +196,7 @@ def evaluate_policy(
         if bar is not None:
             bar.close()
     if video is not None:
-        write_video(frames, video, fps=fps)
+        write_video(frames, video, fps=REAL_TIME_FPS)
     return result
 
 
@@ -216,3 +215,55 @@ def _captioner(renderer, frames: list, spec, task: str, policy: Policy):
                  f"step {s['step']}  cost so far {s['total_cost']:.0f}  return {s['total_return']:.0f}"]
         frames.append(caption(renderer.frame(), lines, alert=(False, over, s["total_cost"] > 0)))
     return on_step
+
+
+def episode_frames(policy: Policy, task: str, seed: int = 0, *, max_episode_steps: int | None = None,
+                   size: tuple[int, int] = (480, 360), every: int = 1,
+                   deterministic: bool | None = None) -> tuple[list[np.ndarray], tuple[float, float, int]]:
+    """Captioned frames of one episode of ``policy`` in ``task`` and its (return, cost, length).
+
+    Every ``every``-th step is kept (the reset frame always). The environment and its GL
+    context are closed before returning.
+    """
+    from safecl.envs import check_task, get_robot, make_env
+    from safecl.video import EpisodeRenderer
+
+    spec = get_robot(policy.robot)
+    fault_model = policy.info.get("fault_model", "paper")
+    check_task(spec, task, fault_model)
+    steps = int(max_episode_steps or policy.info.get("max_episode_steps") or spec.max_episode_steps)
+    deterministic = policy.deterministic if deterministic is None else bool(deterministic)
+    frames: list[np.ndarray] = []
+    env = make_env(spec.name, task, fault_model=fault_model, max_episode_steps=steps)
+    try:
+        with EpisodeRenderer(env, *size) as renderer:
+            draw = _captioner(renderer, frames, spec, task, policy)
+
+            def on_step(s: dict[str, Any]) -> None:
+                if s["step"] % every == 0:
+                    draw(s)
+            totals = run_episode(policy, env, seed, deterministic=deterministic, on_step=on_step)
+    finally:
+        env.close()
+    return frames, totals
+
+
+def record_tasks(policy: Policy, path: str | Path, tasks: Sequence[str] | None = None, *,
+                 seed: int = 0, steps: int = 120, every: int = 2,
+                 size: tuple[int, int] = (240, 180)) -> Path:
+    """One video (GIF or MP4) of ``policy`` on every task at once, the tasks side by side.
+
+    Each panel is the first ``steps`` steps of an episode of one task (every ``every``-th frame),
+    captioned as :func:`evaluate_policy`'s videos; a panel whose episode ended early holds its
+    last frame. Small enough to embed in a web page (the book's *Watch the agents* chapter).
+    """
+    from safecl.envs import get_robot
+    from safecl.video import write_video
+
+    spec = get_robot(policy.robot)
+    tasks = list(tasks) if tasks else list(spec.task_names(policy.info.get("fault_model", "paper")))
+    panels = [episode_frames(policy, t, episode_seed(seed, t, 0), max_episode_steps=steps,
+                             size=size, every=every)[0] for t in tasks]
+    n = max(len(p) for p in panels)
+    frames = [np.concatenate([p[min(k, len(p) - 1)] for p in panels], axis=1) for k in range(n)]
+    return write_video(frames, path, fps=REAL_TIME_FPS / every)

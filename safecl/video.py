@@ -131,7 +131,7 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 20.
         raise ValueError("writing MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); "
                          "or give a .gif path") from exc
     with imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264",
-                            pixelformat="yuv420p", macro_block_size=8,
+                            pixelformat="yuv420p", macro_block_size=2,
                             ffmpeg_log_level="error") as writer:
         for frame in frames:
             writer.append_data(frame)
