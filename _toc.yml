@@ -10,6 +10,7 @@ parts:
       - file: book/generated/validation
       - file: book/generated/results_halfcheetah
       - file: book/generated/results_ant
+      - file: book/generated/watch
       - file: book/generated/lambda_study
       - file: book/generated/performance
   - caption: Using safecl

@@ -511,7 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="safecl",
         description=(
             "Safe continual RL on MuJoCo robots that lose legs: train agents, compute the "
-            "paper's metrics, render the tasks, run study grids."
+            "paper's metrics, render the tasks, run study grids; evaluate, watch, plot and "
+            "compare trained runs."
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -43,7 +43,7 @@ def built_book(tmp_path_factory) -> Path:
 
 def test_pipeline_builds_every_chapter(built_book):
     for page in ("index", "book/method", "book/generated/tasks", "book/generated/results_halfcheetah",
-                 "book/generated/results_ant", "book/generated/lambda_study",
+                 "book/generated/results_ant", "book/generated/watch", "book/generated/lambda_study",
                  "book/generated/performance", "book/reproducing"):
         assert (built_book / f"{page}.html").exists(), page
     text = (built_book / "book" / "generated" / "results_halfcheetah.html").read_text()
@@ -118,3 +118,22 @@ def test_results_page_has_tables_and_figures(built_book, browser, server):
     shots.mkdir(parents=True, exist_ok=True)
     browser.save_screenshot(str(shots / "results_halfcheetah.png"))
     assert (shots / "results_halfcheetah.png").stat().st_size > 10_000
+
+
+def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
+    """The smoke runs are trained by the pipeline with policy snapshots, so every agent of both
+    robots has a video, and each one really plays in the browser (decoded frames, time moves)."""
+    import time
+
+    from selenium.webdriver.common.by import By
+
+    browser.get(urljoin(server, "book/generated/watch.html"))
+    videos = browser.find_elements(By.TAG_NAME, "video")
+    assert len(videos) == 12, "one video per agent and robot"
+    time.sleep(1.5)
+    for video in videos:
+        state = browser.execute_script(
+            "const v = arguments[0]; v.muted = true; v.play();"
+            "return [v.readyState, v.videoWidth, v.duration, v.error ? v.error.code : 0]", video)
+        assert state[0] >= 2 and state[1] > 0 and state[2] > 1 and state[3] == 0, state
+    assert "Not shown" not in browser.page_source

@@ -53,6 +53,8 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"],
                     title="Results: HalfCheetah"),
         NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"], title="Results: Ant"),
+        NotebookJob("watch", "watch", {}, study["halfcheetah"] + study["ant"],
+                    read_globs=(f"results/{profile}/study/*/*/seed0-*/policies/last.pt",)),
         NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
                     read_globs=("benchmarks/results/*core.json",
