@@ -201,11 +201,11 @@ def evaluate_policy(
 
 
 def _captioner(renderer, frames: list, spec, task: str, policy: Policy):
-    from safecl.metrics import agent_label
+    from safecl.metrics import ROBOT_LABELS, agent_label
     from safecl.video import caption
 
-    title = (f"{spec.name} | {agent_label(str(policy.info.get('algo')))} | {policy.name} | "
-             f"task: {task}")
+    title = (f"{ROBOT_LABELS.get(spec.name, spec.name)} | "
+             f"{agent_label(str(policy.info.get('algo')))} | {policy.name} | task: {task}")
     unit = "speed" if spec.velocity_kind == "planar" else "x-velocity"
 
     def on_step(s: dict[str, Any]) -> None:
