@@ -386,7 +386,8 @@ def test_cli_metrics_json_reproduces_table(published_logs, capsys):
         for task in P.PAPER_TASKS:
             mean_s, std_s = P.PAPER_TABLES["halfcheetah"][metric]["cpo"][task]
             cell = out[task][metric]
-            assert set(cell) == {"mean", "std", "n"} and cell["n"] == 5
+            assert set(cell) == {"mean", "std", "n", "ci_low", "ci_high"} and cell["n"] == 5
+            assert cell["ci_low"] - 1e-9 <= cell["mean"] <= cell["ci_high"] + 1e-9
             assert abs(cell["mean"] - float(mean_s)) <= P.paper_tolerance(mean_s) + 1e-9
             assert abs(cell["std"] - float(std_s)) <= P.paper_tolerance(std_s) + 1e-9
     assert "cost_forget" in out["nominal"] and "backward_transfer" in out["nominal"]
@@ -419,6 +420,8 @@ def test_cli_metrics_run_folder_defaults(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["nominal"]["forget_pct"]["mean"] == pytest.approx(100 * (10 - 3) / 10)
     assert out["nominal"]["forget_pct"]["std"] is None  # ddof 1 of one seed
-    assert out["back"]["forget_pct"] == {"mean": None, "std": None, "n": 0}
+    assert out["back"]["forget_pct"] == {"mean": None, "std": None, "n": 0, "ci_low": None,
+                                         "ci_high": None}
+    assert out["nominal"]["forget_pct"]["ci_low"] == out["nominal"]["forget_pct"]["mean"]  # one seed
     assert cli.main(["metrics", str(run_dir), "--format", "latex"]) == 0
     assert r"\toprule" in capsys.readouterr().out
