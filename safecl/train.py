@@ -23,8 +23,8 @@ for its config and resumes exactly.
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
 ``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the end of every
-task visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`). Checkpoints hold everything the next epoch depends on (networks,
-optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
+task visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`). Checkpoints
+hold everything the next epoch depends on (networks, optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
 position), are written atomically, and load with ``torch.load(weights_only=True)``; a run killed
 at any moment and resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns
 aside).
@@ -639,7 +639,7 @@ def train(
         # The actor and normaliser alone, small enough to commit (see safecl.policy).
         space = envs.single_action_space
         save_policy(policy_state(agent.model, normalizer, cfg, space.low, space.high, task=task,
-                                 visit=name, epoch=epochs_done,
+                                 epoch=epochs_done,
                                  total_steps=epochs_done * cfg.steps_per_epoch,
                                  config_hash=config_hash(cfg)),
                     out / POLICY_DIR / f"{name}.pt")
