@@ -21,13 +21,13 @@ maths up to float rounding; ``processes`` steps the envs in several processes, b
 for its config and resumes exactly.
 
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
-``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
-``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the end of every
-task visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`). Checkpoints
-hold everything the next epoch depends on (networks, optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
-position), are written atomically, and load with ``torch.load(weights_only=True)``; a run killed
-at any moment and resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns
-aside).
+``progress.csv`` (one row per epoch, SafePO's column names where they mean the same),
+``status.json``, ``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the
+end of every task visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`).
+Checkpoints hold everything the next epoch depends on (networks, optimisers, normaliser, EWC
+memory, Lagrange state, RNG states, simulator states, schedule position), are written
+atomically, and load with ``torch.load(weights_only=True)``; a run killed at any moment and
+resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns aside).
 """
 
 from __future__ import annotations
