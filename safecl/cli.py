@@ -341,7 +341,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
         description=(
             "Load a policy snapshot of RUN (a run folder) and run it for N episodes on each task "
             "in fresh environments; print return, cost (steps above the speed limit) and episode "
-            "length per task: mean, std and a bootstrap 95%% confidence interval of the mean. "
+            "length per task: mean, std and a bootstrap 95% confidence interval of the mean. "
             "Snapshots: 'last' and one per task visit, e.g. visit3-front (see safecl.policy)."
         ),
         epilog="Example: safecl eval runs/x --checkpoint visit1-back --tasks nominal,back "
