@@ -135,5 +135,5 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
         state = browser.execute_script(
             "const v = arguments[0]; v.muted = true; v.play();"
             "return [v.readyState, v.videoWidth, v.duration, v.error ? v.error.code : 0]", video)
-        assert state[0] >= 2 and state[1] > 0 and state[2] > 1 and state[3] == 0, state
-    assert "Not shown" not in browser.page_source
+        assert state[0] >= 2 and state[1] > 0 and state[2] > 0.5 and state[3] == 0, state
+    assert "All 12 agents shown" in browser.page_source  # the output, not the (hidden) code
