@@ -102,8 +102,13 @@ def _add_metrics(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--format", choices=("table", "markdown", "html", "latex", "json"), default="table",
         help="output: aligned text (default), Markdown, HTML, LaTeX (booktabs), or JSON "
-        '{task: {metric: {"mean", "std", "n"}}}',
+        '{task: {metric: {"mean", "std", "n", "ci_low", "ci_high"}}}',
     )
+    p.add_argument(
+        "--confidence", type=float, default=0.95, metavar="C",
+        help="level of the percentile bootstrap interval of the mean over seeds (default 0.95)",
+    )
+    p.add_argument("--no-ci", action="store_true", help="tables without the confidence intervals")
     p.add_argument(
         "--ddof", type=int, default=0, choices=(0, 1),
         help="delta degrees of freedom of the std over seeds (default 0, as the paper)",
@@ -137,7 +142,9 @@ def _run_metrics(args: argparse.Namespace) -> None:
     if epochs is None and not any(M.TASK_INDEX in r.progress.columns for r in runs):
         epochs = M.PAPER_EPOCHS_PER_TASK
     per_seed = [M.task_metrics(r, sequence, epochs, args.convention) for r in runs]
-    agg = M.aggregate(per_seed, ddof=args.ddof)
+    if not 0 < args.confidence < 1:
+        raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
+    agg = M.aggregate(per_seed, ddof=args.ddof, confidence=args.confidence)
     if args.format == "json":
         print(json.dumps(M.to_json_summary(agg), indent=2))
         return
@@ -147,9 +154,12 @@ def _run_metrics(args: argparse.Namespace) -> None:
     caption = (
         f"{M.agent_label(agent)}"
         + (f" on {M.ROBOT_LABELS.get(robot, robot)}" if robot else "")
-        + f": mean ± std (ddof={args.ddof}) over {len(runs)} seed(s), convention {args.convention}"
+        + f": mean ± std (ddof={args.ddof})"
+        + ("" if args.no_ci else f" [{args.confidence:.0%} bootstrap CI of the mean]")
+        + f" over {len(runs)} seed(s), convention {args.convention}"
     )
-    table = M.metrics_table(frame, metrics=M.METRICS, bold_best=False, caption=caption)
+    table = M.metrics_table(frame, metrics=M.METRICS, bold_best=False, caption=caption,
+                            show_ci=not args.no_ci)
     print(table.to(args.format), end="")
 
 
@@ -323,6 +333,178 @@ def _run_bench(args: argparse.Namespace) -> None:
         print(f"wrote {args.json}")
 
 
+# --- safecl eval --------------------------------------------------------------------------------
+
+
+def _add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a trained run's policy per task (return, cost, length; optional video)",
+        description=(
+            "Load a policy snapshot of RUN (a run folder) and run it for N episodes on each task "
+            "in fresh environments; print return, cost (steps above the speed limit) and episode "
+            "length per task: mean, std and a bootstrap 95% confidence interval of the mean. "
+            "Snapshots: 'last' and one per task visit, e.g. visit3-front (see safecl.policy)."
+        ),
+        epilog="Example: safecl eval runs/x --checkpoint visit1-back --tasks nominal,back "
+        "--episodes 10 --json eval.json --video x.mp4",
+    )
+    p.add_argument("run", metavar="RUN", help="run folder (with policies/)")
+    p.add_argument("--checkpoint", default="last", metavar="NAME",
+                   help="policy snapshot: last (default), visit<k>-<task> or a .pt path; "
+                   "--list-checkpoints shows them")
+    p.add_argument("--list-checkpoints", action="store_true", help="list the run's snapshots and exit")
+    p.add_argument("--tasks", default=None, metavar="T1,T2",
+                   help="comma list of tasks (default: nominal and the robot's leg-loss tasks)")
+    p.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes per task (default 10)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the episodes (default 0)")
+    p.add_argument("--stochastic", action="store_true",
+                   help="sample actions from the Gaussian policy (default: its mean)")
+    p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
+                   help="episode time limit (default: the run's)")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
+    p.add_argument("--video", default=None, metavar="FILE",
+                   help="write one episode per task as a captioned video: .mp4 or .gif")
+    p.add_argument("--size", default="480x360", metavar="WxH", help="video frame size (default 480x360)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_eval)
+
+
+def _run_eval(args: argparse.Namespace) -> None:
+    from safecl.evaluate import evaluate_policy
+    from safecl.policy import list_policies, load_policy
+    from safecl.video import check_video_path
+
+    if args.list_checkpoints:
+        names = list_policies(args.run)
+        print("\n".join(names) if names else f"{args.run}: no policy snapshots")
+        return
+    if args.episodes < 1:
+        raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.max_episode_steps is not None and args.max_episode_steps < 1:
+        raise UsageError(f"--max-episode-steps must be at least 1, got {args.max_episode_steps}")
+    if args.video:
+        check_video_path(args.video)
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--size must be WIDTHxHEIGHT, e.g. 480x360, got {args.size!r}") from None
+    if not (16 <= width <= 4096 and 16 <= height <= 4096) or width % 2 or height % 2:
+        raise UsageError(f"--size needs even sides between 16 and 4096, got {args.size!r}")
+    tasks = _comma_list(args.tasks) if args.tasks else None
+    policy = load_policy(args.run, args.checkpoint)
+    result = evaluate_policy(policy, tasks, args.episodes, args.seed,
+                             deterministic=not args.stochastic,
+                             max_episode_steps=args.max_episode_steps, video=args.video,
+                             video_size=(width, height), progress_bar=not args.no_progress)
+    info = policy.info
+    print(f"{info['robot']} / {info['algo']} / seed {info['seed']}: policy {policy.name!r} "
+          f"(epoch {info['epoch']}, {info['total_steps']} steps, trained last on "
+          f"{info['task']!r}); {'stochastic' if args.stochastic else 'deterministic'} actions, "
+          f"{args.episodes} episode(s) per task, seed {args.seed}")
+    print(result.table(), end="")
+    if args.json:
+        print(f"wrote {result.write_json(args.json)}")
+    if args.video:
+        print(f"wrote {args.video}")
+
+
+# --- safecl plot --------------------------------------------------------------------------------
+
+
+def _add_plot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plot",
+        help="learning curves of runs, grouped by agent, into a PNG, SVG or PDF",
+        description=(
+            "Plot a per-epoch quantity of the runs over environment steps: the task stretches "
+            "shaded and named, the runs of one agent as their mean with a +-1 std band, one "
+            "colour per agent. RUN is a run folder, a progress.csv, or a folder holding run "
+            "folders (e.g. results/quick/study/halfcheetah). One robot per figure."
+        ),
+        epilog="Example: safecl plot results/quick/study/halfcheetah --out cheetah_cost.svg --metric cost",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run folders or folders of runs")
+    p.add_argument("--out", required=True, metavar="FILE", help="output figure: .png, .svg or .pdf")
+    p.add_argument("--metric", default="return", metavar="NAME",
+                   help="return (default), cost, length, or any column of progress.csv, "
+                   "e.g. Eval/nominal/EpRet")
+    p.add_argument("--smooth", type=int, default=1, metavar="K",
+                   help="centred moving average over K epochs (default 1: none)")
+    p.add_argument("--log-y", action="store_true", help="symmetric log scale on the y axis")
+    p.add_argument("--title", default=None, help="figure title (default: robot and number of runs)")
+    p.set_defaults(func=_run_plot)
+
+
+def _run_plot(args: argparse.Namespace) -> None:
+    from safecl.plots import plot_runs
+
+    if args.smooth < 1:
+        raise UsageError(f"--smooth must be at least 1, got {args.smooth}")
+    path = plot_runs(args.runs, args.out, args.metric, smooth=args.smooth, title=args.title,
+                     log_y=args.log_y)
+    print(f"wrote {path}")
+
+
+# --- safecl compare -----------------------------------------------------------------------------
+
+
+def _add_compare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="compare agents: IQM, mean, median with stratified bootstrap CIs, P(improvement)",
+        description=(
+            "Compare agents over their runs with the aggregate statistics of Agarwal et al. "
+            "(2021, rliable): per run and task one score (a per-task metric of safecl metrics), "
+            "then per agent the interquartile mean, mean and median over all run-task scores "
+            "with stratified bootstrap confidence intervals, and for each pair of agents the "
+            "probability that a run of one does better than a run of the other on a task. "
+            "RUN is a run folder or a folder holding run folders; runs are grouped by the "
+            "agent in their config.json. One robot at a time."
+        ),
+        epilog="Example: safecl compare results/quick/study/halfcheetah --metric total_cost --json cmp.json",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run folders or folders of runs")
+    p.add_argument("--metric", default="final_reward", metavar="NAME",
+                   help="per-task metric: final_reward (default), total_cost, forget_pct, "
+                   "cost_forget, forward_transfer, backward_transfer")
+    p.add_argument("--convention", choices=("paper", "clean", "clean-train"), default="clean",
+                   help="row convention of the metrics (default clean; see safecl metrics --help)")
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    p.add_argument("--confidence", type=float, default=0.95, help="interval level (default 0.95)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
+    p.add_argument("--format", choices=("table", "json"), default="table", help="output (default table)")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
+    p.set_defaults(func=_run_compare)
+
+
+def _run_compare(args: argparse.Namespace) -> None:
+    import json
+
+    from safecl import metrics as M
+    from safecl.plots import find_runs, group_by_agent
+    from safecl.stats import compare, run_scores
+
+    if args.reps < 100:
+        raise UsageError(f"--reps must be at least 100, got {args.reps}")
+    if not 0 < args.confidence < 1:
+        raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
+    if args.metric not in M.METRICS:
+        raise UsageError(f"unknown --metric {args.metric!r}; choose from {', '.join(M.METRICS)}")
+    groups = group_by_agent([M.load_run(p) for p in find_runs(args.runs)])
+    scores, tasks = run_scores(groups, args.metric, args.convention)
+    result = compare(scores, tasks, args.metric,
+                     higher_is_better=M.METRIC_BETTER.get(args.metric, "higher") == "higher",
+                     reps=args.reps, confidence=args.confidence, seed=args.seed)
+    text = json.dumps(result.to_json(), indent=2)
+    print(text if args.format == "json" else result.table(), end="\n" if args.format == "json" else "")
+    if args.json:
+        from pathlib import Path
+
+        Path(args.json).write_text(text + "\n")
+        print(f"wrote {args.json}")
+
+
 # --- parser and entry point ---------------------------------------------------------------------
 
 
@@ -331,7 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="safecl",
         description=(
             "Safe continual RL on MuJoCo robots that lose legs: train agents, compute the "
-            "paper's metrics, render the tasks, run study grids."
+            "paper's metrics, render the tasks, run study grids; evaluate, watch, plot and "
+            "compare trained runs."
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -342,6 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_metrics(sub)
     _add_bench(sub)
     _add_reference(sub)
+    _add_eval(sub)
+    _add_plot(sub)
+    _add_compare(sub)
     return parser
 
 

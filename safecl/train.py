@@ -21,12 +21,13 @@ maths up to float rounding; ``processes`` steps the envs in several processes, b
 for its config and resumes exactly.
 
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
-``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
-and ``checkpoints/last.pt``. Checkpoints hold everything the next epoch depends on (networks,
-optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
-position), are written atomically, and load with ``torch.load(weights_only=True)``; a run killed
-at any moment and resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns
-aside).
+``progress.csv`` (one row per epoch, SafePO's column names where they mean the same),
+``status.json``, ``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the
+end of every task visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`).
+Checkpoints hold everything the next epoch depends on (networks, optimisers, normaliser, EWC
+memory, Lagrange state, RNG states, simulator states, schedule position), are written
+atomically, and load with ``torch.load(weights_only=True)``; a run killed at any moment and
+resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns aside).
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ from safecl.envs import (
     set_vec_env_state,
     set_vec_task,
 )
+from safecl.policy import POLICY_DIR, policy_state, save_policy, snapshot_name
 
 TIMING_PREFIX = "Time/"
 """Columns that measure wall time; everything else in progress.csv is deterministic."""
@@ -638,6 +640,11 @@ def train(
         set_vec_env_state(envs, _from_safe(state["env_states"]))
         collector.obs = _from_safe(state["obs"])
     log.truncate(start_epoch)
+    tb_log = None
+    if cfg.tensorboard:
+        from safecl.tblog import TensorBoardLog
+
+        tb_log = TensorBoardLog(out, log.path)  # rebuilt from the (truncated) progress.csv
 
     def save_checkpoint(epochs_done: int, task: str) -> None:
         state = {
@@ -654,9 +661,19 @@ def train(
         buf = io.BytesIO()
         torch.save(state, buf)
         _atomic_write_bytes(ckpt_path, buf.getvalue())
+        save_policy_snapshot("last", epochs_done, task)
         _atomic_write_text(out / "status.json", json.dumps(
             {"state": "finished" if epochs_done == cfg.total_epochs else "running",
              "epoch": epochs_done, "total_epochs": cfg.total_epochs}))
+
+    def save_policy_snapshot(name: str, epochs_done: int, task: str) -> None:
+        # The actor and normaliser alone, small enough to commit (see safecl.policy).
+        space = envs.single_action_space
+        save_policy(policy_state(agent.model, normalizer, cfg, space.low, space.high, task=task,
+                                 epoch=epochs_done,
+                                 total_steps=epochs_done * cfg.steps_per_epoch,
+                                 config_hash=config_hash(cfg)),
+                    out / POLICY_DIR / f"{name}.pt")
 
     segments = schedule.segments()
     visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(segments)}
@@ -722,10 +739,14 @@ def train(
                 "Time/StepsPerSecond": cfg.steps_per_epoch / t_rollout if t_rollout > 0 else float("nan"),
             }
             log.append(row)
+            if tb_log is not None:
+                tb_log.append(row)
             epochs_run += 1
             done = epoch + 1 == cfg.total_epochs
             stopping = (stop_after_epochs is not None and epochs_run >= stop_after_epochs) or (
                 should_stop is not None and should_stop())
+            if last_of_visit:
+                save_policy_snapshot(snapshot_name(index, task), epoch + 1, task)
             if done or last_of_visit or stopping or (epoch + 1) % cfg.checkpoint_every == 0:
                 save_checkpoint(epoch + 1, task)
             if on_epoch is not None:
@@ -747,4 +768,6 @@ def train(
         envs.close()
         eval_env.close()
         agent.close()
+        if tb_log is not None:
+            tb_log.close()
     return RunResult(out, cfg.total_epochs, True)

@@ -27,3 +27,15 @@ def published_logs() -> Path:
     if path is None:
         pytest.skip(f"published logs not found: {reference.HOW_TO_GET}")
     return path
+
+
+@pytest.fixture(scope="session")
+def trained_run(tmp_path_factory):
+    """A smoke-scale HalfCheetah run (3 visits of 2 epochs, seconds) with its policy snapshots."""
+    from safecl.config import profile_config
+    from safecl.train import train
+
+    cfg = profile_config("smoke", robot="halfcheetah", algo="ppo-lag")
+    out = tmp_path_factory.mktemp("trained") / "run"
+    train(cfg, out, progress_bar=False)
+    return cfg, out
