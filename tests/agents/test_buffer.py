@@ -49,8 +49,10 @@ def test_standardize_gives_zero_mean_unit_std(values):
     if x.std(unbiased=False) < 1e-3:
         return
     z = standardize(x)
+    s = x.std(unbiased=False).item()
     assert z.mean().item() == pytest.approx(0.0, abs=1e-9)
-    assert z.std(unbiased=False).item() == pytest.approx(1.0, abs=1e-6)
+    # The 1e-8 in the denominator makes the std s / (s + 1e-8), not exactly 1.
+    assert z.std(unbiased=False).item() == pytest.approx(s / (s + 1e-8), rel=1e-12)
 
 
 def test_buffer_finish_standardizes_reward_and_centres_cost_advantages():
