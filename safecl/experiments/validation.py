@@ -20,6 +20,7 @@ with a checkpoint written, so rerunning the same command carries on.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path
@@ -105,7 +106,9 @@ def parity_table(ours: Mapping[tuple[str, str], Sequence[M.Run]],
             if len(mine) == 0 or len(theirs) < 2:
                 continue
             spread = theirs.std(ddof=1)
-            z = (mine.mean() - theirs.mean()) / spread if spread > 0 else float("nan")
+            gap = mine.mean() - theirs.mean()
+            # All the authors' seeds equal (e.g. 40 of 40 passes): the check is equality.
+            z = gap / spread if spread > 0 else (0.0 if gap == 0 else math.copysign(math.inf, gap))
             t, df = welch(mine, theirs) if len(mine) >= 2 else (float("nan"), float("nan"))
             rows.append({"robot": key[0], "agent": key[1], "epoch": epoch,
                          "ours": mine.mean(), "ours std": mine.std(ddof=1) if len(mine) > 1 else 0.0,

@@ -38,6 +38,10 @@ def test_parity_table_by_hand():
     assert row["welch df"] == pytest.approx((v1 + v2) ** 2 / (v1**2 / 1 + v2**2 / 2))
     far = V.parity_table({("halfcheetah", "cpo"): [_run([0, 50.0])]}, theirs, "return", (2,))
     assert far.iloc[0]["z"] == pytest.approx(3.0) and not far.iloc[0]["within"]
+    # The authors' seeds all equal: within only if ours is equal too.
+    same = {("halfcheetah", "cpo"): [M.Run(progress=pd.DataFrame({M.RETURN: [40.0]})) for _ in range(5)]}
+    assert V.parity_table({("halfcheetah", "cpo"): [_run([40.0])]}, same, "return", (1,)).iloc[0]["within"]
+    assert not V.parity_table({("halfcheetah", "cpo"): [_run([39.0])]}, same, "return", (1,)).iloc[0]["within"]
 
 
 def test_load_validation_runs_groups_seeds_by_robot_and_agent(tmp_path):
