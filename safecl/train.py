@@ -33,11 +33,9 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import os
 import platform
-import shutil
 import subprocess
 import time
 from collections import deque
@@ -62,6 +60,19 @@ from safecl.envs import (
     set_vec_env_state,
     set_vec_task,
 )
+from safecl.runfolder import (
+    FolderLock,
+    RunFolderError,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_out_path,
+    config_from_document,
+    encode_checkpoint,
+    open_run,
+    read_json_object,
+    read_status,
+    write_status,
+)
 
 TIMING_PREFIX = "Time/"
 """Columns that measure wall time; everything else in progress.csv is deterministic."""
@@ -69,10 +80,6 @@ TIMING_PREFIX = "Time/"
 
 class NonFiniteLossError(FloatingPointError):
     """A loss became NaN or infinite; the run stops and its last good checkpoint is kept."""
-
-
-class RunFolderError(FileExistsError):
-    """The output folder holds something a new run must not overwrite."""
 
 
 # --- episode bookkeeping ------------------------------------------------------------------------
@@ -424,63 +431,20 @@ def run_config_document(cfg: TrainConfig) -> dict[str, Any]:
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
     """The :class:`TrainConfig` stored in a run folder's ``config.json``."""
-    doc = json.loads((Path(run_dir) / "config.json").read_text())
-    from dataclasses import fields
-
-    names = {f.name for f in fields(TrainConfig)}
-    return TrainConfig.from_dict({k: v for k, v in doc.items() if k in names})
+    path = Path(run_dir) / "config.json"
+    return config_from_document(read_json_object(path), path)
 
 
 def run_status(run_dir: str | Path) -> dict[str, Any]:
-    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder."""
-    path = Path(run_dir) / "status.json"
-    if not path.exists():
-        return {"state": "missing", "epoch": 0}
-    return json.loads(path.read_text())
+    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder.
+
+    A ``status.json`` that cannot be read raises :class:`~safecl.runfolder.CorruptFileError`.
+    """
+    return read_status(run_dir)
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    _atomic_write_bytes(path, text.encode())
-
-
-def _prepare_run_folder(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool) -> bool:
-    """Check what ``out`` holds; return True when there is a checkpoint to resume from."""
-    config_file = out / "config.json"
-    if out.exists() and any(out.iterdir()):
-        if overwrite:
-            if not config_file.exists() and not (out / "progress.csv").exists():
-                raise RunFolderError(f"{out} is not empty and is not a run folder; refusing to delete it")
-            shutil.rmtree(out)
-        elif not config_file.exists():
-            raise RunFolderError(f"{out} is not empty and holds no run; choose another --out")
-        else:
-            existing = load_run_config(out)
-            status = run_status(out)
-            if existing != cfg:
-                diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
-                raise RunFolderError(
-                    f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it"
-                )
-            if status["state"] == "finished" and not resume:
-                raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")
-            if not resume:
-                raise RunFolderError(
-                    f"{out} holds an unfinished run of this config (epoch {status.get('epoch', 0)});"
-                    " use --resume to continue it or --overwrite to start again"
-                )
-            return (out / "checkpoints" / "last.pt").exists()
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
-    _atomic_write_text(config_file, json.dumps(run_config_document(cfg), indent=2))
-    return False
+_atomic_write_bytes = atomic_write_bytes
+_atomic_write_text = atomic_write_text
 
 
 def _to_safe(obj: Any) -> Any:
@@ -507,41 +471,79 @@ def _from_safe(obj: Any) -> Any:
 
 
 class ProgressLog:
-    """``progress.csv``: one row per epoch, fixed columns, flushed every epoch."""
+    """``progress.csv``: one row per epoch, fixed columns, each row fsynced as it is written.
 
-    def __init__(self, path: Path) -> None:
+    The log keeps its own text (header and rows, as written) so that every checkpoint can carry a
+    copy of it: a resume restores rows the file lost (:func:`safecl.runfolder.open_run`).
+    """
+
+    def __init__(self, path: Path, lines: list[str] | None = None) -> None:
         self.path = path
-        self.columns: list[str] | None = None
+        self.lines: list[str] = list(lines or [])
+        self.columns: list[str] | None = next(csv.reader([self.lines[0]])) if self.lines else None
 
-    def truncate(self, epochs: int) -> None:
-        """Keep the first ``epochs`` rows (resume after a crash drops rows past the checkpoint)."""
-        if not self.path.exists():
-            return
-        with open(self.path, newline="") as fh:
-            rows = list(csv.reader(fh))
-        if not rows:
-            return
-        self.columns = rows[0]
-        buf = io.StringIO()
-        csv.writer(buf).writerows(rows[: epochs + 1])
-        _atomic_write_text(self.path, buf.getvalue())
+    def rewrite(self) -> None:
+        """Make the file hold exactly the kept lines (the rows up to the resumed checkpoint)."""
+        _atomic_write_text(self.path, "".join(self.lines))
+
+    def text(self) -> str:
+        return "".join(self.lines)
 
     def append(self, row: dict[str, Any]) -> None:
-        new_file = self.columns is None or not self.path.exists()
+        new_file = self.columns is None
         if new_file:
             self.columns = list(row)
         missing = set(row) ^ set(self.columns)
         if missing:
             raise RuntimeError(f"progress row columns changed: {sorted(missing)}")
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=self.columns)
+        if new_file:
+            writer.writeheader()
+        writer.writerow({k: repr(float(v)) if isinstance(v, (float, np.floating)) else v
+                         for k, v in row.items()})
+        text = buf.getvalue()
         with open(self.path, "w" if new_file else "a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.columns)
-            if new_file:
-                writer.writeheader()
-            writer.writerow({k: repr(float(v)) if isinstance(v, (float, np.floating)) else v
-                             for k, v in row.items()})
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.lines.extend(text.splitlines(keepends=True))
 
 
 # --- the loop -----------------------------------------------------------------------------------
+
+
+class _non_finite_guard:
+    """Turns a numerical blow-up inside an epoch into one :class:`NonFiniteLossError`.
+
+    The agents raise ``FloatingPointError`` for a non-finite loss; on the plain path a NaN or an
+    infinity in the actor reaches ``torch.distributions.Normal`` first, whose ``ValueError``
+    carries a whole tensor dump. Either way the error names the epoch and the checkpoint kept,
+    in one line.
+    """
+
+    def __init__(self, agent: Agent, ckpt_path: Path, epoch: int) -> None:
+        self.agent, self.ckpt_path, self.epoch = agent, ckpt_path, epoch
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, exc, tb) -> bool:  # noqa: ANN001
+        if exc is None or isinstance(exc, NonFiniteLossError):
+            return False
+        non_finite = isinstance(exc, FloatingPointError) or (
+            isinstance(exc, ValueError) and ("invalid values" in str(exc) or not all(
+                torch.isfinite(p).all() for p in self.agent.model.parameters())))
+        if not non_finite:
+            return False
+        first = str(exc).splitlines()[0].rstrip(":")
+        if len(first) > 160:
+            first = first[:157] + "..."
+        kept = (f"its last good checkpoint is kept in {self.ckpt_path}" if self.ckpt_path.exists()
+                else "no checkpoint had been written yet")
+        raise NonFiniteLossError(
+            f"non-finite values in epoch {self.epoch} ({first}); the run stopped and {kept}; "
+            "lower the learning rates or check the config") from exc
 
 
 @dataclass
@@ -564,17 +566,43 @@ def train(
 ) -> RunResult:
     """Train ``cfg`` into the run folder ``out``; see the module docstring for the folder.
 
-    ``resume`` continues from the last checkpoint (a finished run is returned as is);
-    ``overwrite`` replaces whatever run the folder holds. ``stop_after_epochs`` ends the call
-    early, and ``should_stop()`` (polled after every epoch, e.g. set by a SIGTERM handler) ends it
-    when it returns True; both checkpoint first, so a later ``resume`` carries on exactly.
-    ``on_epoch`` receives each row.
+    ``resume`` continues from the last checkpoint (a finished run is returned as is) after
+    verifying it (:func:`safecl.runfolder.open_run`: checksum, config hash, log and status);
+    ``overwrite`` replaces the run the folder holds, and nothing that is not a run. The call
+    holds the folder's writer lock throughout (:class:`~safecl.runfolder.RunBusyError` if another
+    process has it). ``stop_after_epochs`` ends the call early, and ``should_stop()`` (polled
+    before the first epoch and after every epoch, e.g. set by a SIGTERM handler) ends it when it
+    returns True; both checkpoint first, so a later ``resume`` carries on exactly. ``on_epoch``
+    receives each row.
     """
-    out = Path(out)
-    has_checkpoint = _prepare_run_folder(cfg, out, resume, overwrite)
-    status = run_status(out)
-    if status["state"] == "finished":
-        return RunResult(out, status["epoch"], True)
+    out = check_out_path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = FolderLock(out).acquire()
+    try:
+        return _train_locked(cfg, out, resume=resume, overwrite=overwrite, progress_bar=progress_bar,
+                             stop_after_epochs=stop_after_epochs, should_stop=should_stop,
+                             on_epoch=on_epoch)
+    finally:
+        lock.release()
+
+
+def _train_locked(
+    cfg: TrainConfig,
+    out: Path,
+    *,
+    resume: bool,
+    overwrite: bool,
+    progress_bar: bool,
+    stop_after_epochs: int | None,
+    should_stop: Callable[[], bool] | None,
+    on_epoch: Callable[[dict[str, Any]], None] | None,
+) -> RunResult:
+    """:func:`train` once the folder's lock is held."""
+    opened = open_run(cfg, out, resume, overwrite, run_config_document)
+    if opened.finished:
+        return RunResult(out, cfg.total_epochs, True)
+    if should_stop is not None and should_stop():  # e.g. Ctrl-C during start-up: nothing to save
+        return RunResult(out, opened.start_epoch, False)
 
     torch.set_num_threads(cfg.torch_threads)
     schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
@@ -591,13 +619,13 @@ def train(
     action_generator = torch.Generator().manual_seed(cfg.seed)
     obs, _ = envs.reset(seed=cfg.seed)
     collector = Collector(cfg, envs, agent, normalizer, tracker, action_generator, obs)
-    log = ProgressLog(out / "progress.csv")
+    log = ProgressLog(out / "progress.csv", opened.log_lines)
     ckpt_path = out / "checkpoints" / "last.pt"
 
     start_epoch = 0
     fast = cfg.compute_backend is not None  # the fast path's updates flush subnormals
-    if has_checkpoint:
-        state = torch.load(ckpt_path, weights_only=True)
+    if opened.state is not None:
+        state = opened.state
         start_epoch = int(state["epoch"])
         agent.load_state_dict(state["agent"])
         normalizer.load_state_dict(_from_safe(state["normalizer"]))
@@ -606,7 +634,7 @@ def train(
         set_vec_task(envs, state["task"])
         set_vec_env_state(envs, _from_safe(state["env_states"]))
         collector.obs = _from_safe(state["obs"])
-    log.truncate(start_epoch)
+    log.rewrite()
 
     def save_checkpoint(epochs_done: int, task: str) -> None:
         state = {
@@ -619,13 +647,11 @@ def train(
             "env_states": _to_safe(get_vec_env_state(envs)),
             "obs": _to_safe(collector.obs),
             "config_hash": config_hash(cfg),
+            "progress_csv": log.text(),
         }
-        buf = io.BytesIO()
-        torch.save(state, buf)
-        _atomic_write_bytes(ckpt_path, buf.getvalue())
-        _atomic_write_text(out / "status.json", json.dumps(
-            {"state": "finished" if epochs_done == cfg.total_epochs else "running",
-             "epoch": epochs_done, "total_epochs": cfg.total_epochs}))
+        _atomic_write_bytes(ckpt_path, encode_checkpoint(state))
+        write_status(out, "finished" if epochs_done == cfg.total_epochs else "running",
+                     epochs_done, cfg.total_epochs)
 
     segments = schedule.segments()
     visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(segments)}
@@ -648,29 +674,25 @@ def train(
                 set_vec_task(envs, task)
                 collector.reset()
 
-            batch, row_stats = collector.collect(visit_ids[(task, visit)])
-            t_rollout = time.perf_counter() - t_start
-            try:
+            with _non_finite_guard(agent, ckpt_path, epoch + 1):
+                batch, row_stats = collector.collect(visit_ids[(task, visit)])
+                t_rollout = time.perf_counter() - t_start
                 with subnormals_flushed(fast):
                     update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
-            except FloatingPointError as exc:
-                raise NonFiniteLossError(
-                    f"{exc}; the run stopped and its last good checkpoint "
-                    f"(epoch {run_status(out).get('epoch', 0)}) is kept in {ckpt_path}") from exc
-            t_update = time.perf_counter() - t_start - t_rollout
-            t_fisher = 0.0
-            if last_of_visit:
-                t0 = time.perf_counter()
-                with subnormals_flushed(fast):
-                    agent.on_task_end(task, batch)
-                t_fisher = time.perf_counter() - t0
-            evals = eval_columns(cfg)
-            t_eval = 0.0
-            due = (epoch + 1) % cfg.eval_every == 0 if cfg.eval_every else last_of_visit
-            if due:
-                t0 = time.perf_counter()
-                evals.update(evaluate(cfg, eval_env, agent, normalizer, epoch))
-                t_eval = time.perf_counter() - t0
+                t_update = time.perf_counter() - t_start - t_rollout
+                t_fisher = 0.0
+                if last_of_visit:
+                    t0 = time.perf_counter()
+                    with subnormals_flushed(fast):
+                        agent.on_task_end(task, batch)
+                    t_fisher = time.perf_counter() - t0
+                evals = eval_columns(cfg)
+                t_eval = 0.0
+                due = (epoch + 1) % cfg.eval_every == 0 if cfg.eval_every else last_of_visit
+                if due:
+                    t0 = time.perf_counter()
+                    evals.update(evaluate(cfg, eval_env, agent, normalizer, epoch))
+                    t_eval = time.perf_counter() - t0
             t_total = time.perf_counter() - t_start
             row: dict[str, Any] = {
                 "Train/Epoch": epoch + 1,
@@ -708,7 +730,7 @@ def train(
                 return RunResult(out, epoch + 1, False)
     except NonFiniteLossError:
         status = run_status(out)
-        _atomic_write_text(out / "status.json", json.dumps({**status, "state": "failed"}))
+        write_status(out, "failed", status.get("epoch", 0), cfg.total_epochs)
         raise
     finally:
         if bar is not None:

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from safecl.config import profile_config
+from safecl.runfolder import read_checkpoint
 from safecl.train import NonFiniteLossError, RunFolderError, train
 
 SAFEPO_COLUMNS = ["Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen", "Train/Epoch",
@@ -62,8 +63,11 @@ def test_run_folder_and_progress_log(smoke_run):
 
 def test_checkpoint_loads_with_weights_only(smoke_run):
     _, out = smoke_run
-    state = torch.load(out / "checkpoints" / "last.pt", weights_only=True)
+    outer = torch.load(out / "checkpoints" / "last.pt", weights_only=True)  # no code runs
+    assert outer["format"] == 2 and outer["epoch"] == 6
+    state = read_checkpoint(out / "checkpoints" / "last.pt").state  # checksum verified
     assert state["epoch"] == 6 and set(state["agent"]["ewc"]["memory"]) == {"nominal", "back"}
+    assert state["progress_csv"] == (out / "progress.csv").read_bytes().decode()
 
 
 def test_same_seed_twice_is_identical_and_another_seed_differs(smoke_run, tmp_path):
@@ -143,7 +147,7 @@ def test_non_finite_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tmp_p
     cfg = profile_config("smoke", algo="ppo")
     with pytest.raises(NonFiniteLossError, match="non-finite.*last good checkpoint"):
         train(cfg, tmp_path / "nan", progress_bar=False)
-    state = torch.load(tmp_path / "nan" / "checkpoints" / "last.pt", weights_only=True)
+    state = read_checkpoint(tmp_path / "nan" / "checkpoints" / "last.pt").state
     assert state["epoch"] == 2
     assert all(torch.isfinite(p).all() for p in state["agent"]["model"].values())
 
