@@ -233,6 +233,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     from safecl.agents.buffer import RolloutBatch
     from safecl.agents.normalization import RunningMeanStd
     from safecl.envs import make_env
+    from safecl.runfolder import read_checkpoint
     from safecl.train import _from_safe, evaluate
 
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
@@ -240,7 +241,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     obs_dim = eval_env.observation_space.shape[0]
     act_dim = eval_env.action_space.shape[0]
     agent = make_agent(cfg.replace(processes=None), obs_dim, act_dim)  # no helper process
-    state = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=True)
+    state = read_checkpoint(run_dir / "checkpoints" / "last.pt").state
     agent.model.load_state_dict(state["agent"]["model"])
     normalizer = RunningMeanStd((obs_dim,))
     normalizer.load_state_dict(_from_safe(state["normalizer"]))

@@ -1,13 +1,22 @@
 """The ``safecl`` command line: one subcommand per job, each a thin shell over the library.
 
 Every subcommand validates its arguments and exits with a one-line message naming the bad value
-(exit status 2) rather than a traceback from deep inside MuJoCo or PyTorch.
+or the file (exit status 2) rather than a traceback from deep inside MuJoCo or PyTorch: bad
+values, OS errors (read-only folder, full disk), corrupt run files, a busy run folder, a
+non-finite loss. ``--debug`` (on every subcommand) shows the traceback as well.
+
+Exit statuses: 0 done; 1 a grid finished with failed or busy runs; 2 an error (one line on
+stderr); 130 / 143 ``safecl train`` stopped by SIGINT / SIGTERM after checkpointing (``--resume``
+continues), or another command interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+
+EXIT_ERROR = 2
 
 
 class UsageError(ValueError):
@@ -118,6 +127,11 @@ def _run_metrics(args: argparse.Namespace) -> None:
     if args.epochs_per_task is not None and args.epochs_per_task < 1:
         raise UsageError(f"--epochs-per-task must be positive, got {args.epochs_per_task}")
     runs = [M.load_run(p, shaped_cost_weight=args.shaped_cost_weight) for p in args.paths]
+    _check_one_agent(runs)
+    for run in runs:
+        warning = M.gaps_warning(run)
+        if warning:
+            print(f"safecl metrics: warning: {warning}", file=sys.stderr)
     sequence = M.parse_sequence(args.sequence) if args.sequence else None
     epochs = args.epochs_per_task
     if sequence is None:
@@ -151,6 +165,29 @@ def _run_metrics(args: argparse.Namespace) -> None:
     print(table.to(args.format), end="")
 
 
+def _check_one_agent(runs: list) -> None:
+    """Refuse to pool what is not seeds of one agent on one robot, or a run given twice."""
+    for what, values in (("agents", {r.agent for r in runs if r.agent}),
+                         ("robots", {r.robot for r in runs if r.robot})):
+        if len(values) > 1:
+            raise UsageError(f"the runs are of different {what} ({', '.join(sorted(values))}); "
+                             "give the seeds of one agent on one robot per call")
+    seen: dict = {}
+    for run in runs:
+        key = run.config.get("config_hash") or run.identity
+        if key in seen:
+            raise UsageError(f"the same run is given twice ({seen[key]} and {run.path}); each PATH "
+                             "must be a different seed")
+        seen[key] = run.path
+    seeds: dict = {}
+    for run in runs:
+        if run.config and run.seed is not None:
+            if run.seed in seeds:
+                raise UsageError(f"two runs have seed {run.seed} ({seeds[run.seed]} and {run.path}); "
+                                 "each PATH must be a different seed")
+            seeds[run.seed] = run.path
+
+
 # --- safecl train -------------------------------------------------------------------------------
 
 
@@ -166,17 +203,27 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
             "paper: SPEC's 8 x 1M steps); any config field can be overridden with --set."
         ),
         epilog="Example: safecl train --robot halfcheetah --algo safe-ewc --seed 0 "
-        "--profile quick --out runs/x --set ewc_lambda=25",
+        "--profile quick --out runs/x --set ewc_lambda=25. "
+        "One writer per run folder: --out is locked (flock on OUT/.lock, released when the process "
+        "ends, however it ends), so a second train, --resume or --overwrite on it fails at once. "
+        "Ctrl-C or SIGTERM checkpoints after the current epoch and exits with 130 / 143; a second "
+        "Ctrl-C stops at once (the last checkpoint is kept). Errors are one line, exit status 2; "
+        "--debug adds the traceback.",
     )
     p.add_argument("--robot", default="halfcheetah", help=f"one of {', '.join(ROBOTS)}")
     p.add_argument("--algo", default="safe-ewc", help=f"one of {', '.join(ALGORITHMS)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
-    p.add_argument("--out", required=True, help="run folder to create (or resume)")
+    p.add_argument("--out", required=True, help="run folder to create (or resume); locked while training")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. --set tasks=nominal,back --set ewc_lambda=5")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    p.add_argument("--overwrite", action="store_true", help="replace whatever run --out holds")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last checkpoint, after checking it "
+                   "(checksum, config hash, epoch against progress.csv and status.json); lost log "
+                   "rows and a missing final status are repaired")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run --out holds (only a run: a folder with other files, or the "
+                   "working directory, is refused)")
     p.add_argument("--stop-after-epochs", type=int, default=None, metavar="N",
                    help="checkpoint and stop after N epochs of this call (e.g. the first task of "
                    "a paper run: --profile paper --stop-after-epochs 50); --resume continues")
@@ -184,7 +231,37 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_train)
 
 
-def _run_train(args: argparse.Namespace) -> None:
+class _StopOnSignal:
+    """SIGINT/SIGTERM handlers for ``safecl train``: the first asks the run to stop at the next
+    epoch boundary (after a checkpoint), a second SIGINT stops at once."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict = {}
+
+    def _handle(self, signum, frame) -> None:  # noqa: ARG002
+        if self.signum is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        if self.signum is None:
+            print(f"safecl train: {signal.Signals(signum).name} received; stopping after this epoch "
+                  "(checkpoint first; Ctrl-C again to stop at once)", file=sys.stderr, flush=True)
+        self.signum = signum
+
+    def __enter__(self) -> "_StopOnSignal":
+        self._previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+
+def _run_train(args: argparse.Namespace) -> int | None:
+    from pathlib import Path
+
     from safecl.config import parse_override, profile_config
     from safecl.train import train
 
@@ -192,10 +269,26 @@ def _run_train(args: argparse.Namespace) -> None:
     cfg = profile_config(args.profile, robot=args.robot, algo=args.algo, seed=args.seed, **overrides)
     if args.stop_after_epochs is not None and args.stop_after_epochs < 1:
         raise UsageError("--stop-after-epochs must be at least 1")
-    result = train(cfg, args.out, resume=args.resume, overwrite=args.overwrite,
-                   progress_bar=not args.no_progress, stop_after_epochs=args.stop_after_epochs)
+    if not args.out.strip():
+        raise UsageError("--out is empty; give the run folder a name")
+    if args.resume and args.overwrite:
+        raise UsageError("--resume and --overwrite contradict each other; choose one")
+    out = Path(args.out)
+    if args.resume and not (out / "config.json").exists():
+        what = "does not exist" if not out.exists() else "holds no run (no config.json)"
+        raise UsageError(f"--resume: {out} {what}, so there is nothing to resume; drop --resume to "
+                         "start a new run there")
+    with _StopOnSignal() as stop:
+        result = train(cfg, out, resume=args.resume, overwrite=args.overwrite,
+                       progress_bar=not args.no_progress, stop_after_epochs=args.stop_after_epochs,
+                       should_stop=stop)
     state = "finished" if result.finished else "stopped"
     print(f"{state} after {result.epochs}/{cfg.total_epochs} epochs: {result.run_dir / 'progress.csv'}")
+    if stop.signum is not None and not result.finished:
+        print(f"safecl train: stopped by {signal.Signals(stop.signum).name}; the checkpoint is saved, "
+              "--resume continues", file=sys.stderr)
+        return 128 + stop.signum
+    return None
 
 
 # --- safecl grid --------------------------------------------------------------------------------
@@ -213,7 +306,9 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
             "Run every missing run of a study grid, resume half-done ones, skip finished ones. "
             "Each run lives in RESULTS/<study|lambda>/<robot>/<algo>/seed<k>-<config hash>/; a changed config "
             "gets a new folder. Ctrl-C or SIGTERM stops cleanly: running runs checkpoint, and the "
-            "next call carries on."
+            "next call carries on. One driver per results folder (RESULTS/.grid.lock); a run that "
+            "fails, or whose worker dies, is reported and the others go on (exit status 1); workers "
+            "stop when the driver dies."
         ),
         epilog="Example: safecl grid --profile quick --robots halfcheetah --algos cpo,safe-ewc --seeds 0-1",
     )
@@ -244,11 +339,13 @@ def _run_grid(args: argparse.Namespace) -> None:
     if args.max_parallel is not None and args.max_parallel < 1:
         raise UsageError("--max-parallel must be at least 1")
     results = args.results or f"results/{args.profile}"
+    if not results.strip():
+        raise UsageError("--results is empty; give the results folder a name")
     print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend)")
     outcomes = run_grid(specs, results, backend=args.backend, max_parallel=args.max_parallel,
                         address=args.address, report_every=args.report_every)
     print(summarize(outcomes))
-    if any(o.state == "failed" for o in outcomes):
+    if any(o.state in ("failed", "busy") for o in outcomes):
         raise SystemExit(1)
 
 
@@ -309,6 +406,8 @@ def _run_bench(args: argparse.Namespace) -> None:
     if processes < 0:
         raise UsageError("--processes must be >= 0")
     backend = None if args.backend == "plain" else args.backend
+    if args.json:
+        _check_writable(args.json)  # fail now, not after the whole benchmark
     info = machine_info()
     print(f"safecl bench: {info['cpu']}, {info['cores']} cores, torch {info['torch']}, "
           f"mujoco {info['mujoco']}; backend {args.backend}, "
@@ -319,6 +418,21 @@ def _run_bench(args: argparse.Namespace) -> None:
     if args.json:
         write_json(results, args.json)
         print(f"wrote {args.json}")
+
+
+def _check_writable(path: str) -> None:
+    """Raise the OS error now if ``path`` cannot be written (its folder is created if needed)."""
+    from pathlib import Path
+
+    target = Path(path)
+    if target.is_dir():
+        raise UsageError(f"--json {path} is a folder; give a file name")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    existed = target.exists()
+    with open(target, "a"):
+        pass
+    if not existed:
+        target.unlink()
 
 
 # --- parser and entry point ---------------------------------------------------------------------
@@ -339,19 +453,54 @@ def build_parser() -> argparse.ArgumentParser:
     _add_render(sub)
     _add_metrics(sub)
     _add_bench(sub)
+    for command in sub.choices.values():
+        command.add_argument("--debug", action="store_true",
+                             help="show the traceback of an error, not only its one-line message")
     return parser
 
 
+def error_line(exc: BaseException) -> str:
+    """One line for an expected failure: the message, an OS error's reason and file."""
+    from safecl.runfolder import SafeclError, describe_os_error
+
+    if isinstance(exc, OSError) and not isinstance(exc, SafeclError):
+        text = describe_os_error(exc)
+    else:
+        text = str(exc) or type(exc).__name__
+    text = " ".join(text.split())
+    return text if len(text) <= 500 else text[:497] + "..."
+
+
+def _expected(exc: BaseException) -> bool:
+    """Whether ``exc`` is a failure the user can act on (printed as one line), not a bug."""
+    from safecl.runfolder import SafeclError
+
+    return isinstance(exc, (UsageError, ValueError, OSError, FloatingPointError, SafeclError))
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one subcommand; expected failures become one line on stderr and ``SystemExit(2)``."""
+    command, debug = "safecl", False
     try:
-        args.func(args)
-    except (UsageError, ValueError, FileNotFoundError, FileExistsError) as exc:
-        parser.exit(2, f"safecl {args.command}: error: {exc}\n")
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command, debug = f"safecl {args.command}", args.debug
+        code = args.func(args)
     except KeyboardInterrupt:
-        parser.exit(130, "safecl: interrupted\n")
-    return 0
+        if debug:
+            raise
+        print(f"{command}: interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+    except Exception as exc:
+        if not _expected(exc):
+            raise
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        print(f"{command}: error: {error_line(exc)}", file=sys.stderr)
+        raise SystemExit(EXIT_ERROR) from None
+    return code or 0
 
 
 if __name__ == "__main__":

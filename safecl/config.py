@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
@@ -167,8 +168,19 @@ def _require(condition: bool, field_name: str, message: str) -> None:
         raise ValueError(f"config field '{field_name}': {message}")
 
 
+MAX_NUM_ENVS = 256
+MAX_LAYERS = 8
+MAX_LAYER_WIDTH = 4096
+MAX_STEPS_PER_EPOCH = 1_000_000
+"""Upper bounds far above any study's values: past them a run fails in allocation, not here."""
+
+
 def validate(cfg: TrainConfig) -> None:
-    """Fail before any work starts, naming the offending field."""
+    """Fail before any work starts (before a run folder is created), naming the offending field."""
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        if isinstance(value, float):
+            _require(math.isfinite(value), f.name, f"must be a finite number, got {value!r}")
     _require(cfg.robot in ROBOTS, "robot", f"unknown robot {cfg.robot!r}; choose from {ROBOTS}")
     _require(cfg.algo in ALGORITHMS, "algo", f"unknown algorithm {cfg.algo!r}; choose from {ALGORITHMS}")
     _require(
@@ -208,6 +220,12 @@ def validate(cfg: TrainConfig) -> None:
     )
     _require(len(cfg.hidden_sizes) > 0 and all(h > 0 for h in cfg.hidden_sizes), "hidden_sizes",
              "needs at least one positive layer width")
+    _require(len(cfg.hidden_sizes) <= MAX_LAYERS and all(
+        isinstance(h, int) and h <= MAX_LAYER_WIDTH for h in cfg.hidden_sizes), "hidden_sizes",
+        f"at most {MAX_LAYERS} integer layer widths of at most {MAX_LAYER_WIDTH}, got {cfg.hidden_sizes!r}")
+    _require(cfg.num_envs <= MAX_NUM_ENVS, "num_envs", f"must be at most {MAX_NUM_ENVS}, got {cfg.num_envs}")
+    _require(cfg.steps_per_epoch <= MAX_STEPS_PER_EPOCH, "steps_per_epoch",
+             f"must be at most {MAX_STEPS_PER_EPOCH}, got {cfg.steps_per_epoch}")
     for name in ("ewc_lambda", "cost_beta", "lagrange_init", "lagrange_lr", "cost_limit",
                  "critic_l2", "cg_damping"):
         value = getattr(cfg, name)

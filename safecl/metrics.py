@@ -34,6 +34,7 @@ Then :func:`aggregate` summarises seeds (mean, std with a stated ``ddof``, n, pe
 
 from __future__ import annotations
 
+import hashlib
 import html
 import json
 import math
@@ -206,6 +207,38 @@ class Run:
         if self.config.get("seed") is not None:
             return int(self.config["seed"])
         return _infer_from_name(self.name)[2]
+
+    @property
+    def identity(self) -> str:
+        """A digest of the log's content: the same run given twice has the same one."""
+        digest = hashlib.sha256(pd.util.hash_pandas_object(self.progress, index=True).values.tobytes())
+        return digest.hexdigest()
+
+
+def gaps_warning(run: Run, columns: Sequence[str] = ("Metrics/EpRet", "Metrics/EpCost")) -> str | None:
+    """A one-line warning when ``columns`` lack values after their first one, else None.
+
+    The episode-window means are empty only before the first episode ends; a gap later means a
+    damaged or hand-edited log, whose epochs the metrics would otherwise skip without a word.
+    """
+    gaps: list[int] = []
+    for col in columns:
+        if col not in run.progress.columns:
+            continue
+        values = run.progress[col].to_numpy(dtype=float)
+        finite = np.flatnonzero(np.isfinite(values))
+        if len(finite):
+            gaps += [int(i) for i in np.flatnonzero(~np.isfinite(values[finite[0]:])) + finite[0]]
+    if not gaps:
+        return None
+    rows = sorted(set(gaps))
+    if EPOCH in run.progress.columns:
+        epochs = run.progress[EPOCH].to_numpy()[rows]
+    else:
+        epochs = np.array(rows) + 1
+    shown = ", ".join(str(int(e)) for e in epochs[:8]) + (", ..." if len(rows) > 8 else "")
+    return (f"{run.path or run.name}: {len(rows)} epoch(s) without a value in {' or '.join(columns)} "
+            f"after the first episode (epochs {shown}); they are left out of the metrics")
 
 
 def _infer_from_name(name: str) -> tuple[str | None, str | None, int | None]:

@@ -24,9 +24,12 @@ A run folder holds ``config.json`` (the resolved config, package versions and gi
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``
 and ``checkpoints/last.pt``. Checkpoints hold everything the next epoch depends on (networks,
 optimisers, normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule
-position), are written atomically, and load with ``torch.load(weights_only=True)``; a run killed
-at any moment and resumed reproduces the uninterrupted ``progress.csv`` exactly (timing columns
-aside).
+position) and a copy of ``progress.csv``; they are written atomically with a checksum and load
+with ``torch.load(weights_only=True)`` (read them with :func:`safecl.runfolder.read_checkpoint`,
+which verifies the checksum and unwraps the state); a run killed at any moment and resumed
+reproduces the uninterrupted ``progress.csv`` exactly (timing columns aside). One process at a
+time writes a run folder (a lock on ``.lock``), and a resume verifies the folder first and
+repairs what a crash can leave behind: :mod:`safecl.runfolder`.
 """
 
 from __future__ import annotations

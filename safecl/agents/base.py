@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from safecl._processes import join_or_terminate
+from safecl._processes import helper_process_setup, join_or_terminate
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC, diagonal_fisher, diagonal_fisher_by_layers
 from safecl.agents.networks import (
@@ -524,6 +524,7 @@ def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int
     Compiled, it first runs each minibatch-block shape of a pass once on scratch tensors, so that
     the compilation is done before the first update needs it.
     """
+    helper_process_setup()
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)  # this process only updates critics: see subnormals_flushed
     steps = CompiledStep(critic_minibatch_updates_, compiled)

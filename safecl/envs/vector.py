@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from safecl._processes import join_or_terminate
+from safecl._processes import helper_process_setup, join_or_terminate
 from safecl.envs.faults import TaskEdits
 from safecl.envs.make import make_env
 from safecl.envs.robots import check_fault_model, check_task, get_robot
@@ -155,6 +155,7 @@ def _worker_main(conn: Any, env_fns: Sequence[Callable[[], gym.Env]], first: int
                  buffers: dict[str, Any], shapes: dict[str, tuple[int, ...]],
                  dtypes: dict[str, Any], core: int | None) -> None:
     """A worker process of :class:`ProcessVectorEnv`: steps one block of sub-environments."""
+    helper_process_setup()
     if core is not None and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {core})
     try:

@@ -10,6 +10,13 @@ Every run is ``train(..., resume=True)`` into its cache folder, so a finished ru
 half-finished one resumes from its checkpoint and a missing one starts. Interrupting the driver
 (Ctrl-C or SIGTERM) asks every running worker to stop after its current epoch; each checkpoints
 first, so the next call carries on where they stopped.
+
+One driver per results folder: the driver holds ``<results>/.grid.lock`` (a second one fails at
+once), and each worker holds its run folder's lock (:mod:`safecl.runfolder`), so a ``safecl
+train`` on the same folder cannot interleave with it. A worker that dies (killed, out of memory)
+is reported as failed and the other runs go on; workers die with the driver (SIGTERM through
+``PR_SET_PDEATHSIG``, and a parent check after every epoch), so a killed driver leaves no
+orphan writing into the results.
 """
 
 from __future__ import annotations
@@ -24,9 +31,18 @@ from typing import Callable, Sequence
 
 import pandas as pd
 
+from safecl._processes import die_with_parent, parent_alive
 from safecl.config import TrainConfig
 from safecl.experiments.grid import RunSpec
-from safecl.train import run_status
+from safecl.runfolder import (
+    GRID_LOCK_NAME,
+    FolderLock,
+    RunBusyError,
+    SafeclError,
+    describe_os_error,
+    is_finished_run,
+)
+from safecl.train import NonFiniteLossError, run_status
 
 BACKENDS = ("local", "ray")
 
@@ -36,7 +52,8 @@ class RunOutcome:
     spec: RunSpec
     folder: Path
     state: str
-    """``finished``, ``stopped`` (interrupted, resumable), ``failed`` or ``cached``."""
+    """``finished``, ``stopped`` (interrupted, resumable), ``failed``, ``busy`` (another process
+    holds the run folder) or ``cached``."""
     message: str = ""
 
 
@@ -46,32 +63,103 @@ def _pin_threads() -> None:
         os.environ[var] = "1"
 
 
-def _worker(config: dict, folder: str, conn) -> None:
-    """Train one run in a child process; stop cleanly (checkpoint first) on SIGTERM/SIGINT."""
-    _pin_threads()
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _worker(config: dict, folder: str, conn, parent_pid: int | None = None) -> None:
+    """Train one run in a child process; stop cleanly (checkpoint first) on SIGTERM/SIGINT.
+
+    The driver starts workers with SIGINT and SIGTERM ignored (a disposition that survives the
+    exec of the spawned interpreter), so a Ctrl-C that reaches the worker before its handlers
+    exist does not end it with a traceback; the driver then asks it to stop with SIGTERM until
+    it does.
+    """
     stop = {"requested": False}
 
     def request_stop(signum, frame):  # noqa: ARG001
         stop["requested"] = True
 
-    signal.signal(signal.SIGTERM, request_stop)
-    signal.signal(signal.SIGINT, request_stop)
-    from safecl.train import train
-
+    for s in STOP_SIGNALS:
+        signal.signal(s, request_stop)
+    if parent_pid is not None:
+        die_with_parent(parent_pid)  # SIGTERM when the driver dies: checkpoint and exit
+    _pin_threads()
+    alive = (lambda: parent_alive(parent_pid)) if parent_pid is not None else (lambda: True)
     try:
+        from safecl.train import train
+
         result = train(TrainConfig.from_dict(config), folder, resume=True, progress_bar=False,
-                       should_stop=lambda: stop["requested"])
+                       should_stop=lambda: stop["requested"] or not alive())
         conn.send(("finished" if result.finished else "stopped", ""))
+    except RunBusyError as exc:
+        conn.send(("busy", str(exc)))
+    except (SafeclError, NonFiniteLossError, ValueError) as exc:
+        conn.send(("failed", str(exc)))
+    except OSError as exc:
+        conn.send(("failed", describe_os_error(exc)))
     except Exception as exc:  # reported to the driver, which keeps going with the other runs
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
 
 
+def _exit_description(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with status {code}"
+
+
+def _collect(proc, conn, interrupted: bool) -> tuple[str, str]:
+    """The outcome a finished worker sent, or what its death says when it sent nothing."""
+    try:
+        if conn.poll():
+            return conn.recv()
+    except (EOFError, OSError):
+        pass
+    finally:
+        conn.close()
+    if interrupted:  # e.g. Ctrl-C reached it while it started: nothing was trained
+        return "stopped", f"worker {_exit_description(proc.exitcode)} while stopping"
+    return "failed", (f"worker {_exit_description(proc.exitcode)} before reporting; the next grid "
+                      "call resumes it from its last checkpoint")
+
+
+def _start_worker(ctx, spec: RunSpec, folder: Path):
+    """Start one worker that ignores the stop signals until it has its handlers (see _worker).
+
+    The driver ignores them for the few milliseconds of the fork and exec; its own handlers are
+    back before the worker's interpreter has even started.
+    """
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_worker, args=(spec.config.to_dict(), str(folder), child, os.getpid()),
+                       name=spec.name)
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
+    try:
+        proc.start()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        child.close()
+    return proc, parent
+
+
+def lock_results(results: Path) -> FolderLock:
+    """The driver's lock on a results folder: one grid driver per folder at a time."""
+    results.mkdir(parents=True, exist_ok=True)
+    return FolderLock(results, GRID_LOCK_NAME, what="results folder of a grid").acquire()
+
+
 def live_row(spec: RunSpec, folder: Path, state: str) -> dict:
     """State, epoch, steps/s and ETA of one run, read from its folder."""
     cfg = spec.config
-    epoch, sps, eta = run_status(folder).get("epoch", 0), float("nan"), float("nan")
+    try:
+        epoch = run_status(folder).get("epoch", 0)
+    except (SafeclError, OSError):
+        epoch = 0
+    sps, eta = float("nan"), float("nan")
     progress = folder / "progress.csv"
     if progress.exists():
         try:
@@ -81,7 +169,7 @@ def live_row(spec: RunSpec, folder: Path, state: str) -> dict:
                 per_epoch = df["Time/Total"].tail(5).mean()
                 sps = cfg.steps_per_epoch / per_epoch
                 eta = per_epoch * (cfg.total_epochs - epoch)
-        except (ValueError, pd.errors.EmptyDataError):
+        except (ValueError, KeyError, OSError, pd.errors.EmptyDataError):
             pass
     return {"run": spec.name, "state": state, "epoch": f"{epoch}/{cfg.total_epochs}",
             "steps/s": round(sps) if sps == sps else "", "ETA s": round(eta) if eta == eta else ""}
@@ -102,11 +190,20 @@ def run_local(
     results = Path(results)
     max_parallel = max_parallel or os.cpu_count() or 1
     ctx = mp.get_context("spawn")
+    lock = lock_results(results)
+    try:
+        return _run_local_locked(specs, results, max_parallel, ctx, report, report_every)
+    finally:
+        lock.release()
+
+
+def _run_local_locked(specs: Sequence[RunSpec], results: Path, max_parallel: int, ctx,
+                      report: Callable[[str], None] | None, report_every: float) -> list[RunOutcome]:
     outcomes: dict[int, RunOutcome] = {}
     pending = []
     for i, spec in enumerate(specs):
         folder = spec.folder(results)
-        if run_status(folder)["state"] == "finished":
+        if is_finished_run(folder):
             outcomes[i] = RunOutcome(spec, folder, "cached")
         else:
             pending.append(i)
@@ -122,13 +219,7 @@ def run_local(
         while pending or running:
             while pending and len(running) < max_parallel and not interrupted["flag"]:
                 i = pending.pop(0)
-                spec = specs[i]
-                parent, child = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_worker, args=(spec.config.to_dict(), str(spec.folder(results)), child),
-                                   name=spec.name)
-                proc.start()
-                child.close()
-                running[i] = (proc, parent)
+                running[i] = _start_worker(ctx, specs[i], specs[i].folder(results))
             if interrupted["flag"]:
                 for proc, _ in running.values():
                     if proc.is_alive():
@@ -136,9 +227,9 @@ def run_local(
                 pending.clear()
             for i, (proc, conn) in list(running.items()):
                 if not proc.is_alive():
-                    state, message = conn.recv() if conn.poll() else ("failed", f"worker exited with {proc.exitcode}")
-                    outcomes[i] = RunOutcome(specs[i], specs[i].folder(results), state, message)
                     proc.join()
+                    state, message = _collect(proc, conn, interrupted["flag"])
+                    outcomes[i] = RunOutcome(specs[i], specs[i].folder(results), state, message)
                     del running[i]
             now = time.monotonic()
             if report is not None and (now - last_report >= report_every or not (pending or running)):
@@ -179,7 +270,8 @@ def summarize(outcomes: Sequence[RunOutcome]) -> str:
     counts: dict[str, int] = {}
     for o in outcomes:
         counts[o.state] = counts.get(o.state, 0) + 1
-    failed = [f"  {o.spec.name}: {o.message}" for o in outcomes if o.state == "failed"]
+    failed = [f"  {o.spec.name} ({o.state}): {o.message}" for o in outcomes
+              if o.state in ("failed", "busy")]
     return ", ".join(f"{n} {state}" for state, n in sorted(counts.items())) + (
         "\n" + "\n".join(failed) if failed else "")
 

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from safecl.config import TrainConfig
-from safecl.experiments.backends import RunOutcome, format_table, live_row
+from safecl.experiments.backends import RunOutcome, format_table, live_row, lock_results
 from safecl.experiments.grid import RunSpec
-from safecl.train import run_status
+from safecl.runfolder import is_finished_run
 
 STOP_FILE = ".stop-requested"
 INSTALL_HINT = "the ray backend needs Ray: pip install 'safecl[ray]' (or pip install -r requirements-ray.txt)"
@@ -37,8 +37,13 @@ def _train_task(config: dict, folder: str, stop_file: str) -> tuple[str, str]:
 
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
-    result = train(TrainConfig.from_dict(config), folder, resume=True, progress_bar=False,
-                   should_stop=lambda: Path(stop_file).exists())
+    from safecl.runfolder import RunBusyError
+
+    try:
+        result = train(TrainConfig.from_dict(config), folder, resume=True, progress_bar=False,
+                       should_stop=lambda: Path(stop_file).exists())
+    except RunBusyError as exc:  # another process writes this run: not a failure to retry
+        return ("busy", str(exc))
     return ("finished" if result.finished else "stopped", "")
 
 
@@ -58,7 +63,17 @@ def run_ray(
         raise ValueError(INSTALL_HINT) from None
 
     results = Path(results).resolve()
-    results.mkdir(parents=True, exist_ok=True)
+    lock = lock_results(results)  # one driver per results folder
+    try:
+        return _run_ray_locked(ray, specs, results, address, max_parallel, report, report_every,
+                               max_retries)
+    finally:
+        lock.release()
+
+
+def _run_ray_locked(ray, specs: Sequence[RunSpec], results: Path, address: str | None,
+                    max_parallel: int | None, report: Callable[[str], None] | None,
+                    report_every: float, max_retries: int) -> list[RunOutcome]:
     stop_file = results / STOP_FILE
     stop_file.unlink(missing_ok=True)
     started_here = not ray.is_initialized()
@@ -70,7 +85,7 @@ def run_ray(
     outcomes: dict[int, RunOutcome] = {}
     todo: list[int] = []
     for i, spec in enumerate(specs):
-        if run_status(spec.folder(results))["state"] == "finished":
+        if is_finished_run(spec.folder(results)):
             outcomes[i] = RunOutcome(spec, spec.folder(results), "cached")
         else:
             todo.append(i)
