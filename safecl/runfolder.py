@@ -48,7 +48,7 @@ from typing import Any, Callable
 
 import torch
 
-from safecl.config import TrainConfig, config_hash
+from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
 
 CHECKPOINT_FORMAT = 2
 LOCK_NAME = ".lock"
@@ -443,10 +443,11 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
     if not (out / "config.json").exists():
         raise RunFolderError(f"{out} is not empty and holds no run (no config.json); choose another --out")
     existing = read_run_config(out)
-    if existing != cfg:
-        diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
+    diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
+    if any(k not in SPEED_FIELDS for k in diff):
         raise RunFolderError(
             f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it")
+    speed_diff = {k: existing.to_dict()[k] for k in diff}
     total = cfg.total_epochs
     ckpt_path = out / "checkpoints" / "last.pt"
     ckpt = read_checkpoint(ckpt_path) if ckpt_path.exists() else None
@@ -465,7 +466,7 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
         _note(f"{exc}; rebuilt it from the checkpoint")
         status = {"state": "missing", "epoch": 0}
     ckpt_epoch = ckpt.epoch if ckpt is not None else 0
-    if status["epoch"] > ckpt_epoch:
+    if status["epoch"] > ckpt_epoch and not (ckpt is None and status["state"] == "finished"):
         where = f"the checkpoint is at epoch {ckpt_epoch}" if ckpt else f"{ckpt_path} is missing"
         raise RunFolderError(
             f"{out}: status.json says epoch {status['epoch']} but {where}; put back the run's "
@@ -481,6 +482,10 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
                 f"{out}: status.json says finished but {log_path} has {disk_good} of {total} rows and "
                 "there is no checkpoint to restore them from; start again with --overwrite")
         finished = True
+    if speed_diff and not finished:  # same maths, but a resume is exact only on the same path
+        settings = " ".join(f"--set {k}={json.dumps(v)}" for k, v in speed_diff.items())
+        raise RunFolderError(f"{out} holds this run, trained with other speed settings; resume it "
+                             f"with the same ones ({settings}) so it continues exactly")
     if not resume:
         if finished:
             raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")

@@ -71,6 +71,7 @@ from safecl.runfolder import (
     check_out_path,
     config_from_document,
     encode_checkpoint,
+    is_finished_run,
     open_run,
     read_json_object,
     read_status,
@@ -580,7 +581,12 @@ def train(
     """
     out = check_out_path(out)
     out.mkdir(parents=True, exist_ok=True)
-    lock = FolderLock(out).acquire()
+    try:
+        lock = FolderLock(out).acquire()
+    except PermissionError:  # e.g. a finished run in a read-only copy of the results
+        if resume and is_finished_run(out):
+            return RunResult(out, cfg.total_epochs, True)
+        raise
     try:
         return _train_locked(cfg, out, resume=resume, overwrite=overwrite, progress_bar=progress_bar,
                              stop_after_epochs=stop_after_epochs, should_stop=should_stop,
