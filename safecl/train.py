@@ -584,7 +584,7 @@ def train(
     try:
         lock = FolderLock(out).acquire()
     except PermissionError:  # e.g. a finished run in a read-only copy of the results
-        if resume and is_finished_run(out):
+        if resume and is_finished_run(out) and config_hash(load_run_config(out)) == config_hash(cfg):
             return RunResult(out, cfg.total_epochs, True)
         raise
     try:
