@@ -200,6 +200,9 @@ def validate(cfg: TrainConfig) -> None:
     ):
         value = getattr(cfg, name)
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
+    _require(cfg.num_envs <= MAX_NUM_ENVS, "num_envs", f"must be at most {MAX_NUM_ENVS}, got {cfg.num_envs}")
+    _require(cfg.steps_per_epoch <= MAX_STEPS_PER_EPOCH, "steps_per_epoch",
+             f"must be at most {MAX_STEPS_PER_EPOCH}, got {cfg.steps_per_epoch}")
     _require(cfg.compute_backend in COMPUTE_BACKENDS, "compute_backend",
              f"unknown backend {cfg.compute_backend!r}; choose from {COMPUTE_BACKENDS}")
     _require(cfg.processes is None or (isinstance(cfg.processes, int)
@@ -223,9 +226,6 @@ def validate(cfg: TrainConfig) -> None:
     _require(len(cfg.hidden_sizes) <= MAX_LAYERS and all(
         isinstance(h, int) and h <= MAX_LAYER_WIDTH for h in cfg.hidden_sizes), "hidden_sizes",
         f"at most {MAX_LAYERS} integer layer widths of at most {MAX_LAYER_WIDTH}, got {cfg.hidden_sizes!r}")
-    _require(cfg.num_envs <= MAX_NUM_ENVS, "num_envs", f"must be at most {MAX_NUM_ENVS}, got {cfg.num_envs}")
-    _require(cfg.steps_per_epoch <= MAX_STEPS_PER_EPOCH, "steps_per_epoch",
-             f"must be at most {MAX_STEPS_PER_EPOCH}, got {cfg.steps_per_epoch}")
     for name in ("ewc_lambda", "cost_beta", "lagrange_init", "lagrange_lr", "cost_limit",
                  "critic_l2", "cg_damping"):
         value = getattr(cfg, name)
