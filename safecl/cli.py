@@ -323,19 +323,28 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend): auto or HOST:PORT")
     p.add_argument("--max-parallel", type=int, default=None, help="runs at once (default: the cores)")
     p.add_argument("--report-every", type=float, default=30.0, help="seconds between status tables")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field of every run, e.g. --set steps_per_task=4000 "
+                   "(changes the runs' hashes, so they get their own folders)")
     p.set_defaults(func=_run_grid)
 
 
 def _run_grid(args: argparse.Namespace) -> None:
+    from safecl.config import parse_override
     from safecl.experiments.backends import run_grid, summarize
     from safecl.experiments.grid import lambda_specs, parse_seeds, study_specs
 
     seeds = parse_seeds(args.seeds) if args.seeds else None
+    overrides = dict(parse_override(text) for text in args.overrides)
     specs = []
     if args.lambda_study != "only":
-        specs += study_specs(args.profile, _comma_list(args.robots), _comma_list(args.algos), seeds)
+        specs += study_specs(args.profile, _comma_list(args.robots), _comma_list(args.algos), seeds,
+                             **overrides)
     if args.lambda_study != "no":
-        specs += lambda_specs(args.profile)
+        fixed = sorted({"robot", "algo", "seed", "tasks", "ewc_lambda", "eval_every"} & set(overrides))
+        if fixed:
+            raise UsageError(f"--set {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
+        specs += lambda_specs(args.profile, **overrides)
     if args.max_parallel is not None and args.max_parallel < 1:
         raise UsageError("--max-parallel must be at least 1")
     results = args.results or f"results/{args.profile}"

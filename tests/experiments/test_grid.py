@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 
 from safecl.experiments.backends import run_grid
 from safecl.experiments.grid import LAMBDAS, lambda_specs, parse_seeds, study_specs
+from safecl.runfolder import FolderLock
 from safecl.train import run_status, train
 
 
@@ -92,3 +94,131 @@ def test_sigterm_to_the_driver_then_rerun_equals_an_uninterrupted_grid(tmp_path)
         train(spec.config, tmp_path / "reference" / spec.name, progress_bar=False)
         pd.testing.assert_frame_equal(deterministic_part(spec.folder(results)),
                                       deterministic_part(tmp_path / "reference" / spec.name))
+
+
+# --- one driver, dead workers, no orphans -------------------------------------------------------
+
+
+def test_a_worker_that_dies_without_a_word_is_reported_not_raised():
+    from safecl.experiments.backends import _collect
+
+    class DeadProcess:
+        exitcode = -signal.SIGKILL
+
+    class ClosedPipe:
+        closed = False
+
+        def poll(self):
+            return True  # EOF reads as "ready"
+
+        def recv(self):
+            raise EOFError
+
+        def close(self):
+            self.closed = True
+
+    state, message = _collect(DeadProcess(), ClosedPipe(), interrupted=False)
+    assert state == "failed" and "killed by SIGKILL" in message
+    assert _collect(DeadProcess(), ClosedPipe(), interrupted=True)[0] == "stopped"
+
+
+def test_a_second_driver_on_one_results_folder_is_refused(tmp_path, capsys):
+    from safecl.cli import main
+    from safecl.runfolder import GRID_LOCK_NAME, FolderLock, RunBusyError
+
+    with FolderLock(tmp_path, GRID_LOCK_NAME):
+        with pytest.raises(RunBusyError, match="in use by another process"):
+            run_grid(small_specs(), tmp_path, report=None)
+        with pytest.raises(SystemExit) as exc:
+            main(["grid", "--profile", "smoke", "--robots", "halfcheetah", "--algos", "ppo",
+                  "--lambda-study", "no", "--results", str(tmp_path)])
+    assert exc.value.code == 2 and "in use by another process" in capsys.readouterr().err
+    assert not (tmp_path / "study").exists()
+
+
+LONGER = 2400
+"""steps_per_task of the grids below: 18 smoke epochs per run, time to act while they train."""
+
+
+def _grid_cmd(results: Path, algos: str, parallel: int, steps: int = LONGER) -> list[str]:
+    return [sys.executable, "-m", "safecl.cli", "grid", "--profile", "smoke", "--robots", "halfcheetah",
+            "--algos", algos, "--lambda-study", "no", "--results", str(results),
+            "--max-parallel", str(parallel), "--report-every", "1", "--set", f"steps_per_task={steps}"]
+
+
+def _specs(algos):
+    return study_specs("smoke", robots=("halfcheetah",), algos=algos, steps_per_task=LONGER)
+
+
+def _wait_for_epoch(folder: Path, epoch: int, timeout: float = 180) -> int:
+    """Wait until the run in ``folder`` has logged ``epoch`` rows; the pid of its writer."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        log = folder / "progress.csv"
+        if log.exists() and len(log.read_text().splitlines()) > epoch:
+            return int((folder / ".lock").read_text())
+        time.sleep(0.05)
+    raise AssertionError(f"no epoch {epoch} in {folder}")
+
+
+def _gone(pid: int, timeout: float) -> bool:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_reported_and_the_other_runs_go_on(tmp_path):
+    results = tmp_path / "grid"
+    cmd = _grid_cmd(results, "ppo-ewc,ppo-lag", 1)
+    specs = _specs(("ppo-ewc", "ppo-lag"))
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    worker = _wait_for_epoch(specs[0].folder(results), 2)
+    os.kill(worker, signal.SIGKILL)
+    second = subprocess.run(cmd, capture_output=True, text=True, timeout=120)  # two drivers
+    assert second.returncode == 2 and "in use by another process" in second.stderr
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 1 and "EOFError" not in out and "Traceback" not in out, out
+    assert "killed by SIGKILL" in out and "1 failed" in out and "1 finished" in out
+    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0 and "1 cached" in rerun.stdout, rerun.stdout + rerun.stderr
+    train(specs[0].config, tmp_path / "reference", progress_bar=False)  # the killed one resumed exactly
+    pd.testing.assert_frame_equal(deterministic_part(specs[0].folder(results)),
+                                  deterministic_part(tmp_path / "reference"))
+
+
+@pytest.mark.slow
+def test_workers_die_with_a_killed_driver(tmp_path):
+    results = tmp_path / "grid"
+    cmd = _grid_cmd(results, "ppo", 1)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    folder = _specs(("ppo",))[0].folder(results)
+    worker = _wait_for_epoch(folder, 1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert _gone(worker, 60), "the worker outlived its driver"
+    FolderLock(folder).acquire().release()  # nobody writes there any more
+    assert run_status(folder)["epoch"] < LONGER // 400 * 3  # it stopped, a rerun resumes it
+
+
+@pytest.mark.slow
+def test_ctrl_c_while_workers_start_stops_cleanly(tmp_path):
+    """The terminal's Ctrl-C reaches the driver and its starting workers together."""
+    results = tmp_path / "grid"
+    cmd = _grid_cmd(results, "ppo,cpo", 2, steps=800)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    first = proc.stdout.readline()
+    assert "runs of profile" in first
+    time.sleep(0.3)  # the workers' interpreters are starting
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=180)
+    assert "Traceback" not in out and "EOFError" not in out, out
+    assert proc.returncode == 0 and "stopped" in out, out
+    for spec in study_specs("smoke", robots=("halfcheetah",), algos=("ppo", "cpo")):
+        assert run_status(spec.folder(results))["state"] in ("missing", "running")
