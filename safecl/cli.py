@@ -174,11 +174,13 @@ def _check_one_agent(runs: list) -> None:
                              "give the seeds of one agent on one robot per call")
     seen: dict = {}
     for run in runs:
-        key = run.config.get("config_hash") or run.identity
-        if key in seen:
-            raise UsageError(f"the same run is given twice ({seen[key]} and {run.path}); each PATH "
-                             "must be a different seed")
-        seen[key] = run.path
+        keys = [("log", run.identity)] + ([("config", run.config["config_hash"])]
+                                          if run.config.get("config_hash") else [])
+        for key in keys:
+            if key in seen:
+                raise UsageError(f"the same run is given twice ({seen[key]} and {run.path}); each "
+                                 "PATH must be a different seed")
+            seen[key] = run.path
     seeds: dict = {}
     for run in runs:
         if run.config and run.seed is not None:

@@ -63,11 +63,6 @@ def test_out_of_range_values_fail_before_a_folder_is_made(tmp_path, capsys, sett
     assert not (tmp_path / "r").exists()
 
 
-def test_num_envs_has_an_upper_bound():
-    with pytest.raises(ValueError, match="'num_envs': must be at most 256"):
-        profile_config("smoke", num_envs=512, steps_per_epoch=512 * 2, steps_per_task=512 * 4)
-
-
 def test_resume_of_a_missing_folder_says_so(tmp_path, capsys):
     code, _, err = run_cli(["train", *SMALL, "--resume", "--out", str(tmp_path / "nope")], capsys)
     assert_one_line_error(code, err, "nope does not exist", "nothing to resume")

@@ -57,3 +57,15 @@ def test_overrides_parse_types():
         parse_override("num_envs=four")
     with pytest.raises(ValueError, match="unknown profile"):
         profile_config("huge")
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"actor_lr": float("inf")}, "'actor_lr': must be a finite number"),
+    ({"gamma": float("nan")}, "'gamma': must be a finite number"),
+    ({"num_envs": 512, "steps_per_epoch": 1024, "steps_per_task": 2048}, "'num_envs': must be at most 256"),
+    ({"hidden_sizes": (64,) * 9}, "'hidden_sizes': at most 8"),
+    ({"hidden_sizes": (10_000,)}, "'hidden_sizes': at most 8 integer layer widths of at most 4096"),
+])
+def test_non_finite_and_oversized_values_are_refused(changes, message):
+    with pytest.raises(ValueError, match=message):
+        profile_config("smoke", **changes)

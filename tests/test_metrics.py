@@ -422,3 +422,50 @@ def test_cli_metrics_run_folder_defaults(tmp_path, capsys):
     assert out["back"]["forget_pct"] == {"mean": None, "std": None, "n": 0}
     assert cli.main(["metrics", str(run_dir), "--format", "latex"]) == 0
     assert r"\toprule" in capsys.readouterr().out
+
+
+def _seed_folder(tmp_path, name, algo="cpo", robot="ant", seed=0, log=None):
+    run_dir = tmp_path / name
+    run_dir.mkdir()
+    (log if log is not None else make_log(ours=True, pure=[1] * 9)).to_csv(run_dir / "progress.csv", index=False)
+    cfg = {"robot": robot, "algo": algo, "seed": seed, "steps_per_epoch": 20_000,
+           "config_hash": f"{algo}-{robot}-{seed}",
+           "schedule": {"tasks": list(SEQ), "steps_per_task": 60_000}}
+    (run_dir / "config.json").write_text(json.dumps(cfg))
+    return str(run_dir)
+
+
+def _cli_error(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_cli_metrics_refuses_to_pool_agents_robots_or_a_run_twice(tmp_path, capsys):
+    a = _seed_folder(tmp_path, "a")
+    assert "different agents (cpo, ppo-ewc)" in _cli_error(
+        ["metrics", a, _seed_folder(tmp_path, "b", algo="ppo-ewc", seed=1)], capsys)
+    assert "different robots (ant, halfcheetah)" in _cli_error(
+        ["metrics", a, _seed_folder(tmp_path, "c", robot="halfcheetah", seed=1)], capsys)
+    assert "the same run is given twice" in _cli_error(["metrics", a, a + "/"], capsys)
+    other = make_log(ours=True, pure=[1] * 9)
+    other["Metrics/EpRet"] += 1.0
+    d = _seed_folder(tmp_path, "d", log=other)
+    cfg = json.loads((tmp_path / "d" / "config.json").read_text())
+    (tmp_path / "d" / "config.json").write_text(json.dumps({**cfg, "config_hash": "another"}))
+    assert "two runs have seed 0" in _cli_error(["metrics", a, d], capsys)
+    log_copy = tmp_path / "copy.csv"
+    log_copy.write_bytes((tmp_path / "a" / "progress.csv").read_bytes())
+    assert "the same run is given twice" in _cli_error(
+        ["metrics", str(tmp_path / "a" / "progress.csv"), str(log_copy)], capsys)
+
+
+def test_cli_metrics_warns_of_epochs_without_values(tmp_path, capsys):
+    log = make_log(ours=True, pure=[1] * 9)
+    log.loc[4:6, "Metrics/EpRet"] = float("nan")
+    path = _seed_folder(tmp_path, "gappy", log=log)
+    assert cli.main(["metrics", path, "--format", "json"]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "3 epoch(s) without a value" in err and "epochs 5, 6, 7" in err
+    assert M.gaps_warning(M.load_run(_seed_folder(tmp_path, "clean"))) is None
