@@ -88,7 +88,7 @@ def _kill_once(cmd: list[str], out: Path, kind: str, rng: random.Random, total: 
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     start = time.perf_counter()
     delay = rng.uniform(1.0, 8.0)
-    target_rows = rng.randint(_rows(out) + 1, total)
+    target_rows = rng.randint(min(_rows(out) + 1, total), total)
     while proc.poll() is None:
         now = time.perf_counter() - start
         if kind == "time" and now >= delay:
