@@ -473,7 +473,12 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
             "checkpoint or start again with --overwrite")
 
     log_path = out / "progress.csv"
-    disk_lines, disk_good = read_log(log_path)
+    try:
+        disk_lines, disk_good = read_log(log_path)
+    except CorruptFileError:
+        if ckpt is None or ckpt.log_text is None:
+            raise
+        disk_lines, disk_good = [], 0  # garbage: restored from the checkpoint's copy below
     finished = ckpt_epoch == total
     if ckpt is None and status["state"] == "finished":
         # a finished run whose checkpoint is gone (e.g. the committed results): its log is the run

@@ -275,3 +275,19 @@ def test_committed_results_still_count_as_cached_and_are_not_rewritten(tmp_path)
         assert train(spec.config, folder, resume=True, progress_bar=False).finished
         after = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and p.name != ".lock"}
         assert after == before
+
+
+def test_a_log_of_garbage_is_restored_and_named_when_it_cannot_be(reference, half_run):
+    (half_run / "progress.csv").write_bytes(b"\xff\xfe\x00garbage")
+    assert train(small_config(), half_run, resume=True, progress_bar=False).finished
+    pd.testing.assert_frame_equal(deterministic_part(reference), deterministic_part(half_run))
+    _make_legacy_at(half_run)
+
+
+def _make_legacy_at(run: Path) -> None:
+    """A legacy checkpoint has no copy to restore from: the garbage log is named instead."""
+    _make_legacy(run)
+    (run / "status.json").write_text(json.dumps({"state": "running", "epoch": 4, "total_epochs": 4}))
+    (run / "progress.csv").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(CorruptFileError, match="progress.csv: is not a text progress log"):
+        train(small_config(), run, resume=True, progress_bar=False)
