@@ -54,8 +54,9 @@ CHECKPOINT_FORMAT = 2
 LOCK_NAME = ".lock"
 GRID_LOCK_NAME = ".grid.lock"
 RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", "checkpoints", LOCK_NAME})
-"""What a run folder holds; ``--overwrite`` deletes these (and ``*.tmp`` files) and nothing else."""
-CHECKPOINT_ENTRIES = frozenset({"last.pt"})
+"""What a run folder holds; ``--overwrite`` deletes these (``checkpoints/`` with only ``*.pt``
+files, and ``*.tmp`` files) and refuses a folder holding anything else. A new kind of file a run
+writes must be added here."""
 EPOCH_COLUMN = "Train/Epoch"
 
 
@@ -409,7 +410,7 @@ def clear_run_folder(out: Path) -> None:
     ckpt_dir = out / "checkpoints"
     if ckpt_dir.is_dir():
         foreign += sorted(f"checkpoints/{e.name}" for e in ckpt_dir.iterdir()
-                          if e.name not in CHECKPOINT_ENTRIES and not e.name.endswith(".tmp"))
+                          if not e.name.endswith((".pt", ".tmp")))
     if foreign:
         raise RunFolderError(f"{out} holds files that are not part of a run ({', '.join(foreign)}); "
                              "move them away before --overwrite")

@@ -222,3 +222,13 @@ def test_ctrl_c_while_workers_start_stops_cleanly(tmp_path):
     assert proc.returncode == 0 and "stopped" in out, out
     for spec in study_specs("smoke", robots=("halfcheetah",), algos=("ppo", "cpo")):
         assert run_status(spec.folder(results))["state"] in ("missing", "running")
+
+
+def test_a_run_held_by_another_writer_is_reported_busy_and_left_alone(tmp_path):
+    specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo",), tasks=("nominal",))
+    folder = specs[0].folder(tmp_path)
+    folder.mkdir(parents=True)
+    with FolderLock(folder):
+        outcomes = run_grid(specs, tmp_path, max_parallel=1, report=None)
+    assert [o.state for o in outcomes] == ["busy"] and f"pid {os.getpid()}" in outcomes[0].message
+    assert sorted(p.name for p in folder.iterdir()) == [".lock"]
