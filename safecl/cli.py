@@ -265,6 +265,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
     from pathlib import Path
 
     from safecl.config import parse_override, profile_config
+    from safecl.runfolder import is_run_skeleton
     from safecl.train import train
 
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -276,7 +277,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
     if args.resume and args.overwrite:
         raise UsageError("--resume and --overwrite contradict each other; choose one")
     out = Path(args.out)
-    if args.resume and not (out / "config.json").exists():
+    if args.resume and not (out / "config.json").exists() and not is_run_skeleton(out):
         what = "does not exist" if not out.exists() else "holds no run (no config.json)"
         raise UsageError(f"--resume: {out} {what}, so there is nothing to resume; drop --resume to "
                          "start a new run there")

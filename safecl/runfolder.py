@@ -367,6 +367,14 @@ class OpenedRun:
     """``progress.csv`` as it must read before the next epoch (header and ``start_epoch`` rows)."""
 
 
+def is_run_skeleton(out: str | Path) -> bool:
+    """Whether ``out`` holds only the start of a run (killed before ``config.json`` was written)."""
+    out = Path(out)
+    entries = [e for e in out.iterdir() if e.name != LOCK_NAME] if out.is_dir() else []
+    return bool(entries) and _is_skeleton(out, entries) or (out.is_dir() and not entries and
+                                                            (out / LOCK_NAME).exists())
+
+
 def _is_skeleton(out: Path, entries: list[Path]) -> bool:
     """Only what the first moments of a run leave: ``checkpoints/`` without a checkpoint, tmp files."""
     for entry in entries:
@@ -529,6 +537,7 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
         if disk_lines != log_lines:
             atomic_write_text(log_path, "".join(log_lines))
         return OpenedRun(finished=True, start_epoch=total, log_lines=log_lines)
+    (out / "checkpoints").mkdir(exist_ok=True)  # killed between config.json and this folder
     return OpenedRun(finished=False, start_epoch=ckpt_epoch,
                      state=ckpt.state if ckpt is not None else None, log_lines=log_lines)
 

@@ -517,7 +517,7 @@ class ProgressLog:
 # --- the loop -----------------------------------------------------------------------------------
 
 
-class _non_finite_guard:
+class _NonFiniteGuard:
     """Turns a numerical blow-up inside an epoch into one :class:`NonFiniteLossError`.
 
     The agents raise ``FloatingPointError`` for a non-finite loss; on the plain path a NaN or an
@@ -683,7 +683,7 @@ def _train_locked(
                 set_vec_task(envs, task)
                 collector.reset()
 
-            with _non_finite_guard(agent, ckpt_path, epoch + 1):
+            with _NonFiniteGuard(agent, ckpt_path, epoch + 1):
                 batch, row_stats = collector.collect(visit_ids[(task, visit)])
                 t_rollout = time.perf_counter() - t_start
                 with subnormals_flushed(fast):

@@ -291,3 +291,20 @@ def _make_legacy_at(run: Path) -> None:
     (run / "progress.csv").write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(CorruptFileError, match="progress.csv: is not a text progress log"):
         train(small_config(), run, resume=True, progress_bar=False)
+
+
+def test_a_run_killed_before_its_checkpoints_folder_resumes(reference, tmp_path, capsys):
+    from safecl import cli
+
+    run = tmp_path / "run"
+    shutil.copytree(reference, run)
+    for name in ("checkpoints", "progress.csv", "status.json"):
+        shutil.rmtree(run / name) if name == "checkpoints" else (run / name).unlink()
+    assert train(small_config(), run, resume=True, progress_bar=False).finished
+    pd.testing.assert_frame_equal(deterministic_part(reference), deterministic_part(run))
+    skeleton = tmp_path / "skeleton"
+    (skeleton / "checkpoints").mkdir(parents=True)
+    (skeleton / ".lock").write_text("123\n")
+    argv = ["train", "--profile", "smoke", "--algo", "ppo", "--set", "tasks=nominal,back",
+            "--no-progress", "--resume", "--out", str(skeleton)]
+    assert cli.main(argv) == 0 and run_status(skeleton)["state"] == "finished"
