@@ -3,7 +3,8 @@
 Every trial runs ``python -m safecl.cli train`` at smoke scale in a fresh folder and SIGKILLs it,
 once or several times, at a random point of one of three kinds:
 
-- ``time``: after a random delay (start-up, an epoch, a checkpoint: wherever it lands);
+- ``start``: after a random delay of start-up (imports, the folder being created);
+- ``time``: a random delay after the run folder appeared (an epoch, a checkpoint, the end);
 - ``rows``: right after a random number of log rows, between checkpoints;
 - ``ckpt``: while a checkpoint or status file is being written (its ``.tmp`` exists).
 
@@ -40,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 from safecl.config import ALGORITHMS, profile_config  # noqa: E402
 from safecl.train import train  # noqa: E402
 
-KINDS = ("time", "rows", "ckpt")
+KINDS = ("start", "time", "rows", "ckpt")
 OVERRIDES = {"checkpoint_every": 2}
 """Smoke scale (3 tasks x 2 epochs of 400 steps); a checkpoint every 2 epochs, so a kill can
 lose epochs that the resume must recompute identically."""
@@ -87,11 +88,16 @@ def _kill_once(cmd: list[str], out: Path, kind: str, rng: random.Random, total: 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     start = time.perf_counter()
-    delay = rng.uniform(1.0, 8.0)
+    delay = rng.uniform(0.5, 4.0) if kind == "start" else rng.uniform(0.0, 3.0)
     target_rows = rng.randint(min(_rows(out) + 1, total), total)
+    appeared = None
     while proc.poll() is None:
-        now = time.perf_counter() - start
-        if kind == "time" and now >= delay:
+        now = time.perf_counter()
+        if appeared is None and (out / "config.json").exists() and _rows(out) >= 0:
+            appeared = now
+        if kind == "start" and now - start >= delay:
+            break
+        if kind == "time" and appeared is not None and now - appeared >= delay:
             break
         if kind == "rows" and _rows(out) >= target_rows:
             break
