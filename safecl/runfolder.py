@@ -411,14 +411,16 @@ def clear_run_folder(out: Path) -> None:
         for entry in entries:
             _remove(entry)
         return
-    if not is_run_document(out / "config.json"):
-        raise RunFolderError(f"{out} is not a run folder (no config.json written by safecl); "
-                             "refusing to delete it")
     foreign = sorted(e.name for e in entries if e.name not in RUN_ENTRIES and not e.name.endswith(".tmp"))
     ckpt_dir = out / "checkpoints"
     if ckpt_dir.is_dir():
         foreign += sorted(f"checkpoints/{e.name}" for e in ckpt_dir.iterdir()
                           if not e.name.endswith((".pt", ".tmp")))
+    # a run: its config.json is safecl's, or (config.json damaged) it holds a run's checkpoint
+    if not (is_run_document(out / "config.json") or (
+            not foreign and (out / "config.json").exists() and (ckpt_dir / "last.pt").exists())):
+        raise RunFolderError(f"{out} is not a run folder (no config.json written by safecl); "
+                             "refusing to delete it")
     if foreign:
         raise RunFolderError(f"{out} holds files that are not part of a run ({', '.join(foreign)}); "
                              "move them away before --overwrite")

@@ -308,3 +308,10 @@ def test_a_run_killed_before_its_checkpoints_folder_resumes(reference, tmp_path,
     argv = ["train", "--profile", "smoke", "--algo", "ppo", "--set", "tasks=nominal,back",
             "--no-progress", "--resume", "--out", str(skeleton)]
     assert cli.main(argv) == 0 and run_status(skeleton)["state"] == "finished"
+
+
+def test_a_run_whose_config_json_is_damaged_can_still_be_overwritten(half_run):
+    (half_run / "config.json").write_text("{garbage")
+    with pytest.raises(CorruptFileError, match="config.json: is not valid JSON"):
+        train(small_config(), half_run, resume=True, progress_bar=False)
+    assert train(small_config(), half_run, overwrite=True, progress_bar=False).finished
