@@ -457,6 +457,12 @@ def build_parser() -> argparse.ArgumentParser:
             "Safe continual RL on MuJoCo robots that lose legs: train agents, compute the "
             "paper's metrics, render the tasks, run study grids."
         ),
+        epilog=(
+            "Errors are one line naming the problem and the file (add --debug to a subcommand "
+            "for the traceback). Exit statuses: 0 done; 1 a grid with failed or busy runs; 2 an "
+            "error; 130 / 143 stopped by SIGINT / SIGTERM (train: after a checkpoint, --resume "
+            "continues)."
+        ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
