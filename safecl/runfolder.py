@@ -378,13 +378,17 @@ def is_run_skeleton(out: str | Path) -> bool:
 def _is_skeleton(out: Path, entries: list[Path]) -> bool:
     """Only what the first moments of a run leave: ``checkpoints/`` without a checkpoint, tmp files."""
     for entry in entries:
-        if entry.name.endswith(".tmp") and entry.is_file():
+        if entry.name in _TMP_NAMES and entry.is_file():
             continue
         if entry.name == "checkpoints" and entry.is_dir() and all(
-                e.name.endswith(".tmp") for e in entry.iterdir()):
+                e.name == "last.pt.tmp" for e in entry.iterdir()):
             continue
         return False
     return True
+
+
+_TMP_NAMES = frozenset(f"{name}.tmp" for name in ("config.json", "status.json", "progress.csv"))
+"""The half-written files :func:`atomic_write_bytes` can leave in a run folder."""
 
 
 def _remove(entry: Path) -> None:
@@ -399,8 +403,9 @@ def _remove(entry: Path) -> None:
 def clear_run_folder(out: Path) -> None:
     """Delete the run that ``out`` holds (``--overwrite``), refusing anything else.
 
-    Deleted only when ``config.json`` is a run document and every entry is a run's
-    (:data:`RUN_ENTRIES`, ``*.tmp``); never the working directory or one of its parents.
+    Deleted only when every entry is a run's (:data:`RUN_ENTRIES`, ``*.tmp``) and ``config.json``
+    is a run document (or, damaged, sits beside a checkpoint); never the working directory or
+    one of its parents.
     """
     here = Path.cwd().resolve()
     target = out.resolve()
