@@ -14,7 +14,7 @@ aside) with an uninterrupted run of the same config. Trials cycle over every alg
 the plain and the fast compute paths. The table has one row per trial; the last line counts the
 identical logs.
 
-    python benchmarks/sigkill_trials.py --trials 36          # about 10 minutes on 2 cores
+    python benchmarks/sigkill_trials.py --trials 36          # about 12 minutes on 2 cores
     python benchmarks/sigkill_trials.py --trials 4 --algos ppo,cpo
 
 ``run_trial`` is also used by the test suite (a small always-on version).
