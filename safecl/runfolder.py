@@ -53,10 +53,12 @@ from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
 CHECKPOINT_FORMAT = 2
 LOCK_NAME = ".lock"
 GRID_LOCK_NAME = ".grid.lock"
-RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", "checkpoints", LOCK_NAME})
-"""What a run folder holds; ``--overwrite`` deletes these (``checkpoints/`` with only ``*.pt``
-files, and ``*.tmp`` files) and refuses a folder holding anything else. A new kind of file a run
-writes must be added here."""
+RUN_SUBFOLDERS: dict[str, tuple[str, ...] | None] = {
+    "checkpoints": (".pt", ".tmp"), "policies": (".pt", ".tmp"), "tensorboard": None}
+"""A run's subfolders and the file endings they may hold (None: anything, e.g. event files)."""
+RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", LOCK_NAME, *RUN_SUBFOLDERS})
+"""What a run folder holds; ``--overwrite`` deletes these (and ``*.tmp`` files) and refuses a
+folder holding anything else. A new kind of file a run writes must be added here."""
 EPOCH_COLUMN = "Train/Epoch"
 
 
@@ -417,10 +419,11 @@ def clear_run_folder(out: Path) -> None:
             _remove(entry)
         return
     foreign = sorted(e.name for e in entries if e.name not in RUN_ENTRIES and not e.name.endswith(".tmp"))
+    for sub, endings in RUN_SUBFOLDERS.items():
+        if (out / sub).is_dir() and endings is not None:
+            foreign += sorted(f"{sub}/{e.name}" for e in (out / sub).iterdir()
+                              if not (e.is_file() and e.name.endswith(endings)))
     ckpt_dir = out / "checkpoints"
-    if ckpt_dir.is_dir():
-        foreign += sorted(f"checkpoints/{e.name}" for e in ckpt_dir.iterdir()
-                          if not e.name.endswith((".pt", ".tmp")))
     # a run: its config.json is safecl's, or (config.json damaged) it holds a run's checkpoint
     if not (is_run_document(out / "config.json") or (
             not foreign and (out / "config.json").exists() and (ckpt_dir / "last.pt").exists())):
@@ -460,10 +463,9 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
         raise RunFolderError(f"{out} is not empty and holds no run (no config.json); choose another --out")
     existing = read_run_config(out)
     diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
-    if any(k not in SPEED_FIELDS for k in diff):
+    if any(k not in SPEED_FIELDS for k in diff):  # speed fields may differ (same maths)
         raise RunFolderError(
             f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it")
-    speed_diff = {k: existing.to_dict()[k] for k in diff}
     total = cfg.total_epochs
     ckpt_path = out / "checkpoints" / "last.pt"
     ckpt = read_checkpoint(ckpt_path) if ckpt_path.exists() else None
@@ -503,10 +505,6 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
                 f"{out}: status.json says finished but {log_path} has {disk_good} of {total} rows and "
                 "there is no checkpoint to restore them from; start again with --overwrite")
         finished = True
-    if speed_diff and not finished:  # same maths, but a resume is exact only on the same path
-        settings = " ".join(f"--set {k}={json.dumps(v)}" for k, v in speed_diff.items())
-        raise RunFolderError(f"{out} holds this run, trained with other speed settings; resume it "
-                             f"with the same ones ({settings}) so it continues exactly")
     if not resume:
         if finished:
             raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")

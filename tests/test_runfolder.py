@@ -315,3 +315,22 @@ def test_a_run_whose_config_json_is_damaged_can_still_be_overwritten(half_run):
     with pytest.raises(CorruptFileError, match="config.json: is not valid JSON"):
         train(small_config(), half_run, resume=True, progress_bar=False)
     assert train(small_config(), half_run, overwrite=True, progress_bar=False).finished
+
+
+def test_overwrite_accepts_a_runs_own_subfolders_only(half_run):
+    (half_run / "policies").mkdir()
+    (half_run / "policies" / "last.pt").write_bytes(b"snapshot")
+    (half_run / "tensorboard").mkdir()
+    (half_run / "tensorboard" / "events.out.tfevents.1").write_bytes(b"events")
+    (half_run / "policies" / "notes.md").write_text("mine")
+    with pytest.raises(RunFolderError, match=r"not part of a run \(policies/notes.md\)"):
+        train(small_config(), half_run, overwrite=True, progress_bar=False)
+    (half_run / "policies" / "notes.md").unlink()
+    assert train(small_config(), half_run, overwrite=True, progress_bar=False).finished
+    assert not (half_run / "policies").exists() and not (half_run / "tensorboard").exists()
+
+
+def test_a_run_resumes_with_other_speed_settings(reference, half_run):
+    """The speed fields are not part of a run's identity (the same maths, to float rounding)."""
+    assert train(small_config(compute_backend="fast"), half_run, resume=True, progress_bar=False).finished
+    assert len(pd.read_csv(half_run / "progress.csv")) == 4
