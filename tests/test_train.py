@@ -117,7 +117,7 @@ def test_sigkill_at_any_moment_then_resume_matches_uninterrupted(tmp_path):
     killed = tmp_path / "killed"
     cmd = [sys.executable, "-m", "safecl.cli", "train", *args, "--out", str(killed)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # a loaded machine takes minutes to reach epoch 7
     progress = killed / "progress.csv"
     while time.time() < deadline:
         if progress.exists() and len(progress.read_text().splitlines()) >= 1 + 7:
