@@ -270,7 +270,7 @@ def test_committed_results_still_count_as_cached_and_are_not_rewritten(tmp_path)
     assert specs
     for spec in specs:
         folder = spec.folder(copy)
-        before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+        before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and p.name != ".lock"}
         assert is_finished_run(folder)
         assert train(spec.config, folder, resume=True, progress_bar=False).finished
         after = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and p.name != ".lock"}
@@ -318,7 +318,7 @@ def test_a_run_whose_config_json_is_damaged_can_still_be_overwritten(half_run):
 
 
 def test_overwrite_accepts_a_runs_own_subfolders_only(half_run):
-    (half_run / "policies").mkdir()
+    (half_run / "policies").mkdir(exist_ok=True)  # the run wrote its snapshots there
     (half_run / "policies" / "last.pt").write_bytes(b"snapshot")
     (half_run / "tensorboard").mkdir()
     (half_run / "tensorboard" / "events.out.tfevents.1").write_bytes(b"events")
