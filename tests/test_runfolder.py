@@ -327,7 +327,9 @@ def test_overwrite_accepts_a_runs_own_subfolders_only(half_run):
         train(small_config(), half_run, overwrite=True, progress_bar=False)
     (half_run / "policies" / "notes.md").unlink()
     assert train(small_config(), half_run, overwrite=True, progress_bar=False).finished
-    assert not (half_run / "policies").exists() and not (half_run / "tensorboard").exists()
+    # The old files are gone; the new run wrote its own snapshots.
+    assert (half_run / "policies" / "last.pt").read_bytes() != b"snapshot"
+    assert not (half_run / "tensorboard").exists()
 
 
 def test_a_run_resumes_with_other_speed_settings(reference, half_run):
