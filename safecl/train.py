@@ -479,10 +479,6 @@ def run_status(run_dir: str | Path) -> dict[str, Any]:
     return read_status(run_dir)
 
 
-_atomic_write_bytes = atomic_write_bytes
-_atomic_write_text = atomic_write_text
-
-
 def _to_safe(obj: Any) -> Any:
     """numpy arrays and scalars -> tensors and Python numbers, so ``weights_only`` loads it."""
     if isinstance(obj, np.ndarray):
@@ -520,7 +516,7 @@ class ProgressLog:
 
     def rewrite(self) -> None:
         """Make the file hold exactly the kept lines (the rows up to the resumed checkpoint)."""
-        _atomic_write_text(self.path, "".join(self.lines))
+        atomic_write_text(self.path, "".join(self.lines))
 
     def text(self) -> str:
         return "".join(self.lines)
@@ -695,7 +691,7 @@ def _train_locked(
             "config_hash": config_hash(cfg),
             "progress_csv": log.text(),
         }
-        _atomic_write_bytes(ckpt_path, encode_checkpoint(state))
+        atomic_write_bytes(ckpt_path, encode_checkpoint(state))
         save_policy_snapshot("last", epochs_done, task)
         write_status(out, "finished" if epochs_done == cfg.total_epochs else "running",
                      epochs_done, cfg.total_epochs)
