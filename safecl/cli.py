@@ -13,6 +13,7 @@ continues), or another command interrupted.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 
@@ -311,7 +312,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
 def _add_grid(sub: argparse._SubParsersAction) -> None:
     from safecl.config import PROFILES, ROBOTS
     from safecl.experiments.backends import BACKENDS
-    from safecl.experiments.grid import STUDY_ALGOS
+    from safecl.experiments.grid import PAPER_ALGOS, STUDY_ALGOS
 
     p = sub.add_parser(
         "grid",
@@ -328,14 +329,25 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: all)")
-    p.add_argument("--algos", default=",".join(STUDY_ALGOS), help="comma list (default: the study's)")
+    p.add_argument("--algos", default=None,
+                   help=f"comma list (default: the profile's; paper: {','.join(PAPER_ALGOS)}; "
+                   f"smoke and quick: {','.join(STUDY_ALGOS)})")
     p.add_argument("--seeds", default=None, help="e.g. 0-4 or 0,2 (default: the profile's)")
     p.add_argument("--lambda-study", choices=("yes", "no", "only"), default="yes",
                    help="also run the EWC lambda study (default yes)")
     p.add_argument("--results", default=None, help="results folder (default results/<profile>)")
     p.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)} (default local)")
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend): auto or HOST:PORT")
-    p.add_argument("--max-parallel", type=int, default=None, help="runs at once (default: the cores)")
+    p.add_argument("--max-parallel", type=int, default=None,
+                   help="runs at once (default: the cores divided by --processes)")
+    p.add_argument("--processes", type=int, default=None,
+                   help="processes per run: each run's envs stepped by this many processes and, "
+                   "with 2 or more, its critics updated in a second one (default: the layout "
+                   "measured fastest for this many cores, see benchmarks/grid_layout.py; speed "
+                   "only, a run's results and folder do not depend on it)")
+    p.add_argument("--status", action="store_true",
+                   help="print the grid's progress (runs finished, epochs done, the estimated "
+                   "time left at the rate in the logs) and exit; runs nothing")
     p.add_argument("--report-every", type=float, default=30.0, help="seconds between status tables")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field of every run, e.g. --set steps_per_task=4000 "
@@ -345,27 +357,43 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
 
 def _run_grid(args: argparse.Namespace) -> None:
     from safecl.config import parse_override
-    from safecl.experiments.backends import run_grid, summarize
+    from safecl.experiments.backends import default_layout, grid_status, run_grid, summarize
     from safecl.experiments.grid import lambda_specs, parse_seeds, study_specs
 
     seeds = parse_seeds(args.seeds) if args.seeds else None
     overrides = dict(parse_override(text) for text in args.overrides)
+    algos = _comma_list(args.algos) if args.algos is not None else None
+    for name, value in (("--max-parallel", args.max_parallel), ("--processes", args.processes)):
+        if value is not None and value < 1:
+            raise UsageError(f"{name} must be at least 1")
+    from safecl.config import profile_config
+
+    max_parallel, processes = default_layout(os.cpu_count() or 1, args.max_parallel, args.processes,
+                                             profile_config(args.profile).num_envs)
+    if "processes" not in overrides:
+        overrides["processes"] = processes
     specs = []
     if args.lambda_study != "only":
-        specs += study_specs(args.profile, _comma_list(args.robots), _comma_list(args.algos), seeds,
-                             **overrides)
+        specs += study_specs(args.profile, _comma_list(args.robots), algos, seeds, **overrides)
     if args.lambda_study != "no":
         fixed = sorted({"robot", "algo", "seed", "tasks", "ewc_lambda", "eval_every"} & set(overrides))
         if fixed:
             raise UsageError(f"--set {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
         specs += lambda_specs(args.profile, **overrides)
-    if args.max_parallel is not None and args.max_parallel < 1:
-        raise UsageError("--max-parallel must be at least 1")
     results = args.results or f"results/{args.profile}"
     if not results.strip():
         raise UsageError("--results is empty; give the results folder a name")
-    print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend)")
-    outcomes = run_grid(specs, results, backend=args.backend, max_parallel=args.max_parallel,
+    if args.status:
+        import pandas as pd
+
+        table, summary = grid_status(specs, results, max_parallel)
+        with pd.option_context("display.max_rows", None, "display.width", 160):
+            print(table.drop(columns=["robot", "algo"]).to_string(index=False, float_format="{:.1f}".format))
+        print(summary)
+        return
+    print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend, "
+          f"{max_parallel} at once, {processes} process{'es' if processes > 1 else ''} each)")
+    outcomes = run_grid(specs, results, backend=args.backend, max_parallel=max_parallel,
                         address=args.address, report_every=args.report_every)
     print(summarize(outcomes))
     if any(o.state in ("failed", "busy") for o in outcomes):

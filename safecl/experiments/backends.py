@@ -57,6 +57,25 @@ class RunOutcome:
     message: str = ""
 
 
+def default_layout(cores: int, max_parallel: int | None = None, processes: int | None = None,
+                   max_processes: int | None = None) -> tuple[int, int]:
+    """``(runs at once, processes per run)`` for a machine with ``cores`` cores.
+
+    By default one process per run and one run per core: on the paper study this gives more
+    steps per second than one run at a time with ``processes=cores`` (each run's env stepping
+    and updates scale less than linearly over processes; ``benchmarks/grid_layout.py`` measures
+    both, the Performance chapter has the numbers). Given one of the two, the other fills the
+    cores: ``processes=2`` alone means ``cores // 2`` runs at once. A filled-in process count is
+    capped at ``max_processes`` (a run's environments).
+    """
+    if processes is None:
+        processes = 1 if max_parallel is None else max(cores // max_parallel, 1)
+        processes = min(processes, max_processes or processes)
+    if max_parallel is None:
+        max_parallel = max(cores // processes, 1)
+    return max_parallel, processes
+
+
 def _pin_threads() -> None:
     """One thread per run for torch and the BLAS libraries: parallelism comes from runs."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
@@ -173,6 +192,60 @@ def live_row(spec: RunSpec, folder: Path, state: str) -> dict:
             pass
     return {"run": spec.name, "state": state, "epoch": f"{epoch}/{cfg.total_epochs}",
             "steps/s": round(sps) if sps == sps else "", "ETA s": round(eta) if eta == eta else ""}
+
+
+def _seconds_per_epoch(folder: Path, last: int = 20) -> float:
+    """Mean wall seconds of the run's last ``last`` epochs (``Time/Total``); NaN if none."""
+    try:
+        df = pd.read_csv(folder / "progress.csv", usecols=["Time/Total"])
+    except (FileNotFoundError, ValueError, KeyError, OSError, pd.errors.EmptyDataError):
+        return float("nan")
+    return float(df["Time/Total"].tail(last).mean()) if len(df) else float("nan")
+
+
+def grid_status(specs: Sequence[RunSpec], results: str | Path, parallel: int) -> tuple[pd.DataFrame, str]:
+    """What a grid has done, read from its run folders (nothing is run): one row per run (state,
+    epochs done, the wall seconds per epoch of its last 20 epochs) and a summary line with the
+    estimated time left.
+
+    The estimate charges every missing epoch at the mean seconds per epoch measured on runs of
+    the same robot and algorithm (else of the same robot, else of any run), and divides by
+    ``parallel``, the runs the grid trains at once: the rate in the logs was measured under that
+    sharing, so the two cancel for the default layout.
+    """
+    rows = []
+    for spec in specs:
+        folder = spec.folder(results)
+        try:
+            status = run_status(folder)
+        except (SafeclError, OSError):
+            status = {"state": "unreadable", "epoch": 0}
+        epoch = int(status.get("epoch", 0) or 0)
+        state = status.get("state", "missing")
+        if state == "running":
+            state = "partial"  # the grid is not asked whether it runs; the folder says how far
+        rows.append({"run": spec.name, "group": spec.group, "robot": spec.config.robot,
+                     "algo": spec.config.algo, "state": state, "epochs": epoch,
+                     "of": spec.config.total_epochs,
+                     "s/epoch": _seconds_per_epoch(folder) if epoch else float("nan")})
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return table, "no runs"
+    rates = table.dropna(subset=["s/epoch"])
+    overall = rates["s/epoch"].mean() if len(rates) else float("nan")
+    by_pair = rates.groupby(["robot", "algo"])["s/epoch"].mean().to_dict()
+    by_robot = rates.groupby("robot")["s/epoch"].mean().to_dict()
+    left = 0.0
+    for row in table.itertuples():
+        rate = by_pair.get((row.robot, row.algo), by_robot.get(row.robot, overall))
+        left += (row.of - row.epochs) * rate
+    left /= max(parallel, 1)
+    done, total = int(table["epochs"].sum()), int(table["of"].sum())
+    finished = int((table["state"] == "finished").sum())
+    eta = "unknown (no epoch timed yet)" if left != left else f"{left / 3600:.1f} h"
+    summary = (f"{finished}/{len(table)} runs finished, {done}/{total} epochs done "
+               f"({done / total:.0%}); estimated time left at the logged rate, {parallel} at once: {eta}")
+    return table, summary
 
 
 def format_table(rows: list[dict]) -> str:

@@ -62,7 +62,7 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
                     read_globs=("benchmarks/results/*core.json",
                                 "benchmarks/results/*core-levers.json")),
         NotebookJob("validation", "validation",
-                    read_globs=("results/validation/*/*/*/progress.csv",
+                    read_globs=("results/paper/study/*/*/*/progress.csv",
                                 "results/validation-ablations/*/*/*/*/progress.csv")),
     ]
 

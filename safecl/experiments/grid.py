@@ -25,6 +25,9 @@ STUDY_ALGOS = PAPER_ALGOS + EXTRA_ALGOS
 LAMBDAS = (0.5, 1.0, 5.0, 10.0, 25.0, 100.0)
 """The lambda grid of the paper's EWC study (spec §1)."""
 DEFAULT_SEEDS = {"smoke": (0,), "quick": (0, 1), "paper": (0, 1, 2, 3, 4)}
+DEFAULT_ALGOS = {"smoke": STUDY_ALGOS, "quick": STUDY_ALGOS, "paper": PAPER_ALGOS}
+"""The agents a profile's study runs: at paper scale the paper's three (30 runs, hours each);
+at the small scales also the extra agents."""
 
 
 @dataclass(frozen=True)
@@ -78,15 +81,16 @@ def _check_choices(values: Iterable[str], valid: Sequence[str], what: str) -> tu
 def study_specs(
     profile: str,
     robots: Sequence[str] = ROBOTS,
-    algos: Sequence[str] = STUDY_ALGOS,
+    algos: Sequence[str] | None = None,
     seeds: Sequence[int] | None = None,
     **overrides,
 ) -> list[RunSpec]:
-    """The main study: every (robot, algorithm, seed) on the profile's task sequence."""
+    """The main study: every (robot, algorithm, seed) on the profile's task sequence (by default
+    the profile's agents, :data:`DEFAULT_ALGOS`, and seeds, :data:`DEFAULT_SEEDS`)."""
     if profile not in PROFILES:
         raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
     robots = _check_choices(robots, ROBOTS, "robot")
-    algos = _check_choices(algos, ALGORITHMS, "algorithm")
+    algos = _check_choices(DEFAULT_ALGOS[profile] if algos is None else algos, ALGORITHMS, "algorithm")
     seeds = DEFAULT_SEEDS[profile] if seeds is None else tuple(seeds)
     return [
         RunSpec(f"{robot}/{algo}/seed{seed}",

@@ -141,7 +141,7 @@ def study_metrics(runs_by_algo: dict[str, list[M.Run]], robot: str, convention: 
     return M.tidy(aggregated, robot=robot)
 
 
-def main_study(profile: str, robot: str, algos: Sequence[str] = STUDY_ALGOS,
+def main_study(profile: str, robot: str, algos: Sequence[str] | None = None,
                seeds: Sequence[int] | None = None) -> list[RunSpec]:
     return study_specs(profile, robots=(robot,), algos=algos, seeds=seeds)
 

@@ -6,15 +6,19 @@ over seeds against the authors' mean and sample standard deviation over their fi
 of that deviation (``z``), with Welch's t statistic and its Welch-Satterthwaite degrees of freedom.
 A check passes when |z| <= 2, i.e. our mean lies within the authors' mean +- 2 std.
 
-Each run is the paper profile's full 8-task run stopped after ``--epochs`` epochs, so it is the
-beginning of the very run the study makes. Runs go one after another into
-``OUT/<robot>/<algo>/seed<k>/``; a folder that already holds ``--epochs`` epochs is skipped, a
-shorter one is resumed from its checkpoint. SIGTERM or Ctrl-C stops at the next epoch boundary
-with a checkpoint written, so rerunning the same command carries on.
+Each run is the paper profile's full 8-task run stopped after ``--epochs`` epochs: it is the
+beginning of the very run the study makes, in the very folder (``OUT/study/<robot>/<algo>/
+seed<k>-<hash>/``, as :class:`~safecl.experiments.grid.RunSpec` names it), so ``safecl grid
+--profile paper`` carries these runs on rather than repeating them, and the Validation chapter
+reads the first 50 epochs of the study's runs. Runs go one after another; a folder that already
+holds ``--epochs`` epochs is skipped, a shorter one is resumed from its checkpoint. SIGTERM or
+Ctrl-C stops at the next epoch boundary with a checkpoint written, so rerunning the same command
+carries on. An override (``--set``) changes the runs' hashes, so ablations get folders of their
+own; give them their own ``--out``.
 
     python -m safecl.experiments.validation --robots halfcheetah,ant --seeds 0-2
     python -m safecl.experiments.validation --robots halfcheetah --algos ppo-ewc \\
-        --set bootstrap_obs=normalized --out results/validation-ablations/bootstrap-normalized
+        --set bootstrap_obs=normalized --out results/validation-ablations/bootstrap_obs-normalized
 """
 
 from __future__ import annotations
@@ -30,10 +34,10 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.config import ROBOTS, TrainConfig, parse_override, profile_config
-from safecl.experiments.grid import PAPER_ALGOS, parse_seeds
+from safecl.config import ROBOTS, TrainConfig, config_hash, parse_override, profile_config
+from safecl.experiments.grid import PAPER_ALGOS, RunSpec, parse_seeds
 
-DEFAULT_OUT = Path("results") / "validation"
+DEFAULT_OUT = Path("results") / "paper"
 EPOCHS = 50
 """The first task of the paper's schedule: 1M steps of 20,000-step epochs."""
 
@@ -47,7 +51,8 @@ def validation_configs(robots: Sequence[str], algos: Sequence[str], seeds: Seque
 
 
 def run_folder(out: Path, cfg: TrainConfig) -> Path:
-    return out / cfg.robot / cfg.algo / f"seed{cfg.seed}"
+    """The study's folder of the run (``OUT/study/<robot>/<algo>/seed<k>-<hash>``)."""
+    return RunSpec(f"{cfg.robot}/{cfg.algo}/seed{cfg.seed}", cfg).folder(out)
 
 
 CHECK_EPOCHS = (10, 20, 30, 40, 50)
@@ -65,13 +70,40 @@ QUANTITIES: Mapping[str, tuple[str, str]] = {
 way SafePO logs them (:data:`safecl.metrics.RETURN_SAFEPO`), so both sides mean the same thing."""
 
 
-def load_validation_runs(folder: str | Path) -> dict[tuple[str, str], list[M.Run]]:
-    """``{(robot, algo): [Run per seed]}`` of the runs in ``folder/<robot>/<algo>/seed<k>/``."""
+def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None = None,
+                         epochs: int = EPOCHS) -> dict[tuple[str, str], list[M.Run]]:
+    """``{(robot, algo): [Run per seed]}``: the first ``epochs`` epochs of the paper-profile runs
+    (with ``overrides``, for an ablation) found anywhere under ``folder``.
+
+    A run counts when its ``config.json`` has the hash of ``profile_config("paper", robot, algo,
+    seed, **overrides)``, whatever its folder is called: other runs beside it (the lambda study,
+    another ablation) are left out, and a run longer than ``epochs`` is cut to its first ones.
+    """
+    from safecl.runfolder import read_run_config
+
     runs: dict[tuple[str, str], list[M.Run]] = {}
-    for progress in sorted(Path(folder).glob("*/*/seed*/progress.csv")):
+    for progress in sorted(Path(folder).glob("**/progress.csv")):
+        try:
+            cfg = read_run_config(progress.parent)
+        except (OSError, ValueError):
+            continue
+        expected = profile_config("paper", robot=cfg.robot, algo=cfg.algo, seed=cfg.seed,
+                                  **(overrides or {}))
+        if config_hash(cfg) != config_hash(expected):
+            continue
         run = M.load_run(progress.parent)
-        runs.setdefault((progress.parent.parent.parent.name, progress.parent.parent.name), []).append(run)
+        run.progress = run.progress.iloc[:epochs]
+        runs.setdefault((cfg.robot, cfg.algo), []).append(run)
     return runs
+
+
+def ablation_overrides(name: str) -> dict[str, Any]:
+    """The override an ablation folder is named after: ``"bootstrap_obs-normalized"`` ->
+    ``{"bootstrap_obs": "normalized"}`` (field names have no ``-``; the value may)."""
+    field_name, sep, value = name.partition("-")
+    if not sep or not field_name or not value:
+        raise ValueError(f"ablation folder {name!r} is not named <field>-<value>")
+    return dict([parse_override(f"{field_name}={value}")])
 
 
 def column_at(run: M.Run, column: str, epoch: int) -> float:

@@ -25,7 +25,8 @@ def deterministic_part(folder: Path) -> pd.DataFrame:
 
 def test_specs_expand_the_grid_with_stable_distinct_folders(tmp_path):
     specs = study_specs("paper")
-    assert len(specs) == 2 * 6 * 5
+    assert len(specs) == 2 * 3 * 5  # the paper's three agents at paper scale
+    assert len(study_specs("quick")) == 2 * 6 * 2  # the extra agents too at the small scale
     assert len({s.folder(tmp_path) for s in specs}) == len(specs)
     again = study_specs("paper")
     assert [s.folder(tmp_path) for s in specs] == [s.folder(tmp_path) for s in again]
@@ -232,3 +233,41 @@ def test_a_run_held_by_another_writer_is_reported_busy_and_left_alone(tmp_path):
         outcomes = run_grid(specs, tmp_path, max_parallel=1, report=None)
     assert [o.state for o in outcomes] == ["busy"] and f"pid {os.getpid()}" in outcomes[0].message
     assert sorted(p.name for p in folder.iterdir()) == [".lock"]
+
+
+def test_default_layout_fills_the_cores_one_process_per_run_unless_told():
+    from safecl.experiments.backends import default_layout
+
+    assert default_layout(2) == (2, 1)  # measured faster than one run with processes=2
+    assert default_layout(8) == (8, 1)
+    assert default_layout(2, max_parallel=1) == (1, 2)  # one run at a time: it gets both cores
+    assert default_layout(4, processes=2) == (2, 2)
+    assert default_layout(32, max_parallel=1, max_processes=10) == (1, 10)  # capped at the envs
+    assert default_layout(2, max_parallel=3) == (3, 1)
+    assert default_layout(1) == (1, 1)
+
+
+def test_grid_status_counts_epochs_and_estimates_the_time_left_from_the_logs(tmp_path, capsys):
+    from safecl.cli import main
+    from safecl.experiments.backends import grid_status
+
+    specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo", "ppo-ewc", "cpo"))
+    total = specs[0].config.total_epochs
+    train(specs[0].config, specs[0].folder(tmp_path), progress_bar=False)  # finished
+    train(specs[1].config, specs[1].folder(tmp_path), progress_bar=False, stop_after_epochs=2)
+    for spec in specs[:2]:  # pretend every epoch took 3 s, so the estimate can be checked
+        path = spec.folder(tmp_path) / "progress.csv"
+        df = pd.read_csv(path)
+        df["Time/Total"] = 3.0
+        df.to_csv(path, index=False)
+    table, summary = grid_status(specs, tmp_path, parallel=2)
+    assert list(table["state"]) == ["finished", "partial", "missing"]
+    assert list(table["epochs"]) == [total, 2, 0]
+    left_s = ((total - 2) + total) * 3.0 / 2
+    assert f"1/3 runs finished, {total + 2}/{3 * total} epochs done" in summary
+    assert f"{left_s / 3600:.1f} h" in summary
+    assert main(["grid", "--profile", "smoke", "--robots", "halfcheetah", "--algos", "ppo,ppo-ewc,cpo",
+                 "--lambda-study", "no", "--results", str(tmp_path), "--status"]) in (None, 0)
+    out = capsys.readouterr().out
+    assert "halfcheetah/ppo-ewc/seed0" in out and "partial" in out and "1/3 runs finished" in out
+    assert not specs[2].folder(tmp_path).exists()  # --status ran nothing

@@ -44,14 +44,42 @@ def test_parity_table_by_hand():
     assert not V.parity_table({("halfcheetah", "cpo"): [_run([39.0])]}, same, "return", (1,)).iloc[0]["within"]
 
 
-def test_load_validation_runs_groups_seeds_by_robot_and_agent(tmp_path):
+def _write_run(folder, cfg, epochs):
+    from safecl.train import run_config_document
+
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps(run_config_document(cfg)))
+    _run([float(e) for e in range(1, epochs + 1)]).progress.to_csv(folder / "progress.csv", index=False)
+
+
+def test_load_validation_runs_takes_the_paper_runs_by_config_and_cuts_them_to_the_epochs(tmp_path):
+    from safecl.config import profile_config
+
     for robot, algo, seed in (("ant", "cpo", 0), ("ant", "cpo", 1), ("halfcheetah", "ppo-ewc", 0)):
-        folder = tmp_path / robot / algo / f"seed{seed}"
-        folder.mkdir(parents=True)
-        _run([1.0, 2.0]).progress.to_csv(folder / "progress.csv", index=False)
-    runs = V.load_validation_runs(tmp_path)
+        cfg = profile_config("paper", robot=robot, algo=algo, seed=seed)
+        _write_run(V.run_folder(tmp_path, cfg), cfg, epochs=60)
+    # Beside them: a lambda-study run and an ablation, which are not the paper's runs.
+    lam = profile_config("paper", robot="halfcheetah", algo="ppo-ewc", seed=0,
+                         tasks=("nominal", "back"), eval_every=1)
+    _write_run(tmp_path / "lambda" / "x", lam, epochs=60)
+    ablation = profile_config("paper", robot="ant", algo="cpo", seed=0,
+                              trust_region_kl_reduction="sum")
+    _write_run(tmp_path / "ablation" / "ant" / "cpo" / "seed0", ablation, epochs=20)
+
+    runs = V.load_validation_runs(tmp_path, epochs=50)
     assert sorted(runs) == [("ant", "cpo"), ("halfcheetah", "ppo-ewc")]
-    assert len(runs[("ant", "cpo")]) == 2
+    assert len(runs[("ant", "cpo")]) == 2 and len(runs[("halfcheetah", "ppo-ewc")]) == 1
+    assert all(len(r.progress) == 50 for rs in runs.values() for r in rs)
+    only = V.load_validation_runs(tmp_path, overrides={"trust_region_kl_reduction": "sum"})
+    assert list(only) == [("ant", "cpo")] and len(only[("ant", "cpo")][0].progress) == 20
+
+
+def test_run_folder_is_the_study_grids_folder(tmp_path):
+    from safecl.config import profile_config
+    from safecl.experiments.grid import study_specs
+
+    cfg = profile_config("paper", robot="ant", algo="safe-ewc", seed=2)
+    assert V.run_folder(tmp_path, cfg) == study_specs("paper", ["ant"], ["safe-ewc"], [2])[0].folder(tmp_path)
 
 
 def test_validation_figure_has_a_row_per_agent_and_a_panel_per_quantity():
@@ -68,7 +96,9 @@ def test_validation_figure_has_a_row_per_agent_and_a_panel_per_quantity():
 
 
 def test_runner_skips_done_runs_and_rejects_bad_values(tmp_path, capsys):
-    folder = tmp_path / "halfcheetah" / "cpo" / "seed0"
+    from safecl.config import profile_config
+
+    folder = V.run_folder(tmp_path, profile_config("paper", robot="halfcheetah", algo="cpo", seed=0))
     folder.mkdir(parents=True)
     (folder / "status.json").write_text(json.dumps({"state": "running", "epoch": 3, "total_epochs": 400}))
     assert V.main(["--robots", "halfcheetah", "--algos", "cpo", "--seeds", "0", "--epochs", "3",
