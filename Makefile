@@ -1,8 +1,11 @@
 # The two commands of the README: `make book` (build the HTML book) and `make test`.
 # Both create or reuse .venv and install what they need (scripts/setup.sh). `make book` also
 # fetches the authors' published logs when no copy is found (see `safecl reference --help`).
-PROFILE ?= quick
-TRAIN ?= yes
+# PROFILE: paper (default: the paper's scale, built from the committed runs of results/paper),
+# quick or smoke. TRAIN: auto (default: train the missing runs of quick and smoke, never the
+# ~8 hours of paper runs, which `safecl grid --profile paper` makes), yes or no.
+PROFILE ?= paper
+TRAIN ?= auto
 PY := .venv/bin/python
 export MPLBACKEND := Agg
 
@@ -15,7 +18,7 @@ setup-test:
 	@bash scripts/setup.sh --test
 
 book: setup
-	$(PY) -m safecl.experiments.book --profile $(PROFILE) $(if $(filter no,$(TRAIN)),--no-train,)
+	$(PY) -m safecl.experiments.book --profile $(PROFILE) --train $(TRAIN)
 
 test: setup-test
 	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks

@@ -69,6 +69,11 @@ EPISODES_COST = "Episodes/EpCost"
 RETURN_SAFEPO = "Metrics/EpRetSafePO"
 COST_SAFEPO = "Metrics/EpCostSafePO"
 #: SafePO lambda-study evaluation columns (nominal task and the faulted "leg" task).
+AUTHORS_COLUMN = {RETURN_SAFEPO: RETURN, COST_SAFEPO: COST}
+"""Our column -> the authors' column holding the same quantity: their ``Metrics/EpRet`` is what
+we log as ``Metrics/EpRetSafePO`` (the epoch's mean, over its episode ends, of the 20-episode
+window; our ``Metrics/EpRet`` is that window at the epoch's end)."""
+
 SAFEPO_NOMINAL_EVAL_RETURN = "Metrics/NominalEvalEpRet"
 SAFEPO_LEG_EVAL_RETURN = "Metrics/LegEvalEpRet"
 
@@ -662,6 +667,10 @@ def _first_finite(series: np.ndarray, lo: int, hi: int) -> float:
     return math.nan
 
 
+def _has_values(df: pd.DataFrame, *columns: str) -> bool:
+    return all(c in df.columns and df[c].notna().all() for c in columns)
+
+
 def _has_eval(df: pd.DataFrame, task: str, rows: int) -> bool:
     col = eval_return_column(task)
     return col in df.columns and bool(np.isfinite(df[col].to_numpy(dtype=float)[:rows]).any())
@@ -685,7 +694,8 @@ def task_metrics(
     ``c_t`` are the logged ``Metrics/EpRet`` and ``Metrics/EpCost`` at epoch row t.
 
     ``convention="paper"`` -- the published analysis, row for row (reproduces Tables I and II).
-    Concatenate task k's rows over its visits into R and C (E rows per visit, n visits):
+    ``r`` and ``c`` are then ``Metrics/EpRetSafePO`` and ``Metrics/EpCostSafePO`` where the log
+    has them (what the authors logged as EpRet/EpCost, :data:`AUTHORS_COLUMN`). Concatenate task k's rows over its visits into R and C (E rows per visit, n visits):
 
     - Total Cost = (1/n) sum_v sum_{j=vE}^{(v+1)E-1} C_j
     - final_i = R[(E-1)(i+1)], immediate_i = R[(E+1)(i+1)], i = 0..n-2 (these rows drift from
@@ -753,8 +763,11 @@ def task_metrics(
     tasks = _ordered_tasks(visits)
     out: dict[str, dict[str, float]] = {}
     if convention == "paper":
-        ret = df[RETURN].to_numpy(dtype=float)
-        cost = df[COST].to_numpy(dtype=float)
+        # The published analysis read the authors' Metrics/EpRet, which is our EpRetSafePO.
+        ret_col, cost_col = ((RETURN_SAFEPO, COST_SAFEPO) if _has_values(df, RETURN_SAFEPO, COST_SAFEPO)
+                             else (RETURN, COST))
+        ret = df[ret_col].to_numpy(dtype=float)
+        cost = df[cost_col].to_numpy(dtype=float)
         for t in tasks:
             out[t] = _paper_task(ret, cost, [v for v in visits if v.task == t])
         return out

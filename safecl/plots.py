@@ -170,6 +170,7 @@ def plot_training_curves(
     smooth: int = 1,
     legend: bool = True,
     title: str | None = None,
+    reference: Mapping[str, Sequence[Any]] | None = None,
 ) -> Axes:
     """Return (``metric="return"``), cost (``"cost"``) or length (``"length"``) over steps.
 
@@ -185,6 +186,11 @@ def plot_training_curves(
     y axis on a symmetric log scale (linear below 1, so zero cost still shows; the paper's Ant
     cost, Fig. 4b). For cost, ``cost_limit`` draws the constraint as a dashed line. ``smooth > 1``
     applies a centred moving average over that many epochs.
+
+    ``reference`` (e.g. the authors' published runs, ``{agent: runs}``) is drawn beside ours:
+    per agent its mean as a dashed line and its ± 1 std as a light band, in the agent's colour,
+    from the column that holds the same quantity in their logs (:data:`~safecl.metrics.AUTHORS_COLUMN`:
+    plot ours as ``Metrics/EpRetSafePO`` to compare like with like).
     """
     named = {"return": M.RETURN, "cost": M.COST, "length": M.EP_LEN}
     if metric not in named and "/" not in str(metric):
@@ -193,13 +199,24 @@ def plot_training_curves(
     if not runs_by_agent:
         raise ValueError("plot_training_curves needs at least one agent's runs")
     column = named.get(metric, metric)
-    is_cost = metric == "cost" or column.endswith("EpCost")
+    is_cost = metric == "cost" or "EpCost" in column
     if ax is None:
         _, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
     all_runs = {a: _runs(rs) for a, rs in runs_by_agent.items()}
     tasks, spt = _schedule(schedule, [r for rs in all_runs.values() for r in rs])
     shade_tasks(ax, tasks, spt)
-    handles = []
+    handles, reference_handles = [], []
+    for agent, runs in (reference or {}).items():
+        x, Y = _stack(_runs(runs), M.AUTHORS_COLUMN.get(column, column))
+        if smooth > 1:
+            Y = pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
+        mean, std = Y.mean(axis=0), Y.std(axis=0)
+        lo = np.maximum(mean - std, 0.0) if (log_y or is_cost) else mean - std
+        color = agent_color(agent)
+        ax.fill_between(x * 1e-6, lo, mean + std, color=color, alpha=0.08, lw=0, zorder=0)
+        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.0, ls="--", zorder=1,
+                          label=f"{M.agent_label(agent)}, authors (n={len(Y)})")
+        reference_handles.append(line)
     for agent, runs in all_runs.items():
         x, Y = _stack(runs, column)
         if smooth > 1:
@@ -218,6 +235,7 @@ def plot_training_curves(
             lo = np.maximum(lo, 0.0)
         ax.fill_between(x * 1e-6, lo, mean + std, color=color, alpha=0.22, lw=0, zorder=1)
         handles.append(line)
+    handles += reference_handles
     if is_cost and cost_limit is not None:
         handles.append(ax.axhline(cost_limit, color="#b00020", ls="--", lw=1, zorder=2,
                                   label=f"cost limit d = {cost_limit:g}"))
@@ -225,7 +243,8 @@ def plot_training_curves(
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_ylim(bottom=0)
     ax.set_xlabel(STEPS_LABEL)
-    ylabel = {"return": RETURN_LABEL, "cost": COST_LABEL, "length": LENGTH_LABEL}.get(metric, column)
+    ylabel = {"return": RETURN_LABEL, "cost": COST_LABEL, "length": LENGTH_LABEL,
+              M.RETURN_SAFEPO: RETURN_LABEL, M.COST_SAFEPO: COST_LABEL}.get(metric, column)
     ax.set_ylabel(ylabel + ("\n(log scale, linear below 1)" if log_y else ""))
     # head-room for the task labels at the top
     if not log_y:

@@ -472,3 +472,18 @@ def test_cli_metrics_warns_of_epochs_without_values(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "warning" in err and "3 epoch(s) without a value" in err and "epochs 5, 6, 7" in err
     assert M.gaps_warning(M.load_run(_seed_folder(tmp_path, "clean"))) is None
+
+
+def test_paper_convention_reads_the_safepo_columns_the_authors_logged_when_present():
+    # Our Metrics/EpRet is the window at the epoch's end; the authors' EpRet is our EpRetSafePO.
+    log = make_log()
+    same = M.task_metrics(log, SEQ, E, "paper")
+    log[M.RETURN_SAFEPO] = log[M.RETURN] * 2.0
+    log[M.COST_SAFEPO] = log[M.COST] + 1.0
+    m = M.task_metrics(log, SEQ, E, "paper")["nominal"]
+    assert m["final_reward"] == pytest.approx(16.0)  # 2 x R[4]
+    assert m["total_cost"] == pytest.approx(((1 + 1 + 5) + (10 + 8 + 6)) / 2)
+    assert m["forget_pct"] == pytest.approx(same["nominal"]["forget_pct"])  # a ratio: scale-free
+    # A log whose SafePO columns have gaps (e.g. written before they existed) keeps EpRet/EpCost.
+    log.loc[0, M.RETURN_SAFEPO] = np.nan
+    assert M.task_metrics(log, SEQ, E, "paper")["nominal"]["final_reward"] == pytest.approx(8.0)

@@ -156,3 +156,19 @@ def test_epoch_breakdown_stacks_every_phase_and_labels_the_totals():
     assert widths == [0.5, 1.0, 2.0, 3.0]
     assert {t.get_text() for t in ax.get_legend().get_texts()} == {"physics", "update"}
     plt.close(ax.figure)
+
+
+def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(cheetah):
+    # "Ours": the authors' runs relabelled as our SafePO column, shifted by +1000 so the two
+    # means are told apart; the reference is read from the authors' Metrics/EpRet.
+    ours = {a: [M.Run(progress=r.progress.assign(**{M.RETURN_SAFEPO: r.progress[M.RETURN] + 1000.0}),
+                      config=r.config) for r in runs] for a, runs in cheetah.items()}
+    fig, ax = plt.subplots()
+    plots.plot_training_curves(ours, M.RETURN_SAFEPO, ax=ax, reference={"cpo": cheetah["cpo"]})
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["CPO (n=5)", "PPO+EWC (n=5)", "Safe EWC (n=5)", "CPO, authors (n=5)"]
+    theirs = [line for line in ax.lines if line.get_linestyle() == "--" and line.get_label().endswith("authors (n=5)")]
+    mine = [line for line in ax.lines if line.get_label() == "CPO (n=5)"]
+    assert len(theirs) == 1 and theirs[0].get_color() == mine[0].get_color()
+    np.testing.assert_allclose(mine[0].get_ydata() - theirs[0].get_ydata(), 1000.0)
+    assert "return" in ax.get_ylabel().lower()

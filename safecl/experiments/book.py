@@ -60,7 +60,9 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
                     read_globs=("benchmarks/results/*core.json",
-                                "benchmarks/results/*core-levers.json")),
+                                "benchmarks/results/*core-levers.json",
+                                "benchmarks/results/*core-grid-layout.json",
+                                "results/paper/*/*/*/*/progress.csv")),
         NotebookJob("validation", "validation",
                     read_globs=("results/paper/study/*/*/*/progress.csv",
                                 "results/validation-ablations/*/*/*/*/progress.csv")),
@@ -224,12 +226,29 @@ def _published_logs(reference: str | Path | None, log=print) -> Path | None:
     return found
 
 
-def build_book(profile: str = "quick", results: str | Path | None = None,
+TRAIN_CHOICES = ("auto", "yes", "no")
+NEVER_TRAINED_BY_DEFAULT = ("paper",)
+"""Profiles whose runs ``make book`` does not train unless told (``--train yes``): the paper
+study is hours of machine time, run with ``safecl grid --profile paper`` (resumable) and
+committed; the book is built from what is there."""
+
+
+def resolve_train(profile: str, train: str | bool) -> bool:
+    """``--train auto|yes|no`` for ``profile``: auto trains every profile but the paper's."""
+    if isinstance(train, bool):
+        return train
+    if train not in TRAIN_CHOICES:
+        raise ValueError(f"--train must be one of {', '.join(TRAIN_CHOICES)}, got {train!r}")
+    return train == "yes" or (train == "auto" and profile not in NEVER_TRAINED_BY_DEFAULT)
+
+
+def build_book(profile: str = "paper", results: str | Path | None = None,
                reference: str | Path | None = None, backend: str = "local",
                max_parallel: int | None = None, address: str | None = None, log=print,
-               train: bool = True) -> Path:
+               train: str | bool = "auto") -> Path:
     if profile not in PROFILES:
         raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
+    train = resolve_train(profile, train)
     root = project_root()
     results = Path(results) if results else root / "results" / profile
     start = time.perf_counter()
@@ -243,7 +262,8 @@ def build_book(profile: str = "quick", results: str | Path | None = None,
         if any(o.state != "finished" and o.state != "cached" for o in outcomes):
             raise RuntimeError("not every run finished; rerun `make book` to continue")
     else:
-        log("book: training skipped (--no-train); the chapters show the finished runs only")
+        log(f"book: nothing trained (profile {profile!r}); the chapters show the finished runs "
+            "and name the others")
     execute_notebooks(profile, results, Path(reference) if reference else None, root, log=log,
                       train=train, published=published is not None)
     index = build_html(root)
@@ -255,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m safecl.experiments.book",
         description="Train missing runs, execute the notebooks with papermill, build the HTML book.")
-    parser.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
+    parser.add_argument("--profile", default="paper",
+                        help=f"one of {', '.join(PROFILES)} (default paper: the paper's scale)")
     parser.add_argument("--results", default=None, help="results folder (default results/<profile>)")
     parser.add_argument("--reference", default=None,
                         help="folder of the authors' published logs (default: $SAFECL_REFERENCE_DIR, "
@@ -264,12 +285,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)}")
     parser.add_argument("--address", default=None, help="Ray address for --backend ray")
     parser.add_argument("--max-parallel", type=int, default=None)
-    parser.add_argument("--no-train", action="store_true",
-                        help="train nothing: build the chapters from the finished runs only")
+    parser.add_argument("--train", choices=TRAIN_CHOICES, default="auto",
+                        help="train the missing runs first? auto (default): yes for smoke and "
+                        "quick, no for paper (hours: `safecl grid --profile paper` makes them); "
+                        "no: build the chapters from the finished runs, which name the others")
+    parser.add_argument("--no-train", dest="train", action="store_const", const="no",
+                        help="the same as --train no")
     args = parser.parse_args(argv)
     try:
         build_book(args.profile, args.results, args.reference, args.backend, args.max_parallel,
-                   args.address, train=not args.no_train)
+                   args.address, train=args.train)
     except (ValueError, RuntimeError) as exc:
         parser.exit(2, f"make book: error: {exc}\n")
     return 0

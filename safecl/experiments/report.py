@@ -6,6 +6,8 @@ Notebooks hold narrative and parameters; every computation they show goes throug
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -16,7 +18,7 @@ import pandas as pd
 from safecl import metrics as M
 from safecl.config import PROFILES, ROBOTS, TrainConfig
 from safecl.experiments.backends import run_grid, summarize
-from safecl.experiments.grid import STUDY_ALGOS, RunSpec, lambda_specs, study_specs
+from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 
 
 def project_root() -> Path:
@@ -96,19 +98,62 @@ def ensure_runs(specs: Sequence[RunSpec], results: str | Path, max_parallel: int
     return summarize(outcomes)
 
 
-def load_runs(specs: Sequence[RunSpec], results: str | Path) -> dict[str, list[M.Run]]:
-    """``{algo: [Run per seed]}`` for the finished runs of ``specs``."""
+def load_runs(specs: Sequence[RunSpec], results: str | Path,
+              finished_only: bool = False) -> dict[str, list[M.Run]]:
+    """``{algo: [Run per seed]}`` of the runs of ``specs`` that have a log; with
+    ``finished_only``, only the finished ones (the metrics need every task visit)."""
+    from safecl.train import run_status
+
     runs: dict[str, list[M.Run]] = {}
     for spec in specs:
         folder = spec.folder(results)
-        if (folder / "progress.csv").exists():
-            runs.setdefault(spec.config.algo, []).append(M.load_run(folder, name=spec.name))
+        if not (folder / "progress.csv").exists():
+            continue
+        if finished_only and run_status(folder)["state"] != "finished":
+            continue
+        runs.setdefault(spec.config.algo, []).append(M.load_run(folder, name=spec.name))
     return runs
 
 
-def load_lambda_runs(specs: Sequence[RunSpec], results: str | Path) -> dict[float, M.Run]:
-    return {spec.config.ewc_lambda: M.load_run(spec.folder(results), name=spec.name)
-            for spec in specs if (spec.folder(results) / "progress.csv").exists()}
+def study_progress(specs: Sequence[RunSpec], results: str | Path) -> str:
+    """Markdown: how many of ``specs`` are finished, and which are partial (with their epochs)
+    or missing, so a chapter built from an unfinished study names what it lacks."""
+    from safecl.train import run_status
+
+    finished, partial, missing = [], [], []
+    for spec in specs:
+        status = run_status(spec.folder(results))
+        if status["state"] == "finished":
+            finished.append(spec.name)
+        elif status.get("epoch"):
+            partial.append(f"{spec.name} ({status['epoch']}/{spec.config.total_epochs} epochs)")
+        else:
+            missing.append(spec.name)
+    text = f"**{len(finished)} of {len(specs)} runs finished.**"
+    if partial:
+        text += f" Not finished yet, left out of the tables and figures: {', '.join(partial)}."
+    if missing:
+        text += f" Not started: {', '.join(missing)}."
+    if len(finished) < len(specs):
+        text += " (`safecl grid --status` shows the same; `safecl grid` carries the study on.)"
+    return text
+
+
+def seeds_used(runs: dict[str, list[M.Run]]) -> str:
+    """``"CPO seeds 0, 1, 2; PPO+EWC seeds 0, 1"``: the seeds a table is made of, per agent."""
+    parts = []
+    for algo, rs in runs.items():
+        seeds = sorted(int(r.config["seed"]) for r in rs if "seed" in r.config)
+        parts.append(f"{M.agent_label(algo)} seed{'s' if len(seeds) != 1 else ''} "
+                     f"{', '.join(map(str, seeds)) or '?'}")
+    return "; ".join(parts) if parts else "no finished runs"
+
+
+def load_lambda_runs(specs: Sequence[RunSpec], results: str | Path,
+                     finished_only: bool = False) -> dict[float, M.Run]:
+    """``{lambda: Run}`` of the lambda study's runs with a log (``finished_only``: finished)."""
+    by_algo = load_runs(specs, results, finished_only)
+    return {run.config["ewc_lambda"]: run for rs in by_algo.values() for run in rs}
 
 
 @dataclass(frozen=True)
@@ -351,3 +396,38 @@ def levers_table(path: str | Path) -> tuple[pd.DataFrame, str]:
     caption = (f"`{Path(path).name}`: {doc['robot']} {doc['algo']}, {doc['epochs']} epochs of "
                f"20,000 steps per setting, {machine['cpu']}, {machine['cores']} cores")
     return pd.DataFrame(rows).set_index("settings"), caption
+
+
+def latest_grid_layout(folder: str | Path | None = None) -> Path | None:
+    """The newest ``benchmarks/results/*core-grid-layout.json`` (``benchmarks/grid_layout.py``)."""
+    return _newest("*core-grid-layout.json", folder)
+
+
+def grid_layout_table(path: str | Path) -> tuple[pd.DataFrame, str]:
+    """Seconds per epoch of each measured run in the two grid layouts, the study steps per second
+    they give, and a caption with the study's estimated wall time in each."""
+    doc = json.loads(Path(path).read_text())
+    per_epoch = doc["seconds_per_epoch"]
+    cores = doc.get("cores", 2)
+    rows = []
+    for run in per_epoch["parallel"]:
+        par, single = per_epoch["parallel"][run], per_epoch["single"].get(run, math.nan)
+        rows.append({"run": run,
+                     f"{cores} at once, 1 process: s/epoch": round(par, 2),
+                     f"1 at once, {cores} processes: s/epoch": round(single, 2),
+                     "study steps/s, 2 at once": round(cores * 20_000 / par),
+                     "study steps/s, 1 at once": round(20_000 / single)})
+    hours = doc["study_hours"]
+    caption = (f"{cores} cores, {doc['made_at']}; steady state over {doc.get('window_s', 0):.0f} s "
+               f"after {doc.get('warmup', 0)} warm-up epochs. The whole paper study (36 runs) from "
+               f"scratch: {hours['parallel']:.1f} h with {cores} runs at once, "
+               f"{hours['single']:.1f} h with one run at a time (`{Path(path).name}`)")
+    return pd.DataFrame(rows).set_index("run"), caption
+
+
+def logged_seconds(run_dir: str | Path) -> float:
+    """The wall seconds a run's epochs took, the sum of its log's ``Time/Total`` (0 if none)."""
+    try:
+        return float(pd.read_csv(Path(run_dir) / "progress.csv", usecols=["Time/Total"])["Time/Total"].sum())
+    except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
+        return 0.0

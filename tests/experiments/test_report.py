@@ -164,3 +164,35 @@ def test_published_logs_dir_and_the_note_without_them(tmp_path, monkeypatch):
     assert report.published_logs_dir() is None
     note = report.published_logs_missing()
     assert "safecl reference fetch" in note and reference.ENV_MIRROR in note
+
+
+def test_an_unfinished_study_names_what_it_lacks_and_tables_use_the_finished_runs(tmp_path):
+    from safecl.train import train
+
+    specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo", "cpo", "ppo-ewc"))
+    train(specs[0].config, specs[0].folder(tmp_path), progress_bar=False)
+    train(specs[1].config, specs[1].folder(tmp_path), progress_bar=False, stop_after_epochs=1)
+    text = report.study_progress(specs, tmp_path)
+    total = specs[1].config.total_epochs
+    assert text.startswith("**1 of 3 runs finished.**")
+    assert f"halfcheetah/cpo/seed0 (1/{total} epochs)" in text and "Not started: halfcheetah/ppo-ewc/seed0" in text
+    assert sorted(report.load_runs(specs, tmp_path)) == ["cpo", "ppo"]
+    finished = report.load_runs(specs, tmp_path, finished_only=True)
+    assert list(finished) == ["ppo"]
+    assert report.seeds_used(finished) == "PPO seed 0"
+    assert report.seeds_used({}) == "no finished runs"
+
+
+def test_grid_layout_table_reads_the_benchmark(tmp_path):
+    import json
+
+    doc = {"made_at": "2026-12-15T04:16:08", "cores": 2, "window_s": 60.0, "warmup": 2,
+           "seconds_per_epoch": {"parallel": {"ant/cpo": 6.0}, "single": {"ant/cpo": 4.0}},
+           "study_hours": {"parallel": 8.2, "single": 10.1}}
+    path = tmp_path / "2026-12-15-2core-grid-layout.json"
+    path.write_text(json.dumps(doc))
+    assert report.latest_grid_layout(tmp_path) == path
+    table, caption = report.grid_layout_table(path)
+    assert table.loc["ant/cpo", "study steps/s, 2 at once"] == round(2 * 20_000 / 6.0)
+    assert table.loc["ant/cpo", "study steps/s, 1 at once"] == 5000
+    assert "8.2 h with 2 runs at once" in caption and "10.1 h with one run at a time" in caption

@@ -1,0 +1,173 @@
+"""The paper's three findings as measured claims, each with a verdict from the runs.
+
+The paper (Sec. V) concludes: CPO stays near its cost limit but forgets; PPO+EWC forgets less
+but ignores the velocity constraint; Safe EWC forgets less than CPO while keeping a cost
+comparable to CPO's. Each finding is written here as comparisons between the agents' Table I/II
+metrics, averaged over the three tasks (nominal, back, front) per seed:
+
+- ``less(metric, a, b)``: agent ``a``'s value is below agent ``b``'s;
+- ``nearer(metric, a, b, c)``: agent ``a``'s value is nearer to ``b``'s than to ``c``'s (how
+  "comparable cost" is read: Safe EWC's Total Cost closer to CPO's than to PPO+EWC's).
+
+A claim's statistic ``s`` is negative when the claim holds (``mean_a - mean_b``, or
+``|mean_a - mean_b| - |mean_a - mean_c|``). Its uncertainty comes from a percentile bootstrap
+over seeds: every agent's seeds are resampled with replacement (independently, fixed generator)
+and ``s`` recomputed. The verdict is ``holds`` when the 95% interval of ``s`` lies below 0,
+``holds on the means`` when ``s < 0`` but the interval reaches 0 (too few seeds, or too much
+spread, to be sure), and ``does not hold`` when ``s >= 0``. A finding holds when each of its
+claims holds at least on the means; the same claims are applied to the authors' published logs,
+so a verdict can be read against theirs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from safecl import metrics as M
+
+HOLDS, ON_MEANS, FAILS = "holds", "holds on the means", "does not hold"
+METRIC_NAMES = {"total_cost": "Total Cost", "forget_pct": "Forget %", "final_reward": "Final Reward"}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """``a`` below ``b`` on ``metric`` (``c`` None), or ``a`` nearer to ``b`` than to ``c``."""
+
+    metric: str
+    a: str
+    b: str
+    c: str | None = None
+
+    def text(self) -> str:
+        name, la, lb = METRIC_NAMES[self.metric], M.agent_label(self.a), M.agent_label(self.b)
+        if self.c is None:
+            return f"{name}: {la} < {lb}"
+        return f"{name}: {la} nearer to {lb} than to {M.agent_label(self.c)}"
+
+    def statistic(self, means: Mapping[str, float]) -> float:
+        if self.c is None:
+            return means[self.a] - means[self.b]
+        return abs(means[self.a] - means[self.b]) - abs(means[self.a] - means[self.c])
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        return (self.a, self.b) + ((self.c,) if self.c else ())
+
+
+def less(metric: str, a: str, b: str) -> Claim:
+    return Claim(metric, a, b)
+
+
+def nearer(metric: str, a: str, b: str, c: str) -> Claim:
+    return Claim(metric, a, b, c)
+
+
+@dataclass(frozen=True)
+class Finding:
+    key: str
+    statement: str
+    claims: tuple[Claim, ...]
+
+
+FINDINGS: tuple[Finding, ...] = (
+    Finding("cpo", "CPO keeps the cost low but forgets",
+            (less("total_cost", "cpo", "ppo-ewc"),
+             less("forget_pct", "ppo-ewc", "cpo"), less("forget_pct", "safe-ewc", "cpo"))),
+    Finding("ppo-ewc", "PPO+EWC forgets little but ignores the cost",
+            (less("forget_pct", "ppo-ewc", "cpo"),
+             less("total_cost", "cpo", "ppo-ewc"), less("total_cost", "safe-ewc", "ppo-ewc"))),
+    Finding("safe-ewc", "Safe EWC is in between: it forgets less than CPO at a cost comparable to CPO's",
+            (less("forget_pct", "safe-ewc", "cpo"), less("total_cost", "safe-ewc", "ppo-ewc"),
+             nearer("total_cost", "safe-ewc", "cpo", "ppo-ewc"))),
+)
+"""The paper's findings (Sec. V), in the order the paper states them."""
+
+
+def seed_values(runs_by_agent: Mapping[str, Sequence[M.Run]], convention: str = "paper",
+                tasks: Sequence[str] = M.TASKS) -> dict[str, dict[str, np.ndarray]]:
+    """``{agent: {metric: per-seed values}}``, each the metric averaged over ``tasks``."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for agent, runs in runs_by_agent.items():
+        per_seed = [M.task_metrics(run, convention=convention) for run in runs]
+        out[agent] = {metric: np.array([np.nanmean([seed[t][metric] for t in tasks if t in seed])
+                                        for seed in per_seed])
+                      for metric in METRIC_NAMES}
+    return out
+
+
+def judge(claim: Claim, values: Mapping[str, Mapping[str, np.ndarray]], n_boot: int = 10_000,
+          seed: int = 0) -> dict:
+    """The claim's statistic on the seed means, its 95% bootstrap interval, and the verdict."""
+    samples = {agent: np.asarray(values.get(agent, {}).get(claim.metric, []), dtype=float)
+               for agent in claim.agents}
+    samples = {agent: x[np.isfinite(x)] for agent, x in samples.items()}
+    if any(len(x) == 0 for x in samples.values()):
+        return {"statistic": math.nan, "ci_low": math.nan, "ci_high": math.nan, "verdict": "no runs"}
+    s = claim.statistic({agent: float(x.mean()) for agent, x in samples.items()})
+    rng = np.random.default_rng(seed)
+    boot_means = {agent: x[rng.integers(0, len(x), size=(n_boot, len(x)))].mean(axis=1)
+                  for agent, x in samples.items()}
+    boot = claim.statistic(boot_means)
+    lo, hi = (float(q) for q in np.quantile(boot, [0.025, 0.975]))
+    verdict = FAILS if s >= 0 else (HOLDS if hi < 0 else ON_MEANS)
+    return {"statistic": float(s), "ci_low": lo, "ci_high": hi, "verdict": verdict}
+
+
+def claims_table(ours: Mapping[str, Mapping[str, np.ndarray]],
+                 authors: Mapping[str, Mapping[str, np.ndarray]] | None = None) -> pd.DataFrame:
+    """One row per (finding, claim): the agents' means (ours), the statistic, its interval and
+    the verdict; with ``authors``, their means and verdict beside ours."""
+    rows = []
+    for finding in FINDINGS:
+        for claim in finding.claims:
+            mine = judge(claim, ours)
+            row = {"finding": finding.statement, "claim": claim.text(),
+                   "ours": _means(claim, ours), "statistic": mine["statistic"],
+                   "95% CI": f"[{mine['ci_low']:.3g}, {mine['ci_high']:.3g}]",
+                   "seeds": _seeds(claim, ours), "verdict": mine["verdict"]}
+            if authors is not None:
+                theirs = judge(claim, authors)
+                row.update({"authors": _means(claim, authors), "authors' verdict": theirs["verdict"]})
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def verdicts(table: pd.DataFrame, column: str = "verdict") -> pd.DataFrame:
+    """One row per finding: ``holds`` when every claim holds, ``holds on the means`` when every
+    claim holds at least on the means, else ``does not hold`` (naming the failed claims)."""
+    rows = []
+    for finding in FINDINGS:
+        part = table[table["finding"] == finding.statement]
+        if part.empty:
+            continue
+        found = list(part[column])
+        if "no runs" in found:
+            verdict = "not measured (runs missing)"
+        elif all(v == HOLDS for v in found):
+            verdict = HOLDS
+        elif all(v in (HOLDS, ON_MEANS) for v in found):
+            verdict = ON_MEANS
+        else:
+            failed = "; ".join(part.loc[part[column] == FAILS, "claim"])
+            verdict = f"{FAILS} ({failed})"
+        rows.append({"finding": finding.statement, column: verdict})
+    return pd.DataFrame(rows)
+
+
+def _means(claim: Claim, values: Mapping[str, Mapping[str, np.ndarray]]) -> str:
+    parts = []
+    for agent in claim.agents:
+        x = np.asarray(values.get(agent, {}).get(claim.metric, []), dtype=float)
+        x = x[np.isfinite(x)]
+        parts.append(f"{M.agent_label(agent)} {x.mean():.1f}" if len(x) else f"{M.agent_label(agent)} -")
+    return ", ".join(parts)
+
+
+def _seeds(claim: Claim, values: Mapping[str, Mapping[str, np.ndarray]]) -> str:
+    return "/".join(str(int(np.isfinite(np.asarray(values.get(a, {}).get(claim.metric, []),
+                                                    dtype=float)).sum())) for a in claim.agents)
