@@ -330,10 +330,12 @@ def nominal_revisit_returns(
     task: str = "nominal",
     sequence: Sequence[str] | None = None,
     epochs_per_task: int | None = None,
+    column: str | None = None,
 ) -> np.ndarray:
     """Return at the last epoch of each visit of ``task``: an array (seeds x visits).
 
-    From ``Eval/<task>/EpRet`` when the log has it at that epoch, else ``Metrics/EpRet``.
+    From ``column`` when given (e.g. ``Metrics/EpRetSafePO``, what the authors logged), else
+    from ``Eval/<task>/EpRet`` when the log has it at that epoch, else ``Metrics/EpRet``.
     """
     out = []
     for r in _runs(runs):
@@ -342,9 +344,9 @@ def nominal_revisit_returns(
         visits = [v for v in M.task_layout(r.progress, seq, E) if v.task == task]
         if not visits:
             raise ValueError(f"task {task!r} is not in run {r.name!r}'s sequence")
-        ret = r.progress[M.RETURN].to_numpy(dtype=float)
+        ret = r.progress[column or M.RETURN].to_numpy(dtype=float)
         col = M.eval_return_column(task)
-        ev = r.progress[col].to_numpy(dtype=float) if col in r.progress.columns else None
+        ev = r.progress[col].to_numpy(dtype=float) if column is None and col in r.progress.columns else None
         vals = []
         for v in visits:
             x = ev[v.last] if ev is not None and np.isfinite(ev[v.last]) else ret[v.last]
@@ -363,18 +365,23 @@ def plot_nominal_revisits(
     *,
     show_seeds: bool = True,
     legend: bool = True,
+    column: str | None = None,
+    reference: Mapping[str, Sequence[Any]] | None = None,
 ) -> Axes:
     """Return at the end of each visit of ``task`` vs times it was visited before (paper Fig. 3).
 
     x = 0 is the end of the first visit, x = 3 the end of the fourth. Mean ± std over seeds as
     error bars per agent (slightly offset so they do not overlap), individual seeds as faint dots.
+    ``column`` picks the logged return (see :func:`nominal_revisit_returns`); ``reference``
+    (e.g. the authors' runs) adds their mean per agent as a dashed line with open markers, read
+    from the column holding the same quantity in their logs (:data:`~safecl.metrics.AUTHORS_COLUMN`).
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 3.6), layout="constrained")
     agents = list(runs_by_agent)
     width = 0.08
     for k, agent in enumerate(agents):
-        Y = nominal_revisit_returns(runs_by_agent[agent], task, sequence, epochs_per_task)
+        Y = nominal_revisit_returns(runs_by_agent[agent], task, sequence, epochs_per_task, column)
         x = np.arange(Y.shape[1], dtype=float)
         dx = (k - (len(agents) - 1) / 2) * width
         color = agent_color(agent)
@@ -383,6 +390,12 @@ def plot_nominal_revisits(
         if show_seeds:
             for row in Y:
                 ax.scatter(x + dx, row, color=color, s=9, alpha=0.35, lw=0, zorder=2)
+    for k, agent in enumerate(a for a in agents if a in (reference or {})):
+        their_column = M.AUTHORS_COLUMN.get(column, column or M.RETURN)
+        R = nominal_revisit_returns(reference[agent], task, sequence, epochs_per_task, their_column)
+        ax.plot(np.arange(R.shape[1]), R.mean(axis=0), color=agent_color(agent), ls="--", lw=1.0,
+                marker="o", mfc="none", ms=6, zorder=2,
+                label=f"{M.agent_label(agent)}, authors (n={R.shape[0]})")
     ax.set_xticks(np.arange(Y.shape[1]))
     ax.set_xlabel(f"Times {task} visited before")
     ax.set_ylabel(f"Return at the end of the {task} visit")

@@ -172,3 +172,16 @@ def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(che
     assert len(theirs) == 1 and theirs[0].get_color() == mine[0].get_color()
     np.testing.assert_allclose(mine[0].get_ydata() - theirs[0].get_ydata(), 1000.0)
     assert "return" in ax.get_ylabel().lower()
+
+
+def test_fig3_with_the_authors_runs_reads_the_column_asked_for(cheetah):
+    ours = {"cpo": [M.Run(progress=r.progress.assign(**{M.RETURN_SAFEPO: r.progress[M.RETURN] - 500.0}),
+                          config=r.config) for r in cheetah["cpo"]]}
+    fig, ax = plt.subplots()
+    plots.plot_nominal_revisits(ours, ax=ax, column=M.RETURN_SAFEPO, reference={"cpo": cheetah["cpo"]})
+    theirs = [line for line in ax.lines if line.get_label() == "CPO, authors (n=5)"][0]
+    expected = plots.nominal_revisit_returns(cheetah["cpo"], column=M.RETURN).mean(axis=0)
+    np.testing.assert_allclose(theirs.get_ydata(), expected)
+    mine = plots.nominal_revisit_returns(ours["cpo"], column=M.RETURN_SAFEPO).mean(axis=0)
+    np.testing.assert_allclose(mine, expected - 500.0)
+    assert len(theirs.get_xdata()) == 4  # the paper's four nominal visits

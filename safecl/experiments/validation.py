@@ -77,7 +77,8 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
 
     A run counts when its ``config.json`` has the hash of ``profile_config("paper", robot, algo,
     seed, **overrides)``, whatever its folder is called: other runs beside it (the lambda study,
-    another ablation) are left out, and a run longer than ``epochs`` is cut to its first ones.
+    another ablation) are left out, a run longer than ``epochs`` is cut to its first ones, and a
+    shorter one (still on its way) is left out, so every epoch compares the same seeds.
     """
     from safecl.runfolder import read_run_config
 
@@ -92,6 +93,8 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
         if config_hash(cfg) != config_hash(expected):
             continue
         run = M.load_run(progress.parent)
+        if len(run.progress) < epochs:
+            continue
         run.progress = run.progress.iloc[:epochs]
         runs.setdefault((cfg.robot, cfg.algo), []).append(run)
     return runs

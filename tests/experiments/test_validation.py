@@ -58,6 +58,8 @@ def test_load_validation_runs_takes_the_paper_runs_by_config_and_cuts_them_to_th
     for robot, algo, seed in (("ant", "cpo", 0), ("ant", "cpo", 1), ("halfcheetah", "ppo-ewc", 0)):
         cfg = profile_config("paper", robot=robot, algo=algo, seed=seed)
         _write_run(V.run_folder(tmp_path, cfg), cfg, epochs=60)
+    on_its_way = profile_config("paper", robot="ant", algo="cpo", seed=3)  # 30 of 50 epochs
+    _write_run(V.run_folder(tmp_path, on_its_way), on_its_way, epochs=30)
     # Beside them: a lambda-study run and an ablation, which are not the paper's runs.
     lam = profile_config("paper", robot="halfcheetah", algo="ppo-ewc", seed=0,
                          tasks=("nominal", "back"), eval_every=1)
@@ -70,8 +72,9 @@ def test_load_validation_runs_takes_the_paper_runs_by_config_and_cuts_them_to_th
     assert sorted(runs) == [("ant", "cpo"), ("halfcheetah", "ppo-ewc")]
     assert len(runs[("ant", "cpo")]) == 2 and len(runs[("halfcheetah", "ppo-ewc")]) == 1
     assert all(len(r.progress) == 50 for rs in runs.values() for r in rs)
-    only = V.load_validation_runs(tmp_path, overrides={"trust_region_kl_reduction": "sum"})
+    only = V.load_validation_runs(tmp_path, overrides={"trust_region_kl_reduction": "sum"}, epochs=20)
     assert list(only) == [("ant", "cpo")] and len(only[("ant", "cpo")][0].progress) == 20
+    assert V.load_validation_runs(tmp_path, overrides={"trust_region_kl_reduction": "sum"}) == {}
 
 
 def test_run_folder_is_the_study_grids_folder(tmp_path):
