@@ -390,7 +390,7 @@ def plot_nominal_revisits(
         if show_seeds:
             for row in Y:
                 ax.scatter(x + dx, row, color=color, s=9, alpha=0.35, lw=0, zorder=2)
-    for k, agent in enumerate(a for a in agents if a in (reference or {})):
+    for agent in reference or {}:
         their_column = M.AUTHORS_COLUMN.get(column, column or M.RETURN)
         R = nominal_revisit_returns(reference[agent], task, sequence, epochs_per_task, their_column)
         ax.plot(np.arange(R.shape[1]), R.mean(axis=0), color=agent_color(agent), ls="--", lw=1.0,
