@@ -358,7 +358,7 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
 def _run_grid(args: argparse.Namespace) -> None:
     from safecl.config import parse_override
     from safecl.experiments.backends import default_layout, grid_status, run_grid, summarize
-    from safecl.experiments.grid import lambda_specs, parse_seeds, study_specs
+    from safecl.experiments.grid import lambda_specs, parse_seeds, run_order, study_specs
 
     seeds = parse_seeds(args.seeds) if args.seeds else None
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -380,6 +380,7 @@ def _run_grid(args: argparse.Namespace) -> None:
         if fixed:
             raise UsageError(f"--set {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
         specs += lambda_specs(args.profile, **overrides)
+    specs = run_order(specs)
     results = args.results or f"results/{args.profile}"
     if not results.strip():
         raise UsageError("--results is empty; give the results folder a name")

@@ -110,3 +110,13 @@ def lambda_specs(profile: str, lambdas: Sequence[float] = LAMBDAS, seed: int = 0
                 group="lambda")
         for lam in lambdas
     ]
+
+
+def run_order(specs: Sequence[RunSpec]) -> list[RunSpec]:
+    """The order a grid trains ``specs`` in: robot by robot in :data:`~safecl.config.ROBOTS`
+    order (HalfCheetah, whose epochs cost about a third of the Ant's, first), and within a
+    robot the study's runs before the lambda study's, each in the given order. A study stopped
+    part-way so has whole robots finished, and the HalfCheetah chapters and the lambda chapter
+    complete, as early as possible."""
+    rank = {robot: i for i, robot in enumerate(ROBOTS)}
+    return sorted(specs, key=lambda s: (rank.get(s.config.robot, len(rank)), s.group != "study"))

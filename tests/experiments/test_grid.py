@@ -271,3 +271,16 @@ def test_grid_status_counts_epochs_and_estimates_the_time_left_from_the_logs(tmp
     out = capsys.readouterr().out
     assert "halfcheetah/ppo-ewc/seed0" in out and "partial" in out and "1/3 runs finished" in out
     assert not specs[2].folder(tmp_path).exists()  # --status ran nothing
+
+
+def test_run_order_finishes_a_robot_and_its_lambda_study_before_the_next_robot():
+    from safecl.experiments.grid import run_order
+
+    specs = study_specs("paper", robots=("ant", "halfcheetah")) + lambda_specs("paper")
+    ordered = run_order(specs)
+    assert sorted(s.name for s in ordered) == sorted(s.name for s in specs)
+    groups = [(s.config.robot, s.group) for s in ordered]
+    assert groups == ([("halfcheetah", "study")] * 15 + [("halfcheetah", "lambda")] * 6
+                      + [("ant", "study")] * 15)
+    cheetah = [s.name for s in ordered if s.config.robot == "halfcheetah" and s.group == "study"]
+    assert cheetah == [s.name for s in specs if s.config.robot == "halfcheetah" and s.group == "study"]
