@@ -17,7 +17,11 @@ layout (30 runs x 400 epochs plus the lambda study's 6 x 100, PPO+EWC timed as S
 same update plus nothing). It writes ``<out-dir>/<date>-<cores>core-grid-layout.json`` and
 prints a table.
 
-Usage: ``python benchmarks/grid_layout.py [--window 60] [--warmup 2]``.
+``--from RUN_DIR ...`` measures late epochs instead: each given run folder (e.g. a paper run at
+epoch 250, where PPO's KL early stop no longer cuts its 40 passes short) is copied into the
+scratch folder and resumed there, in both layouts (a pair is two copies of consecutive folders).
+
+Usage: ``python benchmarks/grid_layout.py [--window 60] [--warmup 2] [--from DIR DIR]``.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import argparse
 import datetime
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -40,23 +45,30 @@ LAMBDA_RUNS = 6
 SEEDS = 5
 
 
-def _start(robot: str, algo: str, folder: Path, epochs: int, processes: int) -> subprocess.Popen:
+def _start(robot: str, algo: str, folder: Path, epochs: int, processes: int,
+           source: Path | None = None) -> subprocess.Popen:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    seed = "0"
+    if source is not None:  # resume a copy of a run part-way through
+        shutil.copytree(source, folder, ignore=shutil.ignore_patterns(".lock"))
+        seed = str(json.loads((source / "config.json").read_text())["seed"])
     cmd = [sys.executable, "-m", "safecl.cli", "train", "--profile", "paper", "--robot", robot,
-           "--algo", algo, "--seed", "0", "--out", str(folder), "--stop-after-epochs", str(epochs),
+           "--algo", algo, "--seed", seed, "--out", str(folder), "--stop-after-epochs", str(epochs),
            "--no-progress", "--set", f"processes={processes}"]
+    if source is not None:
+        cmd.append("--resume")
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def _epochs_logged(folder: Path) -> int:
+def _epochs_logged(folder: Path, start: int = 0) -> int:
     try:
         with open(folder / "progress.csv") as f:
-            return max(sum(1 for _ in f) - 1, 0)
+            return max(sum(1 for _ in f) - 1 - start, 0)
     except FileNotFoundError:
         return 0
 
 
-def _watch(procs: dict[str, tuple[subprocess.Popen, Path]], warmup: int,
+def _watch(procs: dict[str, tuple[subprocess.Popen, Path, int]], warmup: int,
            window: float) -> tuple[dict[str, list[float]], float]:
     """Wall-clock time at which each run's epochs ended (polled every 0.2 s), and the start of
     the steady window: once every run is past its ``warmup`` epochs, the runs go on for
@@ -66,8 +78,8 @@ def _watch(procs: dict[str, tuple[subprocess.Popen, Path]], warmup: int,
     steady_from = None
     while True:
         alive = False
-        for name, (proc, folder) in procs.items():
-            n = _epochs_logged(folder)
+        for name, (proc, folder, start) in procs.items():
+            n = _epochs_logged(folder, start)
             while len(stamps[name]) < n:
                 stamps[name].append(time.perf_counter() - t0)
             alive |= proc.poll() is None
@@ -75,13 +87,13 @@ def _watch(procs: dict[str, tuple[subprocess.Popen, Path]], warmup: int,
         if steady_from is None and all(len(s) >= warmup for s in stamps.values()):
             steady_from = now
         if steady_from is not None and now > steady_from + window:
-            for proc, _ in procs.values():
+            for proc, _, _ in procs.values():
                 if proc.poll() is None:
                     proc.send_signal(signal.SIGTERM)
         if not alive:
             break
         time.sleep(0.2)
-    for name, (proc, _) in procs.items():
+    for name, (proc, _, _) in procs.items():
         if proc.returncode not in (0, 143, -signal.SIGTERM):
             raise SystemExit(f"grid_layout: {name} failed: {proc.stderr.read().decode()[-800:]}")
     if steady_from is None:
@@ -105,9 +117,22 @@ def main() -> None:
     parser.add_argument("--window", type=float, default=60.0,
                         help="seconds measured once every run of a layout is past its warm-up")
     parser.add_argument("--warmup", type=int, default=2, help="epochs dropped (compilation)")
+    parser.add_argument("--from", dest="sources", nargs="+", type=Path, default=None,
+                        metavar="RUN_DIR", help="resume copies of these run folders instead")
     parser.add_argument("--out-dir", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args()
-    runs = [r.strip() for r in args.runs.split(",")]
+    sources: dict[str, Path] = {}
+    from_epochs: dict[str, int] = {}
+    if args.sources:
+        runs = []
+        for i, src in enumerate(args.sources):
+            cfg = json.loads((src / "config.json").read_text())
+            name = f"{cfg['robot']}/{cfg['algo']}#{i}"
+            sources[name] = src
+            from_epochs[name] = json.loads((src / "status.json").read_text())["epoch"]
+            runs.append(name)
+    else:
+        runs = [r.strip() for r in args.runs.split(",")]
     if len(runs) % 2:
         parser.error("--runs needs an even number of runs")
     cores = os.cpu_count() or 1
@@ -118,19 +143,20 @@ def main() -> None:
             print(f"grid_layout: parallel, {' + '.join(pair)} ...", flush=True)
             procs = {}
             for name in pair:
-                robot, algo = name.split("/")
+                robot, algo = name.split("#")[0].split("/")
                 folder = Path(tmp) / "parallel" / name
-                procs[name] = (_start(robot, algo, folder, args.epochs, 1), folder)
+                proc = _start(robot, algo, folder, args.epochs, 1, sources.get(name))
+                procs[name] = (proc, folder, _epochs_logged(folder))
             stamps, lo = _watch(procs, args.warmup, args.window)
             hi = min(s[-1] for s in stamps.values())  # neither stopped yet
             for name in pair:
                 per_epoch["parallel"][name] = _epoch_seconds(stamps[name], lo, hi)
         for name in runs:
             print(f"grid_layout: single, {name} ...", flush=True)
-            robot, algo = name.split("/")
+            robot, algo = name.split("#")[0].split("/")
             folder = Path(tmp) / "single" / name
-            proc = _start(robot, algo, folder, args.epochs, 2)
-            stamps, lo = _watch({name: (proc, folder)}, args.warmup, args.window)
+            proc = _start(robot, algo, folder, args.epochs, 2, sources.get(name))
+            stamps, lo = _watch({name: (proc, folder, _epochs_logged(folder))}, args.warmup, args.window)
             per_epoch["single"][name] = _epoch_seconds(stamps[name], lo, stamps[name][-1])
 
     def study_hours(layout: str) -> float:
@@ -161,7 +187,10 @@ def main() -> None:
         print(f"paper study, {layout} layout: {hours:.1f} h (all 36 runs from scratch)")
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    target = out / f"{datetime.date.today().isoformat()}-{cores}core-grid-layout.json"
+    suffix = "-late" if sources else ""
+    target = out / f"{datetime.date.today().isoformat()}-{cores}core-grid-layout{suffix}.json"
+    if sources:
+        doc["from"] = {name: {"run": str(src), "epoch": from_epochs[name]} for name, src in sources.items()}
     target.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {target}")
 

@@ -398,9 +398,10 @@ def levers_table(path: str | Path) -> tuple[pd.DataFrame, str]:
     return pd.DataFrame(rows).set_index("settings"), caption
 
 
-def latest_grid_layout(folder: str | Path | None = None) -> Path | None:
-    """The newest ``benchmarks/results/*core-grid-layout.json`` (``benchmarks/grid_layout.py``)."""
-    return _newest("*core-grid-layout.json", folder)
+def latest_grid_layout(folder: str | Path | None = None, late: bool = False) -> Path | None:
+    """The newest ``benchmarks/results/*core-grid-layout.json`` (``benchmarks/grid_layout.py``);
+    ``late``: of runs resumed part-way (``*core-grid-layout-late.json``, ``--from``)."""
+    return _newest("*core-grid-layout-late.json" if late else "*core-grid-layout.json", folder)
 
 
 def grid_layout_table(path: str | Path) -> tuple[pd.DataFrame, str]:
@@ -417,12 +418,19 @@ def grid_layout_table(path: str | Path) -> tuple[pd.DataFrame, str]:
                      f"1 at once, {cores} processes: s/epoch": round(single, 2),
                      "study steps/s, 2 at once": round(cores * 20_000 / par),
                      "study steps/s, 1 at once": round(20_000 / single)})
-    hours = doc["study_hours"]
+    hours = doc.get("study_hours", {})
     caption = (f"{cores} cores, {doc['made_at']}; steady state over {doc.get('window_s', 0):.0f} s "
-               f"after {doc.get('warmup', 0)} warm-up epochs. The whole paper study (36 runs) from "
-               f"scratch: {hours['parallel']:.1f} h with {cores} runs at once, "
-               f"{hours['single']:.1f} h with one run at a time (`{Path(path).name}`)")
-    return pd.DataFrame(rows).set_index("run"), caption
+               f"after {doc.get('warmup', 0)} warm-up epochs")
+    if "from" in doc:
+        caption += (" of copies of runs resumed part-way ("
+                    + ", ".join(f"{name.split('#')[0]} {Path(src['run']).name} from its checkpoint "
+                                f"at epoch {src['epoch']}" for name, src in doc["from"].items()) + ")")
+    if all(math.isfinite(hours.get(k, math.nan)) for k in ("parallel", "single")):
+        caption += (f". The whole paper study (36 runs) from scratch at these rates: "
+                    f"{hours['parallel']:.1f} h with {cores} runs at once, {hours['single']:.1f} h "
+                    "with one run at a time")
+    return pd.DataFrame(rows).set_index("run"), caption + f" (`{Path(path).name}`)"
+
 
 
 def logged_seconds(run_dir: str | Path) -> float:
