@@ -61,7 +61,7 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
                     read_globs=("benchmarks/results/*core.json",
                                 "benchmarks/results/*core-levers.json",
-                                "benchmarks/results/*core-grid-layout.json",
+                                "benchmarks/results/*core-grid-layout*.json",
                                 "results/paper/*/*/*/*/progress.csv")),
         NotebookJob("validation", "validation",
                     read_globs=("results/paper/study/*/*/*/progress.csv",
