@@ -1,0 +1,184 @@
+"""The golden runs: which tiny runs are kept as golden progress logs, and how a log is compared.
+
+Shared by ``tests/test_golden.py`` (train each run, compare with its golden file) and
+``scripts/regen_golden.py`` (write the golden files). Imported by name (pytest's default import
+mode puts this folder on ``sys.path``; the script puts it there itself).
+
+A golden run is the smoke profile cut to the least that still crosses a task boundary: two
+tasks (nominal, back) of one epoch each. Epoch 1 ends the nominal visit, so the EWC agents
+compute their Fisher on it and every agent is evaluated on both tasks; epoch 2 trains on the
+back task under the EWC penalty (``Loss/Loss_ewc`` > 0) and is evaluated again. The speed limit
+is lowered to :data:`SPEED_LIMIT` for these runs (:func:`train_golden`): a smoke-scale policy never
+reaches the robots' real limits, and with no cost at all the golden logs would not see the
+constrained agents at work; at 0.2 m/s the window cost crosses the cost limit (25) in epoch 2,
+so the Lagrange multiplier rises, CPO's constraint binds and Safe EWC's shaped reward differs
+from the reward. A golden file is
+that run's ``progress.csv`` without the timing columns (``Time/...``), values as the run wrote
+them (``repr`` of each float, so reading one back gives the very same number).
+
+A run is deterministic for its config on one machine and software stack, on every compute path
+(measured: each path run twice, in two processes, gives the same log bit for bit); so the
+golden files are compared exactly. They are not portable bit for bit: another CPU's kernels or
+another torch, numpy or MuJoCo round differently, and a rounding difference in one action grows
+through the chaotic dynamics to O(1) within a few dozen steps. ``platform.json`` records where
+the golden files were written (:func:`platform_fingerprint`); elsewhere only what does not
+depend on rounding is compared (the columns, :data:`STRUCTURE_COLUMNS`, and on HalfCheetah
+:data:`TIME_LIMIT_COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from unittest import mock
+
+from safecl.config import ALGORITHMS, PROFILES, TrainConfig, profile_config
+from safecl.envs.robots import RobotSpec
+
+GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
+PLATFORM_FILE = GOLDEN_DIR / "platform.json"
+TIMING_PREFIX = "Time/"
+PATHS = {"plain": None, "fast": "fast", "compiled": "compiled"}
+"""The compute paths by file-name label: ``compute_backend`` None (the plain reference), fast,
+compiled (:data:`safecl.config.COMPUTE_BACKENDS`)."""
+
+SPEED_LIMIT = 0.2
+"""m/s: the velocity above which a step of a golden run costs 1 (the robots' own: 3.2 and 2.6)."""
+
+STRUCTURE_COLUMNS = ("Train/Epoch", "Train/TotalSteps", "Task/Name", "Task/Index", "Task/Visit")
+"""Columns fixed by the schedule alone: equal on every machine and on every compute path."""
+TIME_LIMIT_COLUMNS = ("Metrics/EpLen", "Metrics/WindowPure", "Episodes/Finished",
+                      "Eval/nominal/EpLen", "Eval/back/EpLen")
+"""Columns fixed by the time limit where no episode terminates early (HalfCheetah never does):
+equal on every machine and path there too."""
+
+
+@dataclass(frozen=True)
+class GoldenRun:
+    robot: str
+    algo: str
+    path: str
+    """A key of :data:`PATHS`."""
+
+    @property
+    def name(self) -> str:
+        return f"{self.robot}-{self.algo}-{self.path}"
+
+    @property
+    def file(self) -> Path:
+        return GOLDEN_DIR / f"{self.name}.csv"
+
+    def config(self) -> TrainConfig:
+        one_epoch = PROFILES["smoke"]["steps_per_epoch"]
+        return profile_config("smoke", robot=self.robot, algo=self.algo,
+                              compute_backend=PATHS[self.path], tasks=("nominal", "back"),
+                              steps_per_task=one_epoch)
+
+
+GOLDEN_RUNS = tuple(GoldenRun("halfcheetah", algo, path) for path in PATHS for algo in ALGORITHMS
+                    ) + (GoldenRun("ant", "safe-ewc", "plain"),)
+"""Every algorithm on every path on HalfCheetah, and the Ant once (Safe EWC, plain path)."""
+
+
+def train_golden(run: GoldenRun, out: Path) -> Path:
+    """Train ``run`` into the folder ``out`` under the golden speed limit; its progress log."""
+    from safecl.train import train
+
+    def cost(spec: RobotSpec, velocity: float) -> float:
+        return 1.0 if velocity > SPEED_LIMIT else 0.0
+
+    with mock.patch.object(RobotSpec, "cost", cost):
+        train(run.config(), out, progress_bar=False)
+    return out / "progress.csv"
+
+
+def platform_fingerprint() -> dict[str, object]:
+    """What decides a run's float rounding: the packages that compute and the CPU features their
+    kernels dispatch on."""
+    import gymnasium
+    import mujoco
+    import numpy as np
+    import torch
+
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy < 2
+        from numpy.core._multiarray_umath import __cpu_features__ as features
+    return {
+        "machine": platform.machine(),
+        "python": ".".join(platform.python_version_tuple()[:2]),
+        "torch": torch.__version__,
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "numpy": np.__version__,
+        "numpy_cpu_features": sorted(k for k, on in features.items() if on),
+        "mujoco": mujoco.__version__,
+        "gymnasium": gymnasium.__version__,
+    }
+
+
+def recorded_platform() -> dict[str, object] | None:
+    """The fingerprint the golden files were written on (``None`` if there are none yet)."""
+    if not PLATFORM_FILE.exists():
+        return None
+    return json.loads(PLATFORM_FILE.read_text())
+
+
+def deterministic_rows(progress_csv: Path) -> list[list[str]]:
+    """Header and rows of a progress log without its timing columns, each cell as written."""
+    with open(progress_csv, newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [i for i, name in enumerate(rows[0]) if not name.startswith(TIMING_PREFIX)]
+    return [[row[i] for i in keep] for row in rows]
+
+
+def to_csv_text(rows: list[list[str]]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    return buf.getvalue()
+
+
+def read_golden(run: GoldenRun) -> list[list[str]]:
+    with open(run.file, newline="") as fh:
+        return list(csv.reader(fh))
+
+
+def _value(cell: str) -> float | str:
+    try:
+        return float(cell)
+    except ValueError:
+        return cell
+
+
+def same_value(a: str, b: str) -> bool:
+    """Equal as numbers (``4`` is ``4.0``, NaN is NaN), else as text."""
+    x, y = _value(a), _value(b)
+    if isinstance(x, float) and isinstance(y, float):
+        return x == y or (math.isnan(x) and math.isnan(y))
+    return a == b
+
+
+def differences(golden: list[list[str]], got: list[list[str]],
+                columns: tuple[str, ...] | None = None) -> list[str]:
+    """Where two logs (header first) differ: the header, the row count, then cell by cell
+    (all columns, or only ``columns``), one line each; empty when they agree."""
+    if golden[0] != got[0]:
+        missing = [c for c in golden[0] if c not in got[0]]
+        extra = [c for c in got[0] if c not in golden[0]]
+        return [f"columns differ: missing {missing}, new {extra}" if missing or extra
+                else "the columns are in another order"]
+    if len(golden) != len(got):
+        return [f"{len(got) - 1} rows, the golden log has {len(golden) - 1}"]
+    header = golden[0]
+    wanted = [i for i, name in enumerate(header) if columns is None or name in columns]
+    out = []
+    for r, (g_row, row) in enumerate(zip(golden[1:], got[1:]), start=1):
+        for i in wanted:
+            if not same_value(g_row[i], row[i]):
+                out.append(f"row {r} {header[i]}: golden {g_row[i]}, now {row[i]}")
+    return out
+
