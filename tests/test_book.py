@@ -64,7 +64,10 @@ def test_pipeline_builds_every_chapter(built_book):
                  "book/generated/performance", "book/reproducing"):
         assert (built_book / f"{page}.html").exists(), page
     text = (built_book / "book" / "generated" / "results_halfcheetah.html").read_text()
-    assert "profile <code" in text or "profile `smoke`" in text or "smoke" in text
+    # The chapter names the scale it was built at and the runs it read (rendered output, not the
+    # hidden source cells, which spell the same words in code).
+    assert re.search(r"Scale:</strong>\s*profile smoke:", text), "no 'Scale: profile smoke' line"
+    assert '<span class="pre">results/smoke</span>' in text
 
 
 def test_every_chapter_is_complete_and_shows_no_machine_path(built_book):

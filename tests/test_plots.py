@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import matplotlib
 
@@ -50,7 +54,16 @@ def test_agent_colors_read_only_and_complete():
     with pytest.raises(TypeError):
         plots.AGENT_COLORS["cpo"] = "#000000"
     assert plots.agent_color("ppo_ewc") == plots.AGENT_COLORS["ppo-ewc"]
-    assert plots.agent_color("my-new-agent") == plots.agent_color("my-new-agent")
+    # An agent the book does not know gets a palette colour that does not depend on the process
+    # (not on Python's salted str hash): the same in a fresh interpreter with another hash seed.
+    fallback = plots.agent_color("my-new-agent")
+    assert fallback in plots._FALLBACK
+    code = "from safecl import plots; print(plots.agent_color('my-new-agent'))"
+    env = {**os.environ, "PYTHONHASHSEED": "12345", "MPLBACKEND": "Agg"}
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                           cwd=Path(__file__).resolve().parents[1], timeout=120,
+                           check=True).stdout.strip()
+    assert fresh == fallback
 
 
 def test_fig2_halfcheetah_curves(cheetah, tmp_path):

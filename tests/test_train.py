@@ -274,3 +274,67 @@ def test_the_constraint_reads_the_cost_estimate_the_config_names(estimate, monke
     assert logs["Episodes/Finished"] > 2 and logs["Metrics/EpCostSafePO"] != logs["Metrics/EpCost"]
     key = "Metrics/EpCostSafePO" if estimate == "epoch-mean" else "Metrics/EpCost"
     assert batch.mean_episode_cost == logs[key]
+
+
+# --- evaluation: the two branches ---------------------------------------------------------------
+
+
+class _ScriptedEnv:
+    """An eval env whose observations, rewards and costs follow from the reset seed alone, not
+    from the actions, and which records the actions it is given: the two evaluation branches
+    see the same states however they round, so their actions can be held to each other."""
+
+    def __init__(self, obs_dim: int, act_dim: int, length: int = 7) -> None:
+        import gymnasium
+
+        self.action_space = gymnasium.spaces.Box(-2.0, 2.0, (act_dim,), dtype=np.float32)
+        self.unwrapped = self
+        self.obs_dim, self.length = obs_dim, length
+        self.tasks, self.seeds, self.actions = [], [], []
+
+    def set_task(self, task: str) -> None:
+        self.tasks.append(task)
+
+    def reset(self, seed: int):
+        self.seeds.append(seed)
+        self.rng, self.t = np.random.default_rng(seed), 0
+        return self.rng.normal(2.0, 3.0, self.obs_dim), {}
+
+    def step(self, action):
+        self.actions.append(np.array(action))
+        self.t += 1
+        obs = self.rng.normal(2.0, 3.0, self.obs_dim)
+        return obs, float(obs[0]), False, self.t == self.length, {"cost": float(obs[1] > 2.0)}
+
+
+def test_evaluation_acts_alike_on_both_branches():
+    """:func:`safecl.train.evaluate` takes the deterministic action from the actor module on the
+    plain path and from the fused forward with a compute backend: the same actions to float
+    rounding, the same episodes (one per task of the sequence, seeded per epoch, task and
+    episode) and so the same logs, on a normaliser that has seen data."""
+    from safecl.agents import make_agent
+    from safecl.agents.normalization import RunningMeanStd
+    from safecl.train import evaluate, evaluation_seed
+
+    cfg = profile_config("smoke", eval_episodes=2)
+    obs_dim, act_dim = 17, 6
+    torch.manual_seed(0)
+    agent = make_agent(cfg, obs_dim, act_dim)
+    normalizer = RunningMeanStd((obs_dim,))
+    normalizer.update(np.random.default_rng(1).normal(1.0, 2.0, (64, obs_dim)))
+    logs, envs = [], []
+    for backend in (None, "fast"):
+        env = _ScriptedEnv(obs_dim, act_dim)
+        logs.append(evaluate(cfg.replace(compute_backend=backend), env, agent, normalizer, epoch=3))
+        envs.append(env)
+    plain, fast = envs
+    assert plain.tasks == fast.tasks == ["nominal", "back"]
+    assert plain.seeds == fast.seeds == [evaluation_seed(cfg.seed, 3, t, e)
+                                         for t in range(2) for e in range(2)]
+    assert len(plain.actions) == len(fast.actions) == 2 * 2 * 7
+    np.testing.assert_allclose(np.array(fast.actions), np.array(plain.actions), rtol=1e-5, atol=1e-6)
+    assert np.abs(np.array(plain.actions)).max() > 0.01  # a policy that acts, not zeros
+    assert logs[0] == logs[1]
+    assert set(logs[0]) == {f"Eval/{t}/{m}" for t in ("nominal", "back")
+                            for m in ("EpRet", "EpCost", "EpLen")}
+    assert logs[0]["Eval/back/EpLen"] == 7

@@ -12,6 +12,8 @@ so a fast run and a plain run part ways after a few dozen steps, as two machines
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import os
 import signal
 import subprocess
@@ -38,7 +40,7 @@ from safecl.agents.networks import (
     stacked_mlp_jvp,
     tanh_derivatives,
 )
-from safecl.config import config_hash, profile_config
+from safecl.config import TrainConfig, config_hash, profile_config
 from safecl.envs import get_vec_env_state, make_vec_env, set_vec_env_state, set_vec_task
 from safecl.train import train
 
@@ -307,9 +309,14 @@ def test_compile_failure_falls_back_to_eager_with_one_warning():
 
 def test_the_new_config_fields_default_to_the_old_behaviour_and_hash():
     cfg = profile_config("smoke")
-    assert cfg.compute_backend is None and cfg.processes is None
-    assert "compute_backend" not in cfg.to_dict() or config_hash(cfg) == config_hash(
-        cfg.replace(compute_backend=None))
+    assert cfg.compute_backend is None and cfg.processes is None and cfg.tensorboard is None
+    # A config written before these fields existed reads back with their defaults, and its hash is
+    # the one it had then: the hash of the fields it had, in config_hash's serialisation.
+    before = {k: v for k, v in cfg.to_dict().items()
+              if k not in ("compute_backend", "processes", "tensorboard")}
+    assert TrainConfig.from_dict(before) == cfg
+    text = json.dumps(before, sort_keys=True, separators=(",", ":"))
+    assert config_hash(cfg) == hashlib.sha256(text.encode()).hexdigest()[:12]
     # speed fields choose how, not what: a run cached by one backend serves the others
     assert config_hash(cfg.replace(compute_backend="fast", processes=2)) == config_hash(cfg)
     assert config_hash(cfg.replace(seed=1, compute_backend="fast")) != config_hash(cfg)

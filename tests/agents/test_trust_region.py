@@ -155,3 +155,30 @@ def test_line_search_rejects_after_max_steps():
     result = backtracking_line_search(lambda a: tried.append(a) or a, lambda a: False, 15, 0.8)
     assert not result.accepted and result.step_fraction == 0.0 and result.stats is None
     assert len(tried) == 15 and tried[-1] == pytest.approx(0.8**14)
+
+
+@pytest.mark.parametrize("reduction", ["mean", "sum"])
+def test_the_two_products_agree_as_the_cpo_update_builds_them(reduction):
+    """The plain path's product of ``CPO.mean_kl`` and the fast path's closed form with
+    ``CPO.kl_scale``, on the study's network (64, 64) and HalfCheetah's sizes: the same damped
+    Fisher for either KL reduction, so the two paths solve the same trust-region problem."""
+    from safecl.agents import make_agent
+    from safecl.config import profile_config
+
+    cfg = profile_config("smoke", algo="cpo", trust_region_kl_reduction=reduction)
+    torch.manual_seed(5)
+    agent = make_agent(cfg, 17, 6)
+    actor = agent.model.actor
+    with torch.no_grad():
+        actor.log_std.copy_(torch.linspace(-0.8, 0.3, 6))
+    obs = 2 * torch.randn(300, 17)
+    with torch.no_grad():
+        old_mean, old_log_std = actor.mean(obs), actor.log_std.clone()
+    plain = fisher_vector_product(agent.mean_kl(obs, old_mean, old_log_std), list(actor.parameters()),
+                                  cfg.cg_damping)
+    fast = gaussian_fisher_vector_product(actor, obs, cfg.cg_damping, agent.kl_scale)
+    assert agent.kl_scale == (1 / 6 if reduction == "mean" else 1.0)
+    gen = torch.Generator().manual_seed(6)
+    for _ in range(3):
+        v = torch.randn(flat_params(actor).numel(), generator=gen)
+        torch.testing.assert_close(fast(v), plain(v), rtol=1e-4, atol=1e-6)
