@@ -84,7 +84,8 @@ def test_every_golden_run_has_its_file_and_no_other_file_is_there():
 @pytest.mark.parametrize("algo", ALGORITHMS)
 def test_the_paths_golden_logs_agree_where_no_rounding_reaches(algo):
     """Same columns, same schedule, same time-limit episodes on the plain, fast and compiled
-    paths; and different numbers (each path has its own golden log for a reason)."""
+    paths; and different numbers (each path has its own golden log for a reason; a compiled log
+    equal to the fast one would mean that compilation fell back to eager when it was written)."""
     plain, *others = [r for r in GOLDEN_RUNS if r.robot == "halfcheetah" and r.algo == algo]
     assert plain.path == "plain" and [r.path for r in others] == ["fast", "compiled"]
     reference = read_golden(plain)
@@ -93,6 +94,8 @@ def test_the_paths_golden_logs_agree_where_no_rounding_reaches(algo):
         diffs = differences(reference, log, columns=_rounding_free(run))
         assert not diffs, f"{run.name} against {plain.name}:\n{_report(diffs)}"
         assert differences(reference, log), f"{run.name} is {plain.name} bit for bit"
+    fast, compiled = map(read_golden, others)
+    assert differences(fast, compiled), "the compiled golden log is the fast one: written eagerly?"
 
 
 @pytest.mark.parametrize("run", GOLDEN_RUNS, ids=lambda r: r.name)

@@ -181,4 +181,4 @@ def test_the_two_products_agree_as_the_cpo_update_builds_them(reduction):
     gen = torch.Generator().manual_seed(6)
     for _ in range(3):
         v = torch.randn(flat_params(actor).numel(), generator=gen)
-        torch.testing.assert_close(fast(v), plain(v), rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(fast(v), plain(v), rtol=1e-4, atol=1e-5)  # entries up to ~8
