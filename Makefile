@@ -6,7 +6,7 @@ TRAIN ?= yes
 PY := .venv/bin/python
 export MPLBACKEND := Agg
 
-.PHONY: setup setup-test book test clean-book
+.PHONY: setup setup-test book test test-fast clean-book
 
 setup:
 	@bash scripts/setup.sh
@@ -19,6 +19,11 @@ book: setup
 
 test: setup-test
 	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks
+
+# The fast tier, a few minutes: tests/ without the tests marked slow (pytest -m slow lists them:
+# the notebooks, the book build, killed and resumed processes, grids, compiled runs).
+test-fast: setup-test
+	$(PY) -m pytest -q -m "not slow" tests
 
 clean-book:
 	rm -rf _build

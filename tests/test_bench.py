@@ -21,6 +21,7 @@ def test_raw_rate_of_two_processes_is_positive():
     assert raw_env_rate("halfcheetah", processes=2, steps=300) > 0
 
 
+@pytest.mark.slow
 def test_bench_cli_prints_the_table_and_writes_the_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--robot", "halfcheetah", "--algo", "safe-ewc,cpo", "--epochs", "2",
@@ -48,6 +49,7 @@ def test_bench_cli_prints_the_table_and_writes_the_json(tmp_path, capsys):
         results["halfcheetah"]["cpo"]["update_s_per_pass"])  # CPO: one step per epoch
 
 
+@pytest.mark.slow
 def test_plain_in_process_baseline_runs():
     results = run_bench(["halfcheetah"], ["ppo"], epochs=1, backend=None, processes=None,
                         profile="smoke", raw_steps=300)

@@ -59,6 +59,7 @@ def test_eval_errors_are_one_line(trained_run, tmp_path, capsys):
     _fails(["eval", str(old)], capsys, "no policy snapshots")
 
 
+@pytest.mark.slow
 def test_eval_video_in_a_fresh_process_plays_and_exits_cleanly(trained_run, tmp_path):
     _, out = trained_run
     video = tmp_path / "watch.mp4"
@@ -73,6 +74,7 @@ def test_eval_video_in_a_fresh_process_plays_and_exits_cleanly(trained_run, tmp_
     assert frames == 2 * 41  # the reset frame and 40 steps per task
 
 
+@pytest.mark.slow
 def test_plot_writes_each_format(tmp_path, capsys):
     for suffix in (".png", ".svg", ".pdf"):
         path = tmp_path / f"curves{suffix}"

@@ -82,6 +82,7 @@ def test_bad_out_paths(tmp_path, capsys):
 
 @pytest.mark.parametrize("error, text", [(errno.EROFS, "Read-only file system"),
                                          (errno.ENOSPC, "No space left on device")])
+@pytest.mark.slow
 def test_os_errors_are_one_line_naming_the_file(tmp_path, capsys, monkeypatch, error, text):
     """Root ignores permissions, so the OS error is injected where the folder is first written."""
     import safecl.runfolder as rf
@@ -147,6 +148,7 @@ def test_ctrl_c_during_start_up_is_one_line(tmp_path, capsys, monkeypatch):
     assert code == 130  # the folder it left resumes (here: is interrupted again the same way)
 
 
+@pytest.mark.slow
 def test_a_stop_requested_before_the_first_epoch_saves_nothing_and_resumes(tmp_path):
     cfg = profile_config("smoke", algo="ppo", tasks=("nominal", "back"))
     result = train(cfg, tmp_path / "r", progress_bar=False, should_stop=lambda: True)

@@ -132,6 +132,7 @@ def test_sigkill_at_any_moment_then_resume_matches_uninterrupted(tmp_path):
     pd.testing.assert_frame_equal(deterministic_part(tmp_path / "full"), deterministic_part(killed))
 
 
+@pytest.mark.slow
 def test_non_finite_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tmp_path, monkeypatch):
     from safecl.agents.ppo import PPO
 
@@ -152,6 +153,7 @@ def test_non_finite_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tmp_p
     assert all(torch.isfinite(p).all() for p in state["agent"]["model"].values())
 
 
+@pytest.mark.slow
 def test_cli_train_and_bad_config_exit_2(tmp_path, capsys):
     from safecl.cli import main
 

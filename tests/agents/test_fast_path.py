@@ -394,6 +394,7 @@ def _progress(path):
     return df[[c for c in df.columns if not c.startswith("Time/")]]
 
 
+@pytest.mark.slow
 def test_fast_runs_are_deterministic_resume_exactly_and_match_in_process_envs(tmp_path):
     cfg = profile_config("smoke", algo="ppo-lag-ewc", compute_backend="fast", processes=2)
     train(cfg, tmp_path / "a", progress_bar=False)

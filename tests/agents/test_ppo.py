@@ -1,5 +1,6 @@
 """PPO learns on a tiny task in seconds, and its update respects the KL early stop."""
 
+import pytest
 import torch
 
 from safecl.agents import UpdateProgress, make_agent
@@ -17,6 +18,7 @@ def bandit_batch(agent, n=512, target=0.7):
                         mean_episode_cost=0.0), reward.mean().item()
 
 
+@pytest.mark.slow
 def test_ppo_improves_measurably_on_a_tiny_task():
     cfg = profile_config("smoke", algo="ppo", update_iters=10, anneal_actor_lr=False, actor_lr=3e-3)
     agent = make_agent(cfg, obs_dim=2, act_dim=1)

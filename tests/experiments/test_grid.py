@@ -225,6 +225,7 @@ def test_ctrl_c_while_workers_start_stops_cleanly(tmp_path):
         assert run_status(spec.folder(results))["state"] in ("missing", "running")
 
 
+@pytest.mark.slow
 def test_a_run_held_by_another_writer_is_reported_busy_and_left_alone(tmp_path):
     specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo",), tasks=("nominal",))
     folder = specs[0].folder(tmp_path)
@@ -247,6 +248,7 @@ def test_default_layout_fills_the_cores_one_process_per_run_unless_told():
     assert default_layout(1) == (1, 1)
 
 
+@pytest.mark.slow
 def test_grid_status_counts_epochs_and_estimates_the_time_left_from_the_logs(tmp_path, capsys):
     from safecl.cli import main
     from safecl.experiments.backends import grid_status
