@@ -53,13 +53,25 @@ def published_logs_missing() -> str:
     return f"*The authors' published logs are not available here: {reference.HOW_TO_GET}.*"
 
 
+def _is_repository(folder: Path) -> bool:
+    return (folder / "_config.yml").exists() and (folder / "safecl").is_dir()
+
+
 def shown_path(path: str | Path) -> str:
-    """``path`` as a chapter shows it: relative to the repository, never this machine's layout."""
+    """``path`` as a chapter shows it: relative to the repository, never this machine's layout.
+
+    The repository is the one this package lies in or, when the package is imported from
+    elsewhere (an installed copy building another checkout's book), the one around the working
+    folder."""
     path = Path(path).resolve()
-    try:
-        return path.relative_to(project_root().resolve()).as_posix()
-    except ValueError:
-        return f"<outside the repository>/{path.name}"
+    here = Path.cwd().resolve()
+    roots = [project_root().resolve()] + [p for p in (here, *here.parents) if _is_repository(p)][:1]
+    for root in roots:
+        try:
+            return path.relative_to(root).as_posix()
+        except ValueError:
+            continue
+    return f"<outside the repository>/{path.name}"
 
 
 def check_notebook_parameters(profile: str, robot: str | None = None, **typed: tuple[object, type]) -> None:

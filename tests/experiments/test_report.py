@@ -196,3 +196,15 @@ def test_grid_layout_table_reads_the_benchmark(tmp_path):
     assert table.loc["ant/cpo", "study steps/s, 2 at once"] == round(2 * 20_000 / 6.0)
     assert table.loc["ant/cpo", "study steps/s, 1 at once"] == 5000
     assert "8.2 h with 2 runs at once" in caption and "10.1 h with one run at a time" in caption
+
+
+def test_shown_path_is_relative_to_the_repository_around_the_working_folder(tmp_path, monkeypatch):
+    # An installed safecl building another checkout's book: paths show relative to that checkout.
+    checkout = tmp_path / "checkout"
+    (checkout / "safecl").mkdir(parents=True)
+    (checkout / "_config.yml").write_text("title: x\n")
+    (checkout / "notebooks").mkdir()
+    monkeypatch.chdir(checkout / "notebooks")
+    assert report.shown_path("../results/smoke") == "results/smoke"
+    assert report.shown_path(tmp_path / "elsewhere" / "runs") == "<outside the repository>/runs"
+    assert report.shown_path(report.project_root() / "results" / "paper") == "results/paper"
