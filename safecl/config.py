@@ -146,15 +146,16 @@ class TrainConfig:
     compute_backend: str | None = None
     """``None``: the plain PyTorch reference (autograd, ``torch.optim`` per minibatch). ``"fast"``:
     the same maths on flat parameter vectors with hand-written gradients, one fused actor-critic
-    forward while collecting and the Fisher as one matrix product per layer; ``"compiled"``: the
-    fast path's minibatch steps through ``torch.compile`` (eager if compiling fails). Results
-    agree with the plain path to float rounding, not bit for bit."""
+    forward while collecting and the Fisher as one matrix product per layer (the agents'
+    variants in :mod:`safecl.fast`, chosen by :func:`safecl.agents.make_agent`); ``"compiled"``:
+    their minibatch steps through ``torch.compile`` (eager if compiling fails). Results agree
+    with the plain agents to float rounding, not bit for bit."""
     processes: int | None = None
     """``None``: everything in this process, as the plain code runs it. ``k``: use ``k``
     processes, one per core: the training envs are stepped by ``k`` processes at once (this one
     included, several envs each; bit-identical results) while the policy runs batched here, and,
     with a compute backend and ``k >= 2``, both critics' minibatch steps run in a second process
-    alongside the actor's (:class:`safecl.agents.base.CriticProcess`)."""
+    alongside the actor's (:class:`safecl.fast.critics.CriticProcess`)."""
 
     # --- optional logging (not part of a run's identity) -----------------------------------------
     tensorboard: bool | None = None
@@ -317,8 +318,8 @@ PROFILES: Mapping[str, Mapping[str, Any]] = {
     "paper": {"compute_backend": "compiled"},
 }
 """Each profile's changes to the paper defaults. ``paper`` keeps every hyperparameter and runs on
-the compiled fast path (the same maths to float rounding, several times faster; speed fields
-are not part of a run's identity); add ``processes=<cores>`` for a single run on a free machine."""
+the compiled fast backend (the same maths to float rounding, faster; speed fields are not part
+of a run's identity); add ``processes=<cores>`` for a single run on a free machine."""
 
 
 def profile_config(profile: str, **overrides: Any) -> TrainConfig:

@@ -14,11 +14,11 @@ Per epoch (spec §3; paper Sec. III):
 5. evaluate the deterministic policy on every task in separate eval envs when due;
 6. append one row to ``progress.csv`` and checkpoint when due.
 
-The speed settings of the config change how, not what: ``compute_backend`` swaps in the fast
-path (:meth:`Collector.collect_fast`, the agents' fast updates, the Fisher by layers), the same
-maths up to float rounding; ``processes`` steps the envs in several processes, bit-identically
-(and runs the fast path's critic steps in a second process). Either way a run is deterministic
-for its config and resumes exactly.
+The speed settings of the config change how, not what: ``compute_backend`` makes
+:func:`~safecl.agents.make_agent` build the agent's fast variant (:mod:`safecl.fast`: its own
+acting policy, updates and Fisher), the same maths up to float rounding; ``processes`` steps the
+envs in several processes, bit-identically (and runs the fast agents' critic steps in a second
+process). Either way a run is deterministic for its config and resumes exactly.
 
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``,
@@ -51,9 +51,8 @@ import numpy as np
 import torch
 
 from safecl.agents import UpdateProgress, make_agent
-from safecl.agents.base import Agent, subnormals_flushed
+from safecl.agents.base import Agent
 from safecl.agents.buffer import RolloutBatch, RolloutBuffer
-from safecl.agents.networks import FusedActorCritic
 from safecl.agents.normalization import RunningMeanStd
 from safecl.config import TrainConfig, config_hash
 from safecl.envs import (
@@ -253,77 +252,17 @@ class Collector:
         self.obs, _ = self.envs.reset()
         self.tracker.discard_in_progress()
 
-    def collect(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
-        """One epoch of data: :meth:`collect_plain`, or :meth:`collect_fast` with a compute backend."""
-        if self.cfg.compute_backend is None:
-            return self.collect_plain(visit_id)
-        return self.collect_fast(visit_id)
-
-    def collect_plain(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
-        """The reference: per step, the networks' own forwards and one buffer write per field."""
-        cfg, model = self.cfg, self.agent.model
-        space = self.envs.single_action_space
-        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-        buf = RolloutBuffer(cfg.steps_per_env, cfg.num_envs, self.obs.shape[1], space.shape[0])
-        self.tracker.start_epoch()
-        t_inference = t_env = 0.0
-        for t in range(cfg.steps_per_env):
-            t0 = time.perf_counter()
-            self.normalizer.update(self.obs)
-            obs_t = self.normalize(self.obs)
-            act, logp, v_r, v_c = model.step(obs_t, self.generator)
-            env_act = scale_action(act.numpy(), low, high)
-            t1 = time.perf_counter()
-            next_obs, reward, terminated, truncated, info = self.envs.step(env_act)
-            t2 = time.perf_counter()
-            done = np.logical_or(terminated, truncated)
-            cost = _step_field(info, "cost", done, cfg.num_envs)
-            reward = np.asarray(reward, dtype=np.float64)
-
-            last = t == cfg.steps_per_env - 1
-            next_v_r, next_v_c = model.values(torch.from_numpy(self.bootstrap_rows(next_obs, done, info)))
-            keep = torch.from_numpy(~np.asarray(terminated)).float()
-
-            shaped = self.agent.learning_reward(torch.from_numpy(reward), torch.from_numpy(cost))
-            buf.obs[t], buf.act[t], buf.logp[t] = obs_t, act, logp
-            buf.rewards[t], buf.costs[t] = shaped, torch.from_numpy(cost)
-            buf.values_r[t], buf.values_c[t] = v_r, v_c
-            buf.next_values_r[t] = next_v_r * keep
-            buf.next_values_c[t] = next_v_c * keep
-            buf.episode_end[t] = torch.from_numpy(done | last)
-            self.tracker.step(reward, shaped.numpy(), cost, done, visit_id)
-            self.obs = next_obs
-            t_inference += (t1 - t0) + (time.perf_counter() - t2)
-            t_env += t2 - t1
-        return self._finish(buf, visit_id, t_env, t_inference)
-
-    def _finish(self, buf: RolloutBuffer, visit_id: int, t_env: float,
-                t_inference: float) -> tuple[RolloutBatch, dict[str, float]]:
-        cfg = self.cfg
-        logs = {**self.tracker.window_means(visit_id), **self.tracker.epoch_means(),
-                "Time/Env": t_env, "Time/Inference": t_inference}
-        # J_c for the constrained agents (TrainConfig.cost_estimate); an epoch in which no
-        # episode ended falls back on the window, and a run that has finished none on 0.
-        mean_cost = logs["Metrics/EpCostSafePO"] if cfg.cost_estimate == "epoch-mean" else math.nan
-        if math.isnan(mean_cost):
-            mean_cost = logs["Metrics/EpCost"]
-        batch = buf.finish(cfg.gamma, cfg.gae_lambda, cfg.cost_gae_lambda,
-                           0.0 if math.isnan(mean_cost) else mean_cost,
-                           fast=cfg.compute_backend is not None)
-        return batch, logs
-
     @torch.no_grad()
-    def collect_fast(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
-        """:meth:`collect_plain` with less work per step; the same data up to float rounding.
+    def collect(self, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
+        """One epoch of data, ``steps_per_env`` steps of every env.
 
-        - One forward for everything (:class:`~safecl.agents.networks.FusedActorCritic`): the
-          values of step t's true next states need the normaliser as it was at step t, so they
-          are normalised right after the env step and evaluated together with step t+1's
-          observations, in one batch of 2N rows (the epoch's last ones on their own).
-        - The buffer is written through numpy views of its tensors; the per-step bookkeeping that
-          does not feed the next action (reward shaping, the termination mask of the bootstrap
-          values, the episode tracker) runs once on the whole epoch, element for element as the
-          plain loop runs it step by step.
+        The agent's acting policy (:meth:`~safecl.agents.base.Agent.acting_policy`) gives each
+        step's actions, log-probabilities and values. The values of step t's true next states
+        need the normaliser as it was at step t, so those rows are normalised right after the env
+        step and handed to the policy with step t+1's observations (the epoch's last ones on
+        their own, after the loop). The per-step bookkeeping that does not feed the next action
+        (reward shaping, the termination mask of the bootstrap values, the episode tracker) runs
+        once on the whole epoch, element for element as a step-by-step loop would.
         """
         cfg = self.cfg
         T, N = cfg.steps_per_env, cfg.num_envs
@@ -335,20 +274,19 @@ class Collector:
         next_v_r, next_v_c = np.zeros((T, N), np.float32), np.zeros((T, N), np.float32)
         rewards, costs = np.zeros((T, N)), np.zeros((T, N))
         terminated, done = np.zeros((T, N), bool), np.zeros((T, N), bool)
-        policy = FusedActorCritic(self.agent.model)
+        policy = self.agent.acting_policy()
         pending: np.ndarray | None = None  # normalised true next states of the previous step
         t_inference = t_env = 0.0
         for t in range(T):
             t0 = time.perf_counter()
             self.normalizer.update(self.obs)
             obs_t = self.normalizer.normalize(self.obs, cfg.obs_clip)
-            rows = obs_t if pending is None else np.concatenate([obs_t, pending])
-            mean, v_r, v_c = policy.forward(rows)
-            act, logp = policy.sample(mean[:N], self.generator)
+            step = policy.step(obs_t, self.generator, bootstrap=pending)
             if pending is not None:
-                next_v_r[t - 1], next_v_c[t - 1] = v_r[N:], v_c[N:]
-            obs_b[t], act_b[t], logp_b[t], v_r_b[t], v_c_b[t] = obs_t, act, logp, v_r[:N], v_c[:N]
-            env_act = scale_action(act, low, high)
+                next_v_r[t - 1], next_v_c[t - 1] = step.next_values
+            obs_b[t], act_b[t], logp_b[t] = obs_t, step.act, step.logp
+            v_r_b[t], v_c_b[t] = step.value_r, step.value_c
+            env_act = scale_action(step.act, low, high)
             t1 = time.perf_counter()
             next_obs, reward, term, trunc, info = self.envs.step(env_act)
             t2 = time.perf_counter()
@@ -361,8 +299,7 @@ class Collector:
             t_inference += (t1 - t0) + (time.perf_counter() - t2)
             t_env += t2 - t1
         t0 = time.perf_counter()
-        _, v_r, v_c = policy.forward(pending)
-        next_v_r[T - 1], next_v_c[T - 1] = v_r, v_c
+        next_v_r[T - 1], next_v_c[T - 1] = policy.values(pending)
         keep = torch.from_numpy(~terminated).float()
         buf.next_values_r.copy_(torch.from_numpy(next_v_r) * keep)
         buf.next_values_c.copy_(torch.from_numpy(next_v_c) * keep)
@@ -376,7 +313,17 @@ class Collector:
         for t in range(T):
             self.tracker.step(rewards[t], shaped_np[t], costs[t], done[t], visit_id)
         t_inference += time.perf_counter() - t0
-        return self._finish(buf, visit_id, t_env, t_inference)
+
+        logs = {**self.tracker.window_means(visit_id), **self.tracker.epoch_means(),
+                "Time/Env": t_env, "Time/Inference": t_inference}
+        # J_c for the constrained agents (TrainConfig.cost_estimate); an epoch in which no
+        # episode ended falls back on the window, and a run that has finished none on 0.
+        mean_cost = logs["Metrics/EpCostSafePO"] if cfg.cost_estimate == "epoch-mean" else math.nan
+        if math.isnan(mean_cost):
+            mean_cost = logs["Metrics/EpCost"]
+        batch = buf.finish(cfg.gamma, cfg.gae_lambda, cfg.cost_gae_lambda,
+                           0.0 if math.isnan(mean_cost) else mean_cost)
+        return batch, logs
 
 
 def evaluation_seed(seed: int, epoch: int, task_index: int, episode: int) -> int:
@@ -388,12 +335,11 @@ def evaluate(cfg: TrainConfig, eval_env: Any, agent: Agent, normalizer: RunningM
              epoch: int) -> dict[str, float]:
     """Deterministic-policy return, cost and length on every task, in a separate eval env.
 
-    With a compute backend the action is the mean of the fused forward
-    (:class:`~safecl.agents.networks.FusedActorCritic`) rather than of the actor module.
+    The action is the mean of the agent's acting policy.
     """
     space = eval_env.action_space
     low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-    fused = FusedActorCritic(agent.model) if cfg.compute_backend is not None else None
+    policy = agent.acting_policy()
     logs: dict[str, float] = {}
     for task_index, task in enumerate(dict.fromkeys(cfg.tasks)):
         eval_env.unwrapped.set_task(task)
@@ -404,11 +350,7 @@ def evaluate(cfg: TrainConfig, eval_env: Any, agent: Agent, normalizer: RunningM
             length = 0
             done = False
             while not done:
-                obs_t = torch.from_numpy(normalizer.normalize(obs[None], cfg.obs_clip))
-                if fused is None:
-                    act = agent.model.step(obs_t, None, deterministic=True)[0].numpy()
-                else:
-                    act = fused.forward(obs_t.numpy())[0]
+                act = policy.mean_action(normalizer.normalize(obs[None], cfg.obs_clip))
                 env_act = scale_action(act[0], low, high)
                 obs, reward, terminated, truncated, info = eval_env.step(env_act)
                 total_r += float(reward)
@@ -660,7 +602,6 @@ def _train_locked(
     ckpt_path = out / "checkpoints" / "last.pt"
 
     start_epoch = 0
-    fast = cfg.compute_backend is not None  # the fast path's updates flush subnormals
     if opened.state is not None:
         state = opened.state
         start_epoch = int(state["epoch"])
@@ -729,14 +670,12 @@ def _train_locked(
             with _NonFiniteGuard(agent, ckpt_path, epoch + 1):
                 batch, row_stats = collector.collect(visit_ids[(task, visit)])
                 t_rollout = time.perf_counter() - t_start
-                with subnormals_flushed(fast):
-                    update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
+                update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
                 t_update = time.perf_counter() - t_start - t_rollout
                 t_fisher = 0.0
                 if last_of_visit:
                     t0 = time.perf_counter()
-                    with subnormals_flushed(fast):
-                        agent.on_task_end(task, batch)
+                    agent.on_task_end(task, batch)
                     t_fisher = time.perf_counter() - t0
                 evals = eval_columns(cfg)
                 t_eval = 0.0

@@ -12,6 +12,9 @@ cpo        constrained policy optimisation (the paper's safe one) :mod:`.cpo`
 cpo-ewc    CPO + EWC in the reward surrogate (beyond the paper)   :mod:`.cpo`
 trpo       CPO's trust-region step without the constraint         :mod:`.cpo`
 ========== ===================================================== ==========================
+
+These are the references, written to be read. ``TrainConfig.compute_backend`` swaps in each
+agent's fast variant (:mod:`safecl.fast`); :func:`make_agent` is the one place that chooses.
 """
 
 from __future__ import annotations
@@ -28,20 +31,26 @@ def uses_ewc(algo: str) -> bool:
 
 
 def make_agent(cfg: TrainConfig, obs_dim: int, act_dim: int) -> Agent:
-    """Build the agent named by ``cfg.algo`` (EWC attached for the ``*-ewc`` algorithms)."""
+    """Build the agent named by ``cfg.algo`` (EWC attached for the ``*-ewc`` algorithms).
+
+    The one place where the compute backend is chosen: ``cfg.compute_backend=None`` gives the
+    plain agent, ``"fast"`` or ``"compiled"`` its variant from :mod:`safecl.fast`.
+    """
+    from safecl.agents.cpo import CPO, TRPO
     from safecl.agents.ppo import PPO
     from safecl.agents.ppo_lag import PPOLagrangian
     from safecl.agents.safe_ewc import SafeEWC
 
-    ewc = EWC(cfg.ewc_lambda) if uses_ewc(cfg.algo) else None
-    if cfg.algo in ("ppo", "ppo-ewc"):
-        return PPO(cfg, obs_dim, act_dim, ewc)
-    if cfg.algo == "safe-ewc":
-        return SafeEWC(cfg, obs_dim, act_dim, ewc)
-    if cfg.algo in ("ppo-lag", "ppo-lag-ewc"):
-        return PPOLagrangian(cfg, obs_dim, act_dim, ewc)
-    if cfg.algo in ("cpo", "cpo-ewc", "trpo"):
-        from safecl.agents.cpo import CPO, TRPO
+    classes = {"ppo": PPO, "ppo-ewc": PPO, "safe-ewc": SafeEWC, "ppo-lag": PPOLagrangian,
+               "ppo-lag-ewc": PPOLagrangian, "cpo": CPO, "cpo-ewc": CPO, "trpo": TRPO}
+    if cfg.algo not in classes:
+        raise ValueError(f"unknown algorithm {cfg.algo!r}; choose from {ALGORITHMS}")
+    cls = classes[cfg.algo]
+    if cfg.compute_backend is not None:
+        from safecl.fast import FAST_VARIANTS
 
-        return (TRPO if cfg.algo == "trpo" else CPO)(cfg, obs_dim, act_dim, ewc)
-    raise ValueError(f"unknown algorithm {cfg.algo!r}; choose from {ALGORITHMS}")
+        if cls not in FAST_VARIANTS:
+            raise ValueError(f"{cfg.algo!r} has no fast variant; use compute_backend=None")
+        cls = FAST_VARIANTS[cls]
+    ewc = EWC(cfg.ewc_lambda) if uses_ewc(cfg.algo) else None
+    return cls(cfg, obs_dim, act_dim, ewc)

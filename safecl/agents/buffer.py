@@ -54,10 +54,11 @@ def compute_gae_numpy(
     gamma: float,
     lam: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`compute_gae` with the backward recursion in numpy (the fast path's).
+    """:func:`compute_gae` with the backward recursion in numpy, the one :meth:`RolloutBuffer.finish` runs.
 
-    The same float32 operations in the same order; a numpy operation on one row of 10 envs
-    costs about a microsecond, a PyTorch one several, and the recursion takes 2,000 of them.
+    The same float32 operations in the same order, so the same numbers bit for bit (the tests
+    hold it to :func:`compute_gae`); the recursion takes one small operation per step, and on a
+    row of a few envs numpy's overhead per operation is PyTorch's fraction.
     """
     deltas = (rewards + gamma * next_values - values).numpy()
     not_end = (1.0 - episode_end.to(rewards.dtype)).numpy()
@@ -113,16 +114,12 @@ class RolloutBuffer:
         self.next_values_c = torch.zeros(shape)
         self.episode_end = torch.zeros(shape, dtype=torch.bool)
 
-    def finish(
-        self, gamma: float, lam_r: float, lam_c: float, mean_episode_cost: float,
-        fast: bool = False,
-    ) -> RolloutBatch:
-        """The flat batch; ``fast`` runs the GAE recursion in numpy (:func:`compute_gae_numpy`)."""
-        gae = compute_gae_numpy if fast else compute_gae
-        adv_r, ret_r = gae(
+    def finish(self, gamma: float, lam_r: float, lam_c: float, mean_episode_cost: float) -> RolloutBatch:
+        """The flat batch, GAE for reward and cost (:func:`compute_gae_numpy`)."""
+        adv_r, ret_r = compute_gae_numpy(
             self.rewards, self.values_r, self.next_values_r, self.episode_end, gamma, lam_r
         )
-        adv_c, ret_c = gae(
+        adv_c, ret_c = compute_gae_numpy(
             self.costs, self.values_c, self.next_values_c, self.episode_end, gamma, lam_c
         )
         flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731

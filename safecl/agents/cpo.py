@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import torch
 
@@ -90,7 +91,6 @@ from safecl.agents.trust_region import (
     conjugate_gradient,
     fisher_vector_product,
     flat_grad,
-    gaussian_fisher_vector_product,
     flat_params,
     set_flat_params,
 )
@@ -219,8 +219,7 @@ class CPO(Agent):
     """CPO on the shared actor-critic: one closed-form trust-region step of the actor per epoch."""
 
     def __init__(self, cfg: TrainConfig, obs_dim: int, act_dim: int, ewc: EWC | None = None) -> None:
-        super().__init__(cfg, obs_dim, act_dim, ewc, critic_lr=cfg.trust_region_critic_lr,
-                         critic_minibatch=cfg.trust_region_critic_minibatch)
+        super().__init__(cfg, obs_dim, act_dim, ewc, critic_lr=cfg.trust_region_critic_lr)
 
     # --- the one hook TRPO overrides --------------------------------------------------------------
     def constraint_value(self, batch: RolloutBatch) -> float | None:
@@ -257,13 +256,28 @@ class CPO(Agent):
         kl = gaussian_kl(old_mean, old_log_std, actor.mean(obs), actor.log_std).mean()
         return kl * self.kl_scale
 
+    def fisher_product(
+        self, batch: RolloutBatch, old_mean: torch.Tensor, old_log_std: torch.Tensor
+    ) -> Callable[[torch.Tensor], torch.Tensor]:
+        """v -> (H + damping I) v at the current parameters, H the Hessian of :meth:`mean_kl`,
+        by double back-propagation (:func:`~safecl.agents.trust_region.fisher_vector_product`)."""
+        return fisher_vector_product(self.mean_kl(batch.obs, old_mean, old_log_std),
+                                     self.model.actor.parameters(), self.cfg.cg_damping)
+
+    def update_critics(self, batch: RolloutBatch) -> tuple[list[float], int]:
+        """Both critics' Adam passes (spec §3): the sums of their losses over the steps, and the
+        number of steps."""
+        sums, steps = [0.0, 0.0], 0
+        for _ in range(self.cfg.trust_region_critic_iters):
+            for idx in self.minibatches(len(batch), self.cfg.trust_region_critic_minibatch):
+                loss_r, loss_c = self.critic_step(batch, idx)
+                sums[0] += loss_r
+                sums[1] += loss_c
+                steps += 1
+        return sums, steps
+
     def update(self, batch: RolloutBatch, progress: UpdateProgress) -> dict[str, float]:
         cfg, actor = self.cfg, self.model.actor
-        if self.critic_pair is not None:
-            # The critics do not depend on the actor's step: the fast path starts their passes
-            # first (in the critics' process, they run during the trust-region step).
-            critics_done = self.critic_pair.start_passes(
-                batch, self.generator, cfg.trust_region_critic_minibatch, cfg.trust_region_critic_iters)
         delta = cfg.trust_region_kl
         params = list(actor.parameters())
         theta_old = flat_params(actor)
@@ -282,11 +296,7 @@ class CPO(Agent):
             raise FloatingPointError(f"non-finite surrogates at epoch {progress.epoch}: {l_r_old}, {l_c_old}")
 
         # Natural gradient directions and the dual.
-        if cfg.compute_backend is None:
-            fvp = fisher_vector_product(self.mean_kl(batch.obs, old_mean, old_log_std), params,
-                                        cfg.cg_damping)
-        else:
-            fvp = gaussian_fisher_vector_product(actor, batch.obs, cfg.cg_damping, self.kl_scale)
+        fvp = self.fisher_product(batch, old_mean, old_log_std)
         hinv_g = conjugate_gradient(fvp, g, cfg.cg_iters)
         q = (g @ hinv_g).item()
         if c is None:
@@ -333,16 +343,7 @@ class CPO(Agent):
         loss_actor, loss_ewc = -reward_surrogate.item(), penalty.item()
 
         # Critics: Adam, minibatch 128, 10 passes (spec §3).
-        if self.critic_pair is not None:
-            sums, steps = critics_done()
-        else:
-            sums, steps = [0.0, 0.0], 0
-            for _ in range(cfg.trust_region_critic_iters):
-                for idx in self.minibatches(len(batch), cfg.trust_region_critic_minibatch):
-                    loss_r, loss_c = self.critic_step(batch, idx)
-                    sums[0] += loss_r
-                    sums[1] += loss_c
-                    steps += 1
+        sums, steps = self.update_critics(batch)
         logs = {
             "Loss/Loss_actor": loss_actor,
             "Loss/Loss_ewc": loss_ewc,

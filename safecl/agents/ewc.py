@@ -22,13 +22,7 @@ from typing import Callable
 import torch
 from torch.func import functional_call, grad, vmap
 
-from safecl.agents.networks import (
-    GaussianActor,
-    StackedMLP,
-    linear_layers,
-    stacked_mlp_backward,
-    stacked_mlp_forward,
-)
+from safecl.agents.networks import GaussianActor
 
 FisherFunction = Callable[[GaussianActor, torch.Tensor, torch.Tensor], dict[str, torch.Tensor]]
 
@@ -55,42 +49,6 @@ def diagonal_fisher(
     return {name: f / obs.shape[0] for name, f in fisher.items()}
 
 
-@torch.no_grad()
-def diagonal_fisher_by_layers(
-    actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor, chunk_size: int = 5000
-) -> dict[str, torch.Tensor]:
-    """:func:`diagonal_fisher` without per-sample gradients: the same sums, one product per layer.
-
-    For a linear layer z = W h + b, sample n's gradient of log pi is dz_n h_n^T for W and dz_n
-    for b, so sum_n (dz_n h_n^T)^2 = (dz^2)^T (h^2) elementwise and sum_n dz_n^2 for b: one
-    backward pass over the batch with squared factors (:func:`stacked_mlp_backward`) gives every
-    weight's sum of squared per-sample gradients. At the output, d log pi / d mu = (a - mu) / s^2
-    and, for the state-independent log-std, d log pi / d log s = (a - mu)^2 / s^2 - 1 per sample.
-    """
-    layers = linear_layers(actor.mean)
-    net = StackedMLP([layers[0].in_features] + [l.out_features for l in layers], k=1)
-    theta = torch.zeros(net.layout.size)
-    views = net.layout.views(theta)
-    slots = net.slots([actor.mean])
-    for param, index, k in slots:
-        views[index][k].copy_(param)
-    std = actor.log_std.exp()
-    var = std**2
-    sums = [torch.zeros_like(v) for v in views]
-    log_std_sum = torch.zeros_like(std)
-    for start in range(0, obs.shape[0], chunk_size):
-        o, a = obs[start : start + chunk_size], act[start : start + chunk_size]
-        acts = stacked_mlp_forward(views, o)
-        diff = a - acts[-1][0]
-        for total, part in zip(sums, stacked_mlp_backward(views, acts, (diff / var)[None], True)):
-            total += part
-        log_std_sum += ((diff**2 / var - 1) ** 2).sum(0)
-    names = {id(p): name for name, p in actor.named_parameters()}
-    fisher = {names[id(param)]: sums[index][k] / obs.shape[0] for param, index, k in slots}
-    fisher[names[id(actor.log_std)]] = log_std_sum / obs.shape[0]
-    return {name: fisher[name] for name in names.values()}
-
-
 class EWC:
     """Per-task memory of (theta*, F) and the quadratic penalty that anchors the actor to it."""
 
@@ -115,7 +73,7 @@ class EWC:
         return self.strength * total
 
     def quadratic(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], float]:
-        """The penalty's sum over tasks as one quadratic per parameter, for the fast path.
+        """The penalty's sum over tasks as one quadratic per parameter (the fast agents' form).
 
         sum_k F_k (theta - theta*_k)^2 = w (theta - m)^2 + c with w = sum_k F_k,
         m = sum_k F_k theta*_k / w (m = 0 where w = 0) and c = sum_k F_k (theta*_k - m)^2 >= 0,

@@ -16,9 +16,8 @@ needed and kept here, free of any algorithm:
   :func:`flat_grad`), so that the step is ordinary vector algebra;
 - the damped Fisher-vector product ``v -> (H + damping I) v`` by double back-propagation,
   ``H v = d/dtheta [ (d KLbar / d theta) . v ]``, which never builds the n x n matrix H
-  (:func:`fisher_vector_product`), and the same product in closed form for the Gaussian policy,
-  a forward-mode and a backward pass by hand (:func:`gaussian_fisher_vector_product`, the fast
-  path's);
+  (:func:`fisher_vector_product`; the fast backend has the same product in closed form,
+  :func:`safecl.fast.cpo.gaussian_fisher_vector_product`);
 - conjugate gradient for ``H x = g`` from such products (:func:`conjugate_gradient`), and the
   backtracking line search ``alpha = fraction^j, j = 0, 1, ...`` that keeps the first step an
   acceptance predicate allows (:func:`backtracking_line_search`).
@@ -31,16 +30,6 @@ from typing import Callable, Generic, Iterable, Sequence, TypeVar
 
 import torch
 from torch import nn
-
-from safecl.agents.networks import (
-    GaussianActor,
-    StackedMLP,
-    linear_layers,
-    stacked_mlp_backward,
-    stacked_mlp_forward,
-    stacked_mlp_jvp,
-    tanh_derivatives,
-)
 
 Stats = TypeVar("Stats")
 
@@ -107,56 +96,6 @@ def fisher_vector_product(
     def product(v: torch.Tensor) -> torch.Tensor:
         hv = flat_grad(kl_grad @ v.detach(), params, retain_graph=True)
         return hv + damping * v
-
-    return product
-
-
-def gaussian_fisher_vector_product(
-    actor: GaussianActor, obs: torch.Tensor, damping: float = 0.1, kl_scale: float = 1.0
-) -> Callable[[torch.Tensor], torch.Tensor]:
-    """:func:`fisher_vector_product` of a Gaussian policy with a state-independent log-std, in
-    closed form: the same Hessian of the mean KL at the current parameters, without autograd.
-
-    With KL = sum_j [log s_j - log s0_j + (s0_j^2 + (mu0_j - mu_j)^2) / (2 s_j^2) - 1/2], at
-    theta = theta_old (mu = mu0, s = s0) every term with a factor mu - mu0 vanishes, and so do the
-    second derivatives of mu itself (they multiply d KL / d mu = 0), leaving
-
-        H = [ 2 I                0                          ]   (log-std block)
-            [ 0     (1/N) sum_n J_n^T diag(1 / s^2) J_n     ]   (mean network block)
-
-    with J_n the Jacobian of mu(s_n) in the mean network's parameters. A product is one
-    forward-mode pass (:func:`stacked_mlp_jvp`) and one hand-written backward
-    (:func:`stacked_mlp_backward`) over the batch; the vector is laid out as
-    :func:`flat_params` of ``actor`` lays it out. ``kl_scale`` multiplies the KL (and so H, not
-    the damping): 1/A gives the Fisher of the per-dimension mean KL.
-    """
-    layers = linear_layers(actor.mean)
-    net = StackedMLP([layers[0].in_features] + [l.out_features for l in layers], k=1)
-    theta = torch.zeros(net.layout.size)
-    views = net.layout.views(theta)
-    slot_of = {id(p): (index, k) for p, index, k in net.slots([actor.mean])}
-    for param, (index, k) in ((p, slot_of[id(p)]) for p in actor.mean.parameters()):
-        views[index][k].copy_(param.detach())
-    order = list(actor.parameters())
-    sizes = [p.numel() for p in order]
-    with torch.no_grad():
-        acts = stacked_mlp_forward(views, obs)
-        derivs = tanh_derivatives(acts)
-        scale = (-2 * actor.log_std.detach()).exp() * (kl_scale / obs.shape[0])
-
-    @torch.no_grad()
-    def product(v: torch.Tensor) -> torch.Tensor:
-        pieces = dict(zip(map(id, order), torch.split(v, sizes)))
-        tangents = [torch.empty(0)] * len(views)
-        for param in actor.mean.parameters():
-            index, k = slot_of[id(param)]
-            tangents[index] = pieces[id(param)].view(views[index].shape)
-        jv = stacked_mlp_jvp(views, acts, tangents, derivs)
-        grads = stacked_mlp_backward(views, acts, jv * scale, derivs=derivs)
-        out = {id(actor.log_std): (2 * kl_scale) * pieces[id(actor.log_std)]}
-        for param in actor.mean.parameters():
-            out[id(param)] = grads[slot_of[id(param)][0]].reshape(-1)
-        return torch.cat([out[id(p)] for p in order]) + damping * v
 
     return product
 

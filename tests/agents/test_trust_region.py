@@ -12,10 +12,10 @@ from safecl.agents.trust_region import (
     conjugate_gradient,
     fisher_vector_product,
     flat_grad,
-    gaussian_fisher_vector_product,
     flat_params,
     set_flat_params,
 )
+from safecl.fast.cpo import gaussian_fisher_vector_product
 
 
 def _tiny_actor():

@@ -25,21 +25,23 @@ import pytest
 import torch
 
 from safecl.agents import UpdateProgress, make_agent
-from safecl.agents.base import CompiledStep, critic_loss, subnormals_flushed
+from safecl.agents.base import critic_loss
 from safecl.agents.buffer import RolloutBatch, compute_gae, compute_gae_numpy
-from safecl.agents.ewc import EWC, diagonal_fisher, diagonal_fisher_by_layers
-from safecl.agents.networks import (
-    ActorCritic,
+from safecl.agents.ewc import EWC, diagonal_fisher
+from safecl.agents.networks import ActorCritic, GaussianActor
+from safecl.config import config_hash, profile_config
+from safecl.envs import get_vec_env_state, make_vec_env, set_vec_env_state, set_vec_task
+from safecl.fast.base import subnormals_flushed
+from safecl.fast.ewc import diagonal_fisher_by_layers
+from safecl.fast.networks import (
     FusedActorCritic,
-    GaussianActor,
     StackedMLP,
     stacked_mlp_backward,
     stacked_mlp_forward,
     stacked_mlp_jvp,
     tanh_derivatives,
 )
-from safecl.config import config_hash, profile_config
-from safecl.envs import get_vec_env_state, make_vec_env, set_vec_env_state, set_vec_task
+from safecl.fast.steps import CompiledStep
 from safecl.train import train
 
 OBS, ACT = 5, 2
