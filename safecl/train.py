@@ -490,7 +490,7 @@ class ProgressLog:
 class _NonFiniteGuard:
     """Turns a numerical blow-up inside an epoch into one :class:`NonFiniteLossError`.
 
-    The agents raise ``FloatingPointError`` for a non-finite loss; on the plain path a NaN or an
+    The agents raise ``FloatingPointError`` for a non-finite loss; in the plain agents a NaN or an
     infinity in the actor reaches ``torch.distributions.Normal`` first, whose ``ValueError``
     carries a whole tensor dump. Either way the error names the epoch and the checkpoint kept,
     in one line.

@@ -75,7 +75,7 @@ def critic_minibatch_updates_(mbs: torch.Tensor, schedules: torch.Tensor, *rest:
 
 
 class CriticPair:
-    """Both critics as one :class:`StackedMLP` (k = 2) with their Adam state, for the fast path.
+    """Both critics as one :class:`~safecl.fast.networks.StackedMLP` (k = 2) with their Adam state.
 
     An update runs :meth:`begin`, then shuffled passes of minibatch steps (:meth:`run_pass`,
     whose losses :meth:`pass_sums` returns in order), then :meth:`end`. With

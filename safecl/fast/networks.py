@@ -209,7 +209,7 @@ class FusedActorCritic:
         """Actions and their log-probabilities, drawn as :meth:`ActorCritic.step` draws them.
 
         The noise comes from ``generator`` with the same ``torch.randn`` call, so a run's
-        random stream is the plain path's.
+        random stream is the plain agent's.
         """
         noise = torch.randn(mean.shape, generator=generator, dtype=torch.float32).numpy()
         act = mean + self.std * noise

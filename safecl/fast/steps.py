@@ -42,7 +42,7 @@ class FlatAdam:
         groups = {id(g): g for opt, *_ in self.slots for g in opt.param_groups}.values()
         settings = {(tuple(g["betas"]), g["eps"]) for g in groups}
         if len(settings) != 1 or any(g["weight_decay"] or g["amsgrad"] or g["maximize"] for g in groups):
-            raise ValueError("the fast path supports plain Adam with one (betas, eps) per group only")
+            raise ValueError("the fast backend supports plain Adam with one (betas, eps) per group only")
         (self.betas, self.eps), = settings
 
     def _slot_views(self, flat: torch.Tensor) -> list[torch.Tensor]:
