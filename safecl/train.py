@@ -230,9 +230,6 @@ class Collector:
     obs: np.ndarray
     """Raw (unnormalised) current observations of the envs."""
 
-    def normalize(self, obs: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(self.normalizer.normalize(obs, self.cfg.obs_clip))
-
     def bootstrap_rows(self, next_obs: np.ndarray, done: np.ndarray, info: dict) -> np.ndarray:
         """The critics' inputs for the values V(s_{t+1}) of one step, a float32 ``(N, obs)`` array.
 
