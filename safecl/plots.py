@@ -156,6 +156,13 @@ def _stack(runs: Sequence[M.Run], column: str) -> tuple[np.ndarray, np.ndarray]:
     return x, np.vstack(ys)
 
 
+def _smoothed(Y: np.ndarray, smooth: int) -> np.ndarray:
+    """Each row's centred moving average over ``smooth`` epochs (``Y`` itself for ``smooth <= 1``)."""
+    if smooth <= 1:
+        return Y
+    return pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
+
+
 # --- Figs. 2 and 4 ------------------------------------------------------------------------------
 
 
@@ -208,8 +215,7 @@ def plot_training_curves(
     handles, reference_handles = [], []
     for agent, runs in (reference or {}).items():
         x, Y = _stack(_runs(runs), M.AUTHORS_COLUMN.get(column, column))
-        if smooth > 1:
-            Y = pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
+        Y = _smoothed(Y, smooth)
         mean, std = Y.mean(axis=0), Y.std(axis=0)
         lo = np.maximum(mean - std, 0.0) if (log_y or is_cost) else mean - std
         color = agent_color(agent)
@@ -219,8 +225,7 @@ def plot_training_curves(
         reference_handles.append(line)
     for agent, runs in all_runs.items():
         x, Y = _stack(runs, column)
-        if smooth > 1:
-            Y = pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
+        Y = _smoothed(Y, smooth)
         sparse = bool(np.isnan(Y).any())
         if sparse:  # e.g. evaluation columns: only the epochs where every seed has a value
             keep = np.isfinite(Y).all(axis=0)
