@@ -32,6 +32,12 @@ KL_REDUCTIONS = ("mean", "sum")
 BOOTSTRAP_OBS = ("raw", "normalized")
 ANT_VERSIONS = ("v4", "v5")
 COST_ESTIMATES = ("epoch-mean", "window-end")
+EWC_ANCHORS = ("live", "frozen")
+
+
+def uses_ewc(algo: str) -> bool:
+    """Whether ``algo`` carries the EWC penalty on its actor: the ``*-ewc`` algorithms."""
+    return algo.endswith("-ewc")
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,15 @@ class TrainConfig:
     multiplier use. ``"epoch-mean"``: the mean, over the epoch's episode ends, of the 20-episode
     window at each end, as the authors' code reads it from SafePO's logger (about half an epoch
     behind); ``"window-end"``: the 20-episode window at the epoch's end."""
+    ewc_anchor: str = "live"
+    """What the EWC penalty's anchors theta*_k are to autograd (EWC algorithms only).
+    ``"live"``: as in the authors' code, whose stored anchors are ``p.clone()`` of the actor's
+    parameters without ``detach()``: still attached to the parameters, so in d/d theta of
+    F (theta - theta*)^2 the two terms cancel to exactly 0. The penalty's value is computed and
+    logged (``Loss/Loss_ewc``) but the actor is never pulled towards an anchor: PPO+EWC learns as
+    PPO, Safe EWC as PPO on r - beta c. ``"frozen"``: detached copies, the penalty of
+    Kirkpatrick et al. (2017) as the paper writes it, whose gradient 2 lambda F (theta - theta*)
+    anchors the actor."""
     ant_version: str = "v4"
     """Which Gymnasium Ant the ``ant`` robot follows (HalfCheetah ignores it). ``"v4"``: Ant-v4's
     defaults, the environment of the authors' published runs: 27 observations (no contact forces)
@@ -250,7 +265,7 @@ def validate(cfg: TrainConfig) -> None:
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
     for name, choices in (("init", INITS), ("trust_region_kl_reduction", KL_REDUCTIONS),
                           ("bootstrap_obs", BOOTSTRAP_OBS), ("ant_version", ANT_VERSIONS),
-                          ("cost_estimate", COST_ESTIMATES)):
+                          ("cost_estimate", COST_ESTIMATES), ("ewc_anchor", EWC_ANCHORS)):
         value = getattr(cfg, name)
         _require(value in choices, name, f"unknown value {value!r}; choose from {choices}")
     _require(cfg.num_envs <= MAX_NUM_ENVS, "num_envs", f"must be at most {MAX_NUM_ENVS}, got {cfg.num_envs}")
@@ -368,6 +383,11 @@ SPEED_FIELDS = ("compute_backend", "processes")
 LOGGING_FIELDS = ("tensorboard",)
 """Fields that add outputs to a run folder without changing its results: not part of the key."""
 
+VALUES_BEFORE_FIELD: Mapping[str, Any] = {"ewc_anchor": "frozen"}
+"""Fields added after runs were cached whose default is not ``None``, with the value that gives
+the behaviour from before the field existed: at that value the field is left out of the key, so
+those runs keep their names."""
+
 
 def config_hash(cfg: TrainConfig) -> str:
     """A stable 12-hex-digit hash of the full config, naming the run in the cache.
@@ -376,9 +396,13 @@ def config_hash(cfg: TrainConfig) -> str:
     "behave as before") keeps the hashes, and so the cached runs, of existing configs. The
     :data:`SPEED_FIELDS` are left out too: they choose how the same maths is computed (results
     agree to float rounding), not what is computed, so a run cached by one backend serves all;
-    so are the :data:`LOGGING_FIELDS`.
+    so are the :data:`LOGGING_FIELDS`, a field at its :data:`VALUES_BEFORE_FIELD` value, and
+    ``ewc_anchor`` for an algorithm without EWC (where it changes nothing).
     """
     values = {k: v for k, v in cfg.to_dict().items()
-              if v is not None and k not in SPEED_FIELDS and k not in LOGGING_FIELDS}
+              if v is not None and k not in SPEED_FIELDS and k not in LOGGING_FIELDS
+              and not (k in VALUES_BEFORE_FIELD and v == VALUES_BEFORE_FIELD[k])}
+    if not uses_ewc(cfg.algo):
+        values.pop("ewc_anchor", None)
     text = json.dumps(values, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:12]

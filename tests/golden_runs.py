@@ -7,7 +7,9 @@ mode puts this folder on ``sys.path``; the script puts it there itself).
 A golden run is the smoke profile cut to the least that still crosses a task boundary: two
 tasks (nominal, back) of one epoch each. Epoch 1 ends the nominal visit, so the EWC agents
 compute their Fisher on it and every agent is evaluated on both tasks; epoch 2 trains on the
-back task under the EWC penalty (``Loss/Loss_ewc`` > 0) and is evaluated again. The speed limit
+back task under the EWC penalty (``Loss/Loss_ewc`` > 0) and is evaluated again; with frozen
+anchors (``ewc_anchor="frozen"``), so that the penalty's gradient is pinned too (live anchors
+give none: ``tests/agents/test_ewc.py`` holds those runs equal to their agents without EWC). The speed limit
 is lowered to :data:`SPEED_LIMIT` for these runs (:func:`train_golden`): a smoke-scale policy never
 reaches the robots' real limits, and with no cost at all the golden logs would not see the
 constrained agents at work; at 0.2 m/s the window cost crosses the cost limit (25) in epoch 2,
@@ -77,7 +79,7 @@ class GoldenRun:
         one_epoch = PROFILES["smoke"]["steps_per_epoch"]
         return profile_config("smoke", robot=self.robot, algo=self.algo,
                               compute_backend=PATHS[self.path], tasks=("nominal", "back"),
-                              steps_per_task=one_epoch)
+                              steps_per_task=one_epoch, ewc_anchor="frozen")
 
 
 GOLDEN_RUNS = tuple(GoldenRun("halfcheetah", algo, path) for path in PATHS for algo in ALGORITHMS

@@ -78,7 +78,7 @@ def test_eval_video_in_a_fresh_process_plays_and_exits_cleanly(trained_run, tmp_
 def test_plot_writes_each_format(tmp_path, capsys):
     for suffix in (".png", ".svg", ".pdf"):
         path = tmp_path / f"curves{suffix}"
-        main(["plot", str(COMMITTED / "cpo"), str(COMMITTED / "safe-ewc"), "--out", str(path),
+        main(["plot", str(COMMITTED / "cpo"), str(COMMITTED / "ppo-lag"), "--out", str(path),
               "--metric", "cost"])
         assert path.stat().st_size > 5_000
     assert "cost limit" in (tmp_path / "curves.svg").read_text()

@@ -31,6 +31,7 @@ def test_defaults_are_the_paper_hyperparameters():
         ({"robot": "hopper"}, "robot"),
         ({"num_envs": 0}, "num_envs"),
         ({"steps_per_task": 30_000}, "steps_per_task"),
+        ({"ewc_anchor": "detached"}, "ewc_anchor"),
     ],
 )
 def test_bad_values_fail_naming_the_field(changes, field):
@@ -45,6 +46,28 @@ def test_round_trip_and_hash():
     assert config_hash(cfg.replace(seed=4)) != config_hash(cfg)
     with pytest.raises(ValueError, match="unknown config field"):
         TrainConfig.from_dict({"learning_rate": 1})
+
+
+def test_ewc_anchor_keeps_the_names_of_runs_cached_before_it_existed():
+    """``frozen`` (the behaviour before the field) and any anchor of an algorithm without EWC
+    hash as the config without the field did; ``live`` EWC runs are new runs."""
+    import hashlib
+    import json
+
+    def hash_without_the_field(cfg):
+        values = {k: v for k, v in cfg.to_dict().items() if v is not None and k != "ewc_anchor"
+                  and k not in ("compute_backend", "processes", "tensorboard")}
+        return hashlib.sha256(json.dumps(values, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:12]
+
+    for algo in ("ppo-ewc", "safe-ewc", "cpo", "ppo"):
+        frozen = profile_config("paper", algo=algo, ewc_anchor="frozen")
+        live = frozen.replace(ewc_anchor="live")
+        assert config_hash(frozen) == hash_without_the_field(frozen)
+        if algo.endswith("-ewc"):
+            assert config_hash(live) != config_hash(frozen)
+        else:
+            assert config_hash(live) == config_hash(frozen)
+    assert TrainConfig().ewc_anchor == "live"  # the authors' code
 
 
 def test_overrides_parse_types():

@@ -21,13 +21,9 @@ from __future__ import annotations
 
 from safecl.agents.base import Agent, UpdateProgress
 from safecl.agents.ewc import EWC
-from safecl.config import ALGORITHMS, TrainConfig
+from safecl.config import ALGORITHMS, TrainConfig, uses_ewc
 
 __all__ = ["Agent", "UpdateProgress", "make_agent", "uses_ewc"]
-
-
-def uses_ewc(algo: str) -> bool:
-    return algo.endswith("-ewc")
 
 
 def make_agent(cfg: TrainConfig, obs_dim: int, act_dim: int) -> Agent:
@@ -52,5 +48,5 @@ def make_agent(cfg: TrainConfig, obs_dim: int, act_dim: int) -> Agent:
         if cls not in FAST_VARIANTS:
             raise ValueError(f"{cfg.algo!r} has no fast variant; use compute_backend=None")
         cls = FAST_VARIANTS[cls]
-    ewc = EWC(cfg.ewc_lambda) if uses_ewc(cfg.algo) else None
+    ewc = EWC(cfg.ewc_lambda, cfg.ewc_anchor) if uses_ewc(cfg.algo) else None
     return cls(cfg, obs_dim, act_dim, ewc)

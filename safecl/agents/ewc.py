@@ -10,9 +10,18 @@ diagonal empirical Fisher of that epoch's samples,
     penalty(theta) = lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2.
 
 The paper writes lambda/2; the authors' code, which made the published numbers, used lambda
-without the 1/2, and so does this (spec §3). The component knows nothing about PPO or CPO: any agent
+without the 1/2, and so does this. The component knows nothing about PPO or CPO: any agent
 with a :class:`GaussianActor` calls :meth:`EWC.penalty` in its loss and :meth:`EWC.consolidate`
 when a task visit ends.
+
+Anchors (:attr:`~safecl.config.TrainConfig.ewc_anchor`): ``"frozen"`` anchors are detached
+copies, and the penalty's gradient 2 lambda F (theta - theta*) pulls the actor back, as the
+equation means. ``"live"`` anchors are what the authors' code stores (``p.clone()`` without
+``detach()``): copies still attached to the parameters, so the penalty's gradient is
+2 lambda F (theta - theta*) (1 - 1) = 0 exactly. Its value still grows as the actor moves away
+and is logged, but it never changes what the actor learns. Here a live penalty is its value
+computed without autograd: the same value and the same (zero) gradient, without a graph whose
+terms cancel.
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ import torch
 from torch.func import functional_call, grad, vmap
 
 from safecl.agents.networks import GaussianActor
+from safecl.config import EWC_ANCHORS
 
 FisherFunction = Callable[[GaussianActor, torch.Tensor, torch.Tensor], dict[str, torch.Tensor]]
 
@@ -52,9 +62,17 @@ def diagonal_fisher(
 class EWC:
     """Per-task memory of (theta*, F) and the quadratic penalty that anchors the actor to it."""
 
-    def __init__(self, strength: float) -> None:
+    def __init__(self, strength: float, anchor: str = "frozen") -> None:
+        if anchor not in EWC_ANCHORS:
+            raise ValueError(f"unknown EWC anchor {anchor!r}; choose from {EWC_ANCHORS}")
         self.strength = strength
+        self.anchor = anchor
         self.memory: dict[str, dict[str, dict[str, torch.Tensor]]] = {}
+
+    @property
+    def gradient_strength(self) -> float:
+        """The lambda of the penalty's gradient: lambda with frozen anchors, 0 with live ones."""
+        return self.strength if self.anchor == "frozen" else 0.0
 
     def consolidate(self, task: str, actor: GaussianActor, obs: torch.Tensor, act: torch.Tensor,
                     fisher: FisherFunction = diagonal_fisher) -> None:
@@ -65,12 +83,14 @@ class EWC:
         }
 
     def penalty(self, actor: GaussianActor) -> torch.Tensor:
-        """lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2 (0 while the memory is empty)."""
-        total = torch.zeros(())
-        for entry in self.memory.values():
-            for name, p in actor.named_parameters():
-                total = total + (entry["fisher"][name] * (p - entry["params"][name]) ** 2).sum()
-        return self.strength * total
+        """lambda * sum_k sum_i F_k,i (theta_i - theta*_k,i)^2 (0 while the memory is empty);
+        with live anchors a value without gradient."""
+        with torch.set_grad_enabled(torch.is_grad_enabled() and self.anchor == "frozen"):
+            total = torch.zeros(())
+            for entry in self.memory.values():
+                for name, p in actor.named_parameters():
+                    total = total + (entry["fisher"][name] * (p - entry["params"][name]) ** 2).sum()
+            return self.strength * total
 
     def quadratic(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], float]:
         """The penalty's sum over tasks as one quadratic per parameter (the fast agents' form).

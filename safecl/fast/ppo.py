@@ -74,7 +74,8 @@ class FastPPO(FastAgent, PPO):
                             batch.ret_r[:, None], batch.ret_c[:, None]], 1)
         dims = (batch.obs.shape[1], batch.act.shape[1])
         consts = (cfg.clip_ratio, cfg.max_grad_norm, cfg.critic_l2,
-                  self.ewc.strength if self.ewc is not None else 0.0)
+                  self.ewc.strength if self.ewc is not None else 0.0,
+                  self.ewc.gradient_strength if self.ewc is not None else 0.0)
         adam_settings = (actor.adam.betas, actor.adam.eps, critics.adam.betas, critics.adam.eps)
         actor_state = (actor.adam.theta, actor.adam.exp_avg, actor.adam.exp_avg_sq)
         critic_state = (critics.adam.theta, critics.adam.exp_avg, critics.adam.exp_avg_sq)
@@ -165,7 +166,7 @@ def ppo_actor_update_(
     ewc_const: torch.Tensor,
     dims: tuple[int, int],
     actor_shapes: tuple,
-    consts: tuple[float, float, float, float],
+    consts: tuple[float, float, float, float, float],
     adam_settings: tuple,
 ) -> torch.Tensor:
     """The actor's half of a PPO minibatch step on flat vectors; returns (surrogate, EWC penalty).
@@ -180,10 +181,12 @@ def ppo_actor_update_(
     and clamp gives the same, ties included). For log pi = sum_j -(a_j - mu_j)^2 / (2 s_j^2)
     - log s_j - log sqrt(2 pi): d/d mu_j = (a_j - mu_j) / s_j^2 and d/d log s_j
     = (a_j - mu_j)^2 / s_j^2 - 1. The EWC penalty lambda sum w (theta - m)^2 + c adds
-    2 lambda w (theta - m). Then the gradient-norm clip and Adam, as the plain agent takes them.
+    2 lambda' w (theta - m), lambda' = :attr:`~safecl.agents.ewc.EWC.gradient_strength` (0 with
+    live anchors); ``consts`` is (clip ratio, max grad norm, critic L2, lambda, lambda'). Then
+    the gradient-norm clip and Adam, as the plain agent takes them.
     """
     obs_dim, act_dim = dims
-    clip_ratio, max_grad_norm, _, ewc_lambda = consts
+    clip_ratio, max_grad_norm, _, ewc_lambda, ewc_grad_lambda = consts
     betas, eps = adam_settings[:2]
     obs, act = mb[:, :obs_dim], mb[:, obs_dim : obs_dim + act_dim]
     logp_old, adv = mb[:, obs_dim + act_dim], mb[:, obs_dim + act_dim + 1]
@@ -204,7 +207,7 @@ def ppo_actor_update_(
     grads = stacked_mlp_backward(params[:-1], acts, (d_logp * diff / var).unsqueeze(0))
     offset = theta - ewc_anchor
     penalty = ewc_lambda * (ewc_weight * offset * offset).sum() + ewc_const
-    grad = torch.cat([*(g.reshape(-1) for g in grads), d_log_std]) + (2 * ewc_lambda) * ewc_weight * offset
+    grad = torch.cat([*(g.reshape(-1) for g in grads), d_log_std]) + (2 * ewc_grad_lambda) * ewc_weight * offset
     grad = clip_grad_norms([grad.unsqueeze(0)], max_grad_norm)[0][0]
     adam_update_(theta, grad, actor[1], actor[2], schedule[0], schedule[1], betas, eps)
     return torch.stack([surrogate, penalty])
@@ -221,14 +224,14 @@ def ppo_minibatch_update_(
     dims: tuple[int, int],
     actor_shapes: tuple,
     critic_shapes: tuple,
-    consts: tuple[float, float, float, float],
+    consts: tuple[float, float, float, float, float],
     adam_settings: tuple,
 ) -> torch.Tensor:
     """A whole PPO minibatch step: :func:`ppo_actor_update_`, then both critics'
     (:func:`~safecl.fast.critics.critic_pair_update_`, on the returns in ``mb``'s last two
     columns); returns (surrogate, EWC penalty, reward critic loss, cost critic loss)."""
     obs_dim, act_dim = dims
-    _, max_grad_norm, critic_l2, _ = consts
+    _, max_grad_norm, critic_l2, _, _ = consts
     actor_losses = ppo_actor_update_(mb, schedule, actor, ewc_weight, ewc_anchor, ewc_const, dims,
                                      actor_shapes, consts, adam_settings)
     critic_losses = critic_pair_update_(

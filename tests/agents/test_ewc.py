@@ -1,10 +1,14 @@
-"""The EWC Fisher against a slow per-sample loop, and the penalty and its gradient by hand."""
+"""The EWC Fisher against a slow per-sample loop, the penalty and its gradient by hand, and live
+anchors against the authors' construction (anchors cloned without ``detach()``)."""
 
 import pytest
 import torch
 
+from safecl.agents import UpdateProgress, make_agent
+from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC, diagonal_fisher
 from safecl.agents.networks import GaussianActor
+from safecl.config import profile_config
 
 
 def _actor_and_data(n=37):
@@ -63,3 +67,82 @@ def test_revisit_overwrites_and_tasks_sum():
     ewc.consolidate("nominal", actor, obs, act)  # revisit: overwritten at the current theta
     assert sorted(ewc.memory) == ["back", "nominal"]
     assert ewc.penalty(actor).item() == 0.0
+
+
+def _batch_for(agent, seed, n=300):
+    """A rollout batch of ``n`` random samples with the agent's own actions (5 obs, 2 actions)."""
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, 5, generator=g)
+    act, logp, _, _ = agent.model.step(obs, g)
+    draws = [torch.randn(n, generator=g) for _ in range(4)]
+    return RolloutBatch(obs, act, logp + 0.05 * draws[0], *draws, mean_episode_cost=30.0)
+
+
+def _moved_actor_with_memory(anchor):
+    actor, obs, act = _actor_and_data()
+    ewc = EWC(strength=10.0, anchor=anchor)
+    ewc.consolidate("nominal", actor, obs, act)
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return actor, ewc
+
+
+def test_live_anchors_give_the_authors_penalty_value_and_gradient():
+    """The authors store anchors as ``p.clone()`` without ``detach()`` and then move the actor
+    in place: their penalty has a value and exactly zero gradient; a live EWC gives the same."""
+    actor, frozen = _moved_actor_with_memory("frozen")
+    live = EWC(10.0, "live")
+    live.memory = frozen.memory
+    fisher = frozen.memory["nominal"]["fisher"]
+    stored = frozen.memory["nominal"]["params"]
+
+    # The authors' construction: clones taken while attached, the actor then moved in place.
+    authors_actor, _, _ = _actor_and_data()
+    attached = {n: p.clone() for n, p in authors_actor.named_parameters()}
+    with torch.no_grad():
+        for (name, p), q in zip(authors_actor.named_parameters(), actor.parameters()):
+            assert torch.equal(attached[name], stored[name])
+            p.copy_(q)
+    authors = sum((fisher[n] * (p - attached[n]) ** 2).sum() for n, p in authors_actor.named_parameters())
+    (10.0 * authors).backward()
+    assert all(torch.equal(p.grad, torch.zeros_like(p)) for p in authors_actor.parameters())
+
+    value = live.penalty(actor)
+    assert not value.requires_grad
+    assert value.item() == pytest.approx(10.0 * authors.item(), rel=1e-6)
+    assert value.item() == frozen.penalty(actor).item() > 0
+    assert (live.gradient_strength, frozen.gradient_strength) == (0.0, 10.0)
+
+
+def test_unknown_anchor_is_refused():
+    with pytest.raises(ValueError, match="unknown EWC anchor 'loose'"):
+        EWC(1.0, "loose")
+
+
+@pytest.mark.parametrize("backend", [None, "fast"])
+@pytest.mark.parametrize("algo, without_ewc", [("ppo-ewc", "ppo"), ("ppo-lag-ewc", "ppo-lag")])
+def test_with_live_anchors_an_ewc_agent_learns_exactly_as_its_agent_without_ewc(backend, algo, without_ewc):
+    """Live anchors log the penalty but never move the actor: after a task boundary and an update
+    under a non-zero penalty, the EWC agent's networks are bit for bit those of its agent
+    without EWC (frozen anchors move them)."""
+    torch.manual_seed(0)
+    cfg = profile_config("smoke", algo=algo, hidden_sizes=(16, 16), compute_backend=backend,
+                         update_iters=3, target_kl=1e9)
+    agents = {}
+    for name, a, anchor in (("live", algo, "live"), ("frozen", algo, "frozen"),
+                            ("none", without_ewc, "live")):
+        torch.manual_seed(0)
+        agents[name] = make_agent(cfg.replace(algo=a, ewc_anchor=anchor), 5, 2)
+    logs = {}
+    for name, agent in agents.items():
+        agent.on_task_end("nominal", _batch_for(agent, seed=7))
+        for epoch in range(2):
+            logs[name] = agent.update(_batch_for(agent, seed=epoch), UpdateProgress(epoch, 10))
+    assert logs["live"]["Loss/Loss_ewc"] > 0
+    assert logs["live"]["Loss/Loss_ewc"] != logs["frozen"]["Loss/Loss_ewc"]
+    for p, q, r in zip(agents["live"].model.parameters(), agents["none"].model.parameters(),
+                       agents["frozen"].model.parameters()):
+        assert torch.equal(p, q)
+    assert any(not torch.equal(p, r) for p, r in zip(agents["live"].model.actor.parameters(),
+                                                     agents["frozen"].model.actor.parameters()))

@@ -210,9 +210,10 @@ def test_numpy_gae_is_bit_identical_to_the_torch_recursion():
 # --- whole updates ----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("algo", ["ppo", "safe-ewc", "ppo-lag-ewc"])
-def test_fast_ppo_update_matches_the_plain_update(algo):
-    plain, fast = _agents(algo, update_iters=3, target_kl=1e9)  # every pass runs
+@pytest.mark.parametrize("algo, anchor", [("ppo", "live"), ("safe-ewc", "frozen"),
+                                          ("safe-ewc", "live"), ("ppo-lag-ewc", "frozen")])
+def test_fast_ppo_update_matches_the_plain_update(algo, anchor):
+    plain, fast = _agents(algo, update_iters=3, target_kl=1e9, ewc_anchor=anchor)  # every pass runs
     if plain.ewc is not None:
         _consolidate_twice(plain, fast)
     for epoch in range(2):
@@ -239,7 +240,8 @@ def test_fast_update_stops_on_kl_as_the_plain_one():
 
 @pytest.mark.slow
 def test_compiled_update_matches_the_plain_update():
-    plain, fast = _agents("safe-ewc", backend="compiled", update_iters=2, target_kl=1e9)
+    plain, fast = _agents("safe-ewc", backend="compiled", update_iters=2, target_kl=1e9,
+                          ewc_anchor="frozen")
     _consolidate_twice(plain, fast)
     batch = _batch(plain)
     logs_plain = plain.update(batch, UpdateProgress(0, 10))
