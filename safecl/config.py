@@ -383,6 +383,11 @@ SPEED_FIELDS = ("compute_backend", "processes")
 LOGGING_FIELDS = ("tensorboard",)
 """Fields that add outputs to a run folder without changing its results: not part of the key."""
 
+INERT_IN_FIRST_VISIT = ("ewc_anchor",)
+"""Fields that change nothing before a run's first task visit ends: the EWC memory is empty until
+the agent consolidates, at the visit's last epoch after that epoch's update. Runs that differ
+in them only share their first ``epochs_per_task`` epochs bit for bit."""
+
 VALUES_BEFORE_FIELD: Mapping[str, Any] = {"ewc_anchor": "frozen"}
 """Fields added after runs were cached whose default is not ``None``, with the value that gives
 the behaviour from before the field existed: at that value the field is left out of the key, so

@@ -17,7 +17,7 @@ import json
 import shutil
 from pathlib import Path
 
-from safecl.config import LOGGING_FIELDS, SPEED_FIELDS, TrainConfig, config_hash
+from safecl.config import INERT_IN_FIRST_VISIT, LOGGING_FIELDS, SPEED_FIELDS, TrainConfig, config_hash
 from safecl.runfolder import (
     atomic_write_bytes,
     atomic_write_text,
@@ -32,16 +32,13 @@ from safecl.runfolder import (
 )
 from safecl.train import run_config_document
 
-INERT_IN_FIRST_VISIT = frozenset({"ewc_anchor"})
-"""Fields that change nothing before the first task visit ends (the EWC memory is empty)."""
-
 
 def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
     """Copy the unfinished run ``source`` into the new folder ``target`` as a run of ``cfg``.
 
-    Refused, with nothing written, when ``cfg`` differs from the source's config in a field not in
-    :data:`INERT_IN_FIRST_VISIT` (speed and logging fields aside), when the source's checkpoint
-    lies past its first task visit, or when ``target`` exists.
+    Refused, with nothing written, when ``cfg`` differs from the source's config in a field not
+    in :data:`~safecl.config.INERT_IN_FIRST_VISIT` (speed and logging fields aside), when the
+    source's checkpoint lies past its first task visit, or when ``target`` exists.
     """
     source, target = Path(source), Path(target)
     old = read_run_config(source)
@@ -50,8 +47,8 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
                      if k not in ignored and old.to_dict()[k] != v)
     if not changed:
         raise ValueError(f"{source} already is a run of this config: nothing to fork")
-    if not set(changed) <= INERT_IN_FIRST_VISIT:
-        raise ValueError(f"cannot fork {source}: {sorted(set(changed) - INERT_IN_FIRST_VISIT)} "
+    if not set(changed) <= set(INERT_IN_FIRST_VISIT):
+        raise ValueError(f"cannot fork {source}: {sorted(set(changed) - set(INERT_IN_FIRST_VISIT))} "
                          f"change what its epochs computed (only {sorted(INERT_IN_FIRST_VISIT)} may differ)")
     if target.exists():
         raise FileExistsError(f"{target} exists; fork into a new folder")

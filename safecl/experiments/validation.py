@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.config import ROBOTS, TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import INERT_IN_FIRST_VISIT, ROBOTS, TrainConfig, config_hash, parse_override, profile_config
 from safecl.experiments.grid import PAPER_ALGOS, RunSpec, parse_seeds
 
 DEFAULT_OUT = Path("results") / "paper"
@@ -78,7 +78,9 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
     A run counts when its ``config.json`` has the hash of ``profile_config("paper", robot, algo,
     seed, **overrides)``, whatever its folder is called: other runs beside it (the lambda study,
     another ablation) are left out, a run longer than ``epochs`` is cut to its first ones, and a
-    shorter one (still on its way) is left out, so every epoch compares the same seeds.
+    shorter one (still on its way) is left out, so every epoch compares the same seeds. Within
+    the first task visit the fields of :data:`~safecl.config.INERT_IN_FIRST_VISIT` (the EWC
+    anchors) are not compared: they cannot have changed those epochs.
     """
     from safecl.runfolder import read_run_config
 
@@ -90,6 +92,8 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
             continue
         expected = profile_config("paper", robot=cfg.robot, algo=cfg.algo, seed=cfg.seed,
                                   **(overrides or {}))
+        if epochs <= cfg.epochs_per_task:
+            cfg = cfg.replace(**{name: getattr(expected, name) for name in INERT_IN_FIRST_VISIT})
         if config_hash(cfg) != config_hash(expected):
             continue
         run = M.load_run(progress.parent)

@@ -68,9 +68,14 @@ def test_load_validation_runs_takes_the_paper_runs_by_config_and_cuts_them_to_th
                               trust_region_kl_reduction="sum")
     _write_run(tmp_path / "ablation" / "ant" / "cpo" / "seed0", ablation, epochs=20)
 
+    # A run with the other EWC anchors: the same first visit (50 epochs), another run after it.
+    frozen = profile_config("paper", robot="halfcheetah", algo="ppo-ewc", seed=1, ewc_anchor="frozen")
+    _write_run(tmp_path / "frozen" / "seed1", frozen, epochs=60)
+
     runs = V.load_validation_runs(tmp_path, epochs=50)
     assert sorted(runs) == [("ant", "cpo"), ("halfcheetah", "ppo-ewc")]
-    assert len(runs[("ant", "cpo")]) == 2 and len(runs[("halfcheetah", "ppo-ewc")]) == 1
+    assert len(runs[("ant", "cpo")]) == 2 and len(runs[("halfcheetah", "ppo-ewc")]) == 2
+    assert len(V.load_validation_runs(tmp_path, epochs=60)[("halfcheetah", "ppo-ewc")]) == 1
     assert all(len(r.progress) == 50 for rs in runs.values() for r in rs)
     only = V.load_validation_runs(tmp_path, overrides={"trust_region_kl_reduction": "sum"}, epochs=20)
     assert list(only) == [("ant", "cpo")] and len(only[("ant", "cpo")][0].progress) == 20
