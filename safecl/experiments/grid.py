@@ -101,7 +101,16 @@ def study_specs(
 
 def lambda_specs(profile: str, lambdas: Sequence[float] = LAMBDAS, seed: int = 0,
                  **overrides) -> list[RunSpec]:
-    """The lambda study (spec §1): PPO+EWC on HalfCheetah {nominal, back}, eval every epoch."""
+    """The lambda study: PPO+EWC on HalfCheetah {nominal, back}, evaluated every epoch, one run
+    per EWC strength lambda.
+
+    With frozen anchors (the working penalty), unless ``overrides`` say otherwise: with the
+    authors' live anchors the penalty has no gradient and lambda changes nothing the agent
+    learns, so all six runs would be one run (the authors' own lambda runs differ only by float
+    rounding: their penalty's two gradient terms cancel up to the rounding of their sum). The
+    live agent's first two visits are the study's PPO+EWC runs.
+    """
+    overrides = {"ewc_anchor": "frozen", **overrides}
     return [
         RunSpec(f"lambda/{lam:g}",
                 profile_config(profile, robot="halfcheetah", algo="ppo-ewc", seed=seed,

@@ -146,3 +146,29 @@ def test_with_live_anchors_an_ewc_agent_learns_exactly_as_its_agent_without_ewc(
         assert torch.equal(p, q)
     assert any(not torch.equal(p, r) for p, r in zip(agents["live"].model.actor.parameters(),
                                                      agents["frozen"].model.actor.parameters()))
+
+
+def test_the_authors_cancelling_terms_leave_only_a_rounding_residue_growing_with_lambda():
+    """With attached anchors the gradient is the surrogate's plus g - g, summed in floating point:
+    not bit-identical to the surrogate's, but within the rounding of 2 lambda F (theta - theta*),
+    which is why the authors' lambda runs part after the first task."""
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(5, 32), torch.nn.Tanh(), torch.nn.Linear(32, 2))
+    x = torch.randn(64, 5)
+    attached = {n: p.clone() for n, p in net.named_parameters()}
+    fisher = {n: torch.rand_like(p) for n, p in net.named_parameters()}
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    surrogate_grad = torch.autograd.grad((net(x) ** 2).mean(), list(net.parameters()))
+    residues = []
+    for lam in (0.5, 100.0):
+        penalty = sum((fisher[n] * (p - attached[n]) ** 2).sum() for n, p in net.named_parameters())
+        grads = torch.autograd.grad((net(x) ** 2).mean() + lam * penalty, list(net.parameters()))
+        term = [2 * lam * fisher[n] * (p - attached[n]).detach() for n, p in net.named_parameters()]
+        residue = max((g - s).abs().max().item() for g, s in zip(grads, surrogate_grad))
+        bound = max((torch.finfo(torch.float32).eps * (t.abs() + s.abs())).max().item()
+                    for t, s in zip(term, surrogate_grad))
+        assert 0 < residue <= 2 * bound
+        residues.append(residue)
+    assert residues[1] > residues[0]
