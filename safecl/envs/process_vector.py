@@ -106,19 +106,22 @@ def _worker_main(conn: Any, env_fns: Sequence[Callable[[], gym.Env]], first: int
     except Exception:  # noqa: BLE001 - reported to the parent, which raises
         conn.send(("error", traceback.format_exc()))
         return
-    while True:
-        message = _wait(conn)
-        try:
-            if message == _STEP:
-                _step_block(envs, first, arrays)
-                conn.send_bytes(_DONE)
-                continue
-            command, args = pickle.loads(message)
-            conn.send(("ok", _block_command(envs, first, arrays, command, args)))
-            if command == "close":
-                return
-        except Exception:  # noqa: BLE001 - reported to the parent, which raises
-            conn.send(("error", traceback.format_exc()))
+    try:
+        while True:
+            message = _wait(conn)
+            try:
+                if message == _STEP:
+                    _step_block(envs, first, arrays)
+                    conn.send_bytes(_DONE)
+                    continue
+                command, args = pickle.loads(message)
+                conn.send(("ok", _block_command(envs, first, arrays, command, args)))
+                if command == "close":
+                    return
+            except Exception:  # noqa: BLE001 - reported to the parent, which raises
+                conn.send(("error", traceback.format_exc()))
+    except (EOFError, ConnectionError):  # the owner exited without closing (or was killed first)
+        return
 
 
 class ProcessVectorEnv(VectorEnv):

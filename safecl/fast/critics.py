@@ -204,24 +204,27 @@ def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int
             for shape in dict.fromkeys(warmup_shapes):
                 scratch = [torch.zeros(size) for _ in range(3)]
                 steps(torch.zeros(shape), torch.ones(shape[0], 2), *scratch, *settings)
-        while True:
-            message = conn.recv()
-            try:
-                if message[0] == "begin":
-                    state = [torch.from_numpy(a) for a in message[1]]
-                    data = torch.from_numpy(message[2])
-                elif message[0] == "passes":
-                    minibatch_size, passes = message[1:]
-                    for perm, schedule in passes:
-                        sums = run_minibatches(steps, data[torch.from_numpy(perm)], minibatch_size,
-                                               torch.from_numpy(schedule), unroll, *state, *settings)
-                        conn.send(("ok", sums.numpy()))
-                elif message[0] == "end":
-                    conn.send(("ok", [t.numpy() for t in state]))
-                else:
-                    return
-            except Exception:  # noqa: BLE001 - reported to the parent, which raises
-                conn.send(("error", traceback.format_exc()))
+        try:
+            while True:
+                message = conn.recv()
+                try:
+                    if message[0] == "begin":
+                        state = [torch.from_numpy(a) for a in message[1]]
+                        data = torch.from_numpy(message[2])
+                    elif message[0] == "passes":
+                        minibatch_size, passes = message[1:]
+                        for perm, schedule in passes:
+                            sums = run_minibatches(steps, data[torch.from_numpy(perm)], minibatch_size,
+                                                   torch.from_numpy(schedule), unroll, *state, *settings)
+                            conn.send(("ok", sums.numpy()))
+                    elif message[0] == "end":
+                        conn.send(("ok", [t.numpy() for t in state]))
+                    else:
+                        return
+                except Exception:  # noqa: BLE001 - reported to the parent, which raises
+                    conn.send(("error", traceback.format_exc()))
+        except (EOFError, ConnectionError):  # the owner exited without closing (or was killed first)
+            return
 
 
 class CriticProcess:
