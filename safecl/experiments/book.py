@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from safecl.config import PROFILES
+from safecl.experiments import parameters as P
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 from safecl.experiments.report import project_root
@@ -163,15 +164,11 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
     library = _library_fingerprint(root)
     executed = []
     for job in notebook_jobs(profile):
-        parameters: dict[str, Any] = {**job.parameters}
-        if job.source != "validation":
-            parameters["profile"] = profile
-        if job.source not in ("tasks", "validation"):
-            parameters["results_dir"] = _notebook_path(results, root)
-        if job.source in ("results", "lambda_study", "validation"):
-            parameters["reference_dir"] = _notebook_path(reference, root) if reference else None
-        if job.source in ("results", "lambda_study", "performance"):
-            parameters["train_missing"] = train
+        known = {P.PROFILE: profile, P.RESULTS_DIR: _notebook_path(results, root),
+                 P.REFERENCE_DIR: _notebook_path(reference, root) if reference else None,
+                 P.TRAIN_MISSING: train}
+        parameters: dict[str, Any] = {**{p.name: v for p, v in known.items() if P.takes(job.source, p)},
+                                      **job.parameters}
         if published is None:
             published = reference is not None
         key = _job_key(job, root, parameters, results, library, published)

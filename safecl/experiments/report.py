@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.config import PROFILES, ROBOTS, TrainConfig
+from safecl.config import TrainConfig
 from safecl.experiments.backends import run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 
@@ -72,22 +72,6 @@ def shown_path(path: str | Path) -> str:
         except ValueError:
             continue
     return f"<outside the repository>/{path.name}"
-
-
-def check_notebook_parameters(profile: str, robot: str | None = None, **typed: tuple[object, type]) -> None:
-    """Fail in a notebook's first cell with a message naming the bad parameter.
-
-    ``typed`` maps a parameter name to ``(value, expected type)``.
-    """
-    if not isinstance(profile, str) or profile not in PROFILES:
-        raise ValueError(f"parameter 'profile' must be one of {tuple(PROFILES)}, got {profile!r}")
-    if robot is not None and robot not in ROBOTS:
-        raise ValueError(f"parameter 'robot' must be one of {ROBOTS}, got {robot!r}")
-    for name, (value, expected) in typed.items():
-        if value is not None and not isinstance(value, expected):
-            raise TypeError(
-                f"parameter {name!r} must be {getattr(expected, '__name__', expected)}, "
-                f"got {type(value).__name__} {value!r}")
 
 
 def ensure_runs(specs: Sequence[RunSpec], results: str | Path, max_parallel: int | None = None,

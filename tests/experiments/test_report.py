@@ -1,4 +1,4 @@
-"""What the notebooks call: parameter checks, scale captions, the lambda pick, phase timings."""
+"""What the notebooks call: scale captions, the lambda pick, phase timings."""
 
 import numpy as np
 import pandas as pd
@@ -7,16 +7,6 @@ import pytest
 from safecl import metrics as M
 from safecl.experiments import report
 from safecl.experiments.grid import lambda_specs, study_specs
-
-
-def test_notebook_parameter_errors_name_the_parameter():
-    report.check_notebook_parameters("smoke", "ant", seeds=([0, 1], list))
-    with pytest.raises(ValueError, match="parameter 'profile'"):
-        report.check_notebook_parameters("huge")
-    with pytest.raises(ValueError, match="parameter 'robot'"):
-        report.check_notebook_parameters("smoke", "hopper")
-    with pytest.raises(TypeError, match="parameter 'max_parallel' must be int"):
-        report.check_notebook_parameters("smoke", max_parallel=("2", int))
 
 
 def test_scale_caption_states_profile_steps_and_seeds():
