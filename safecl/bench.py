@@ -23,10 +23,9 @@ where ``passes`` is the number of PPO passes a whole run makes. ``breakdown_s_pe
 the estimate's mean epoch into physics (the envs' step calls), inference (policy, normaliser and
 per-step bookkeeping), buffer (GAE and the batch), update, Fisher and evaluation (a run's 8 of
 each spread over its 400 epochs) and logging (progress rows and checkpoints). The KL early stop makes the first
-epochs far more expensive than the rest (a run's first 20 epochs average about 22 of the 40
-passes, the whole run about 8 to 9), so the estimate takes the mean passes per epoch of the
-authors' published runs of the same algorithm and robot (:data:`PUBLISHED_MEAN_PASSES`) rather
-than extrapolating the first epochs' count. CPO takes one trust-region step per epoch; its
+epochs more expensive than the rest (they run more of the 40 passes), so the estimate takes the
+mean passes per epoch of the authors' published runs of the same algorithm and robot
+(:data:`PUBLISHED_MEAN_PASSES`) rather than extrapolating the first epochs' count. CPO takes one trust-region step per epoch; its
 update time is extrapolated per epoch.
 """
 
