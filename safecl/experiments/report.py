@@ -10,7 +10,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -32,6 +32,12 @@ def project_root() -> Path:
 
 def default_results_dir(profile: str) -> Path:
     return project_root() / "results" / profile
+
+
+def ablation_results_dir(profile: str, name: str) -> Path:
+    """Where the grid of ``profile`` with one field changed keeps its runs:
+    ``results/ablations/<field>-<value>/<profile>`` (e.g. ``ewc_anchor-frozen``)."""
+    return project_root() / "results" / "ablations" / name / profile
 
 
 def published_logs_dir(reference_dir: str | Path | None = None) -> Path | None:
@@ -183,8 +189,8 @@ def study_metrics(runs_by_algo: dict[str, list[M.Run]], robot: str, convention: 
 
 
 def main_study(profile: str, robot: str, algos: Sequence[str] | None = None,
-               seeds: Sequence[int] | None = None) -> list[RunSpec]:
-    return study_specs(profile, robots=(robot,), algos=algos, seeds=seeds)
+               seeds: Sequence[int] | None = None, **overrides: Any) -> list[RunSpec]:
+    return study_specs(profile, robots=(robot,), algos=algos, seeds=seeds, **overrides)
 
 
 def lambda_study(profile: str) -> list[RunSpec]:
