@@ -48,48 +48,42 @@ import numpy as np
 import pandas as pd
 
 from safecl import paper_numbers as _paper
+from safecl.columns import (
+    COST,
+    COST_SAFEPO,
+    EP_LEN,
+    EPISODES_COST,
+    EPISODES_FINISHED,
+    EPISODES_PREFIX,
+    EPISODES_RETURN,
+    EPOCH,
+    EVAL_PREFIX,
+    METRICS_PREFIX,
+    RETURN,
+    RETURN_SAFEPO,
+    RETURN_SHAPED,
+    SAFEPO_LEG_EVAL_RETURN,
+    SAFEPO_NOMINAL_EVAL_RETURN,
+    TASK_INDEX,
+    TASK_NAME,
+    TASK_VISIT,
+    TOTAL_STEPS,
+    TRAIN_PREFIX,
+    WINDOW_PURE,
+    eval_cost_column,
+    eval_return_column,
+)
 
 # --- column names and constants -----------------------------------------------------------------
+# The log's column names are defined in safecl.columns and stay importable from here (M.RETURN).
 
-RETURN = "Metrics/EpRet"
-COST = "Metrics/EpCost"
-EP_LEN = "Metrics/EpLen"
-RETURN_SHAPED = "Metrics/EpRetShaped"
-WINDOW_PURE = "Metrics/WindowPure"
-EPOCH = "Train/Epoch"
-TOTAL_STEPS = "Train/TotalSteps"
-TASK_NAME = "Task/Name"
-TASK_INDEX = "Task/Index"
-TASK_VISIT = "Task/Visit"
-EPISODES_FINISHED = "Episodes/Finished"
-EPISODES_RETURN = "Episodes/EpRet"
-EPISODES_COST = "Episodes/EpCost"
-#: SafePO's logging of the window means: their mean over the epoch's episode ends, as in the
-#: authors' logs (our ``Metrics/EpRet`` is the window at the epoch's end).
-RETURN_SAFEPO = "Metrics/EpRetSafePO"
-COST_SAFEPO = "Metrics/EpCostSafePO"
-#: SafePO lambda-study evaluation columns (nominal task and the faulted "leg" task).
 AUTHORS_COLUMN = {RETURN_SAFEPO: RETURN, COST_SAFEPO: COST}
 """Our column -> the authors' column holding the same quantity: their ``Metrics/EpRet`` is what
 we log as ``Metrics/EpRetSafePO`` (the epoch's mean, over its episode ends, of the 20-episode
 window; our ``Metrics/EpRet`` is that window at the epoch's end)."""
 
-SAFEPO_NOMINAL_EVAL_RETURN = "Metrics/NominalEvalEpRet"
-SAFEPO_LEG_EVAL_RETURN = "Metrics/LegEvalEpRet"
-
 REQUIRED_COLUMNS = (RETURN, COST)
-_EVAL_RE = re.compile(r"^Eval/(?P<task>[^/]+)/(?P<what>EpRet|EpCost)$")
-
-
-def eval_return_column(task: str) -> str:
-    """Name of the per-task evaluation return column, ``Eval/<task>/EpRet``."""
-    return f"Eval/{task}/EpRet"
-
-
-def eval_cost_column(task: str) -> str:
-    """Name of the per-task evaluation cost column, ``Eval/<task>/EpCost``."""
-    return f"Eval/{task}/EpCost"
-
+_EVAL_RE = re.compile(rf"^{re.escape(EVAL_PREFIX)}(?P<task>[^/]+)/(?P<what>EpRet|EpCost)$")
 
 TASKS = ("nominal", "back", "front")
 PAPER_SEQUENCE = ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
@@ -224,7 +218,7 @@ class Run:
         return digest.hexdigest()
 
 
-def gaps_warning(run: Run, columns: Sequence[str] = ("Metrics/EpRet", "Metrics/EpCost")) -> str | None:
+def gaps_warning(run: Run, columns: Sequence[str] = (RETURN, COST)) -> str | None:
     """A one-line warning when ``columns`` lack values after their first one, else None.
 
     The episode-window means are empty only before the first episode ends; a gap later means a
@@ -300,7 +294,7 @@ def check_progress(df: pd.DataFrame, source: str = "progress log") -> pd.DataFra
     for col in out.columns:
         if col == TASK_NAME:
             continue
-        if col in REQUIRED_COLUMNS or str(col).startswith(("Metrics/", "Eval/", "Episodes/", "Train/")):
+        if col in REQUIRED_COLUMNS or str(col).startswith((METRICS_PREFIX, EVAL_PREFIX, EPISODES_PREFIX, TRAIN_PREFIX)):
             converted = pd.to_numeric(out[col], errors="coerce")
             if col in REQUIRED_COLUMNS and converted.isna().all() and out[col].notna().any():
                 raise ValueError(f"{source}: column {col!r} holds no numbers")

@@ -29,6 +29,7 @@ import seaborn as sns
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from safecl import columns as C
 from safecl import metrics as M
 
 # Colour-blind-safe hues (seaborn's "colorblind" palette), one per agent.
@@ -563,10 +564,10 @@ def save_figure(fig: Figure, path_stem: str | Path, dpi: int = 150) -> list[Path
 VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType({
     "return": (M.RETURN_SAFEPO, M.RETURN, RETURN_LABEL),
     "cost": (M.COST_SAFEPO, M.COST, COST_LABEL),
-    "stop_iter": ("Train/StopIter", "Train/StopIter", "PPO passes (StopIter)"),
-    "kl": ("Train/KL", "Train/KL", "KL of the update"),
-    "policy_std": ("Train/PolicyStd", None, "Policy std (mean over actions)"),
-    "reward_critic_loss": ("Loss/Loss_reward_critic", "Loss/Loss_reward_critic",
+    "stop_iter": (C.STOP_ITER, C.STOP_ITER, "PPO passes (StopIter)"),
+    "kl": (C.KL, C.KL, "KL of the update"),
+    "policy_std": (C.POLICY_STD, None, "Policy std (mean over actions)"),
+    "reward_critic_loss": (C.LOSS_REWARD_CRITIC, C.LOSS_REWARD_CRITIC,
                            "Reward critic loss"),
 })
 """Panels of :func:`plot_validation`: (our column, the authors' column or None, axis label)."""

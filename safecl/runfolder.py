@@ -48,6 +48,7 @@ from typing import Any, Callable
 
 import torch
 
+from safecl.columns import EPOCH
 from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
 
 CHECKPOINT_FORMAT = 2
@@ -59,7 +60,7 @@ RUN_SUBFOLDERS: dict[str, tuple[str, ...] | None] = {
 RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", LOCK_NAME, *RUN_SUBFOLDERS})
 """What a run folder holds; ``--overwrite`` deletes these (and ``*.tmp`` files) and refuses a
 folder holding anything else. A new kind of file a run writes must be added here."""
-EPOCH_COLUMN = "Train/Epoch"
+EPOCH_COLUMN = EPOCH
 
 
 # --- errors -------------------------------------------------------------------------------------

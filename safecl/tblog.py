@@ -23,8 +23,10 @@ import shutil
 from pathlib import Path
 from typing import Any, Mapping
 
+from safecl.columns import TOTAL_STEPS
+
 TB_DIR = "tensorboard"
-STEP_COLUMN = "Train/TotalSteps"
+STEP_COLUMN = TOTAL_STEPS
 
 
 def _scalar(value: Any) -> float | None:

@@ -83,6 +83,7 @@ from typing import Callable
 
 import torch
 
+from safecl import columns as C
 from safecl.agents.base import Agent, UpdateProgress, gaussian_kl
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
@@ -345,22 +346,22 @@ class CPO(Agent):
         # Critics: Adam, minibatch 128, 10 passes (spec §3).
         sums, steps = self.update_critics(batch)
         logs = {
-            "Loss/Loss_actor": loss_actor,
-            "Loss/Loss_ewc": loss_ewc,
-            "Loss/Loss_reward_critic": sums[0] / steps,
-            "Loss/Loss_cost_critic": sums[1] / steps,
-            "Train/KL": trial.kl,
-            "Train/StopIter": 1.0,
-            "Train/LR": 0.0,
-            "Train/PolicyStd": actor.log_std.exp().mean().item(),
-            "Misc/Case": float(solution.case),
-            "Misc/AcceptanceStep": result.step_fraction,
-            "Misc/Lambda": solution.lam,
-            "Misc/Nu": solution.nu,
-            "Misc/RewardSurrogateChange": trial.reward_change,
-            "Misc/CostSurrogateChange": trial.cost_change,
-            "Misc/xHx": xhx,
-            "Misc/FinalStepNorm": (result.step_fraction * step).norm().item(),
+            C.LOSS_ACTOR: loss_actor,
+            C.LOSS_EWC: loss_ewc,
+            C.LOSS_REWARD_CRITIC: sums[0] / steps,
+            C.LOSS_COST_CRITIC: sums[1] / steps,
+            C.KL: trial.kl,
+            C.STOP_ITER: 1.0,
+            C.LR: 0.0,
+            C.POLICY_STD: actor.log_std.exp().mean().item(),
+            C.CPO_CASE: float(solution.case),
+            C.CPO_ACCEPTANCE_STEP: result.step_fraction,
+            C.CPO_LAMBDA: solution.lam,
+            C.CPO_NU: solution.nu,
+            C.CPO_REWARD_SURROGATE_CHANGE: trial.reward_change,
+            C.CPO_COST_SURROGATE_CHANGE: trial.cost_change,
+            C.CPO_XHX: xhx,
+            C.CPO_FINAL_STEP_NORM: (result.step_fraction * step).norm().item(),
         }
         bad = {k: v for k, v in logs.items() if not math.isfinite(v)}
         if bad:

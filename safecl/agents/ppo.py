@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import torch
 
+from safecl import columns as C
 from safecl.agents.base import Agent, UpdateProgress, clip_and_step, gaussian_kl
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
@@ -49,14 +50,14 @@ class PPO(Agent):
         if not all(map(lambda v: v == v and abs(v) != float("inf"), sums.values())):
             raise FloatingPointError(f"non-finite loss at epoch {progress.epoch}: {sums}")
         return {
-            "Loss/Loss_actor": sums["actor"] / steps,
-            "Loss/Loss_ewc": sums["ewc"] / steps,
-            "Loss/Loss_reward_critic": sums["reward_critic"] / steps,
-            "Loss/Loss_cost_critic": sums["cost_critic"] / steps,
-            "Train/KL": kl,
-            "Train/StopIter": float(passes),
-            "Train/LR": lr,
-            "Train/PolicyStd": self.model.actor.log_std.exp().mean().item(),
+            C.LOSS_ACTOR: sums["actor"] / steps,
+            C.LOSS_EWC: sums["ewc"] / steps,
+            C.LOSS_REWARD_CRITIC: sums["reward_critic"] / steps,
+            C.LOSS_COST_CRITIC: sums["cost_critic"] / steps,
+            C.KL: kl,
+            C.STOP_ITER: float(passes),
+            C.LR: lr,
+            C.POLICY_STD: self.model.actor.log_std.exp().mean().item(),
             **logs,
         }
 

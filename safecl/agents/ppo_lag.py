@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import torch
 
+from safecl import columns as C
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
 from safecl.agents.ppo import PPO
@@ -55,7 +56,7 @@ class PPOLagrangian(PPO):
 
     def policy_advantage(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, float]]:
         lam = self.lagrange.update(batch.mean_episode_cost)
-        return (batch.adv_r - lam * batch.adv_c) / (1.0 + lam), {"Train/LagrangeMultiplier": lam}
+        return (batch.adv_r - lam * batch.adv_c) / (1.0 + lam), {C.LAGRANGE_MULTIPLIER: lam}
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "lagrange": self.lagrange.state_dict()}

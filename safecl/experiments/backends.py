@@ -31,6 +31,7 @@ from typing import Callable, Sequence
 
 import pandas as pd
 
+from safecl import columns as C
 from safecl._processes import die_with_parent, parent_alive
 from safecl.config import TrainConfig
 from safecl.experiments.grid import RunSpec
@@ -182,10 +183,10 @@ def live_row(spec: RunSpec, folder: Path, state: str) -> dict:
     progress = folder / "progress.csv"
     if progress.exists():
         try:
-            df = pd.read_csv(progress, usecols=["Train/Epoch", "Time/Total"])
+            df = pd.read_csv(progress, usecols=[C.EPOCH, C.TIME_TOTAL])
             if len(df):
-                epoch = int(df["Train/Epoch"].iloc[-1])
-                per_epoch = df["Time/Total"].tail(5).mean()
+                epoch = int(df[C.EPOCH].iloc[-1])
+                per_epoch = df[C.TIME_TOTAL].tail(5).mean()
                 sps = cfg.steps_per_epoch / per_epoch
                 eta = per_epoch * (cfg.total_epochs - epoch)
         except (ValueError, KeyError, OSError, pd.errors.EmptyDataError):
@@ -197,10 +198,10 @@ def live_row(spec: RunSpec, folder: Path, state: str) -> dict:
 def _seconds_per_epoch(folder: Path, last: int = 20) -> float:
     """Mean wall seconds of the run's last ``last`` epochs (``Time/Total``); NaN if none."""
     try:
-        df = pd.read_csv(folder / "progress.csv", usecols=["Time/Total"])
+        df = pd.read_csv(folder / "progress.csv", usecols=[C.TIME_TOTAL])
     except (FileNotFoundError, ValueError, KeyError, OSError, pd.errors.EmptyDataError):
         return float("nan")
-    return float(df["Time/Total"].tail(last).mean()) if len(df) else float("nan")
+    return float(df[C.TIME_TOTAL].tail(last).mean()) if len(df) else float("nan")
 
 
 def grid_status(specs: Sequence[RunSpec], results: str | Path, parallel: int) -> tuple[pd.DataFrame, str]:

@@ -15,6 +15,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.config import PROFILES, ROBOTS, TrainConfig
 from safecl.experiments.backends import run_grid, summarize
@@ -217,13 +218,13 @@ def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:
     for algo, runs in runs_by_algo.items():
         df = pd.concat([r.progress for r in runs])
         phases = {
-            "physics": df["Time/Env"].mean(),
-            "inference + buffer": df["Time/Inference"].mean(),
-            "update": df["Time/Update"].mean(),
-            "Fisher": df["Time/Fisher"].mean(),
-            "evaluation": df["Time/Eval"].mean(),
+            "physics": df[C.TIME_ENV].mean(),
+            "inference + buffer": df[C.TIME_INFERENCE].mean(),
+            "update": df[C.TIME_UPDATE].mean(),
+            "Fisher": df[C.TIME_FISHER].mean(),
+            "evaluation": df[C.TIME_EVAL].mean(),
         }
-        phases["logging + other"] = max(df["Time/Total"].mean() - sum(phases.values()), 0.0)
+        phases["logging + other"] = max(df[C.TIME_TOTAL].mean() - sum(phases.values()), 0.0)
         rows.append({"algo": algo, **phases})
     return pd.DataFrame(rows).set_index("algo")
 
@@ -448,6 +449,6 @@ def grid_layout_table(path: str | Path) -> tuple[pd.DataFrame, str]:
 def logged_seconds(run_dir: str | Path) -> float:
     """The wall seconds a run's epochs took, the sum of its log's ``Time/Total`` (0 if none)."""
     try:
-        return float(pd.read_csv(Path(run_dir) / "progress.csv", usecols=["Time/Total"])["Time/Total"].sum())
+        return float(pd.read_csv(Path(run_dir) / "progress.csv", usecols=[C.TIME_TOTAL])[C.TIME_TOTAL].sum())
     except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
         return 0.0

@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.config import INERT_IN_FIRST_VISIT, ROBOTS, TrainConfig, config_hash, parse_override, profile_config
 from safecl.experiments.grid import PAPER_ALGOS, RunSpec, parse_seeds
@@ -61,10 +62,10 @@ CHECK_EPOCHS = (10, 20, 30, 40, 50)
 QUANTITIES: Mapping[str, tuple[str, str]] = {
     "return": (M.RETURN_SAFEPO, M.RETURN),
     "cost": (M.COST_SAFEPO, M.COST),
-    "stop_iter": ("Train/StopIter", "Train/StopIter"),
-    "kl": ("Train/KL", "Train/KL"),
-    "step_norm": ("Misc/FinalStepNorm", "Misc/FinalStepNorm"),
-    "reward_critic_loss": ("Loss/Loss_reward_critic", "Loss/Loss_reward_critic"),
+    "stop_iter": (C.STOP_ITER, C.STOP_ITER),
+    "kl": (C.KL, C.KL),
+    "step_norm": (C.CPO_FINAL_STEP_NORM, C.CPO_FINAL_STEP_NORM),
+    "reward_critic_loss": (C.LOSS_REWARD_CRITIC, C.LOSS_REWARD_CRITIC),
 }
 """What can be compared: (our column, the authors' column). Our return and cost are logged the
 way SafePO logs them (:data:`safecl.metrics.RETURN_SAFEPO`), so both sides mean the same thing."""
