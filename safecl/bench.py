@@ -233,8 +233,8 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     from safecl.agents.buffer import RolloutBatch
     from safecl.agents.normalization import RunningMeanStd
     from safecl.envs import make_env
-    from safecl.runfolder import read_checkpoint
-    from safecl.train import _from_safe, evaluate
+    from safecl.runfolder import read_checkpoint, tensors_to_arrays
+    from safecl.train_eval import evaluate
 
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
                         **cfg.env_kwargs())
@@ -244,7 +244,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     state = read_checkpoint(run_dir / "checkpoints" / "last.pt").state
     agent.model.load_state_dict(state["agent"]["model"])
     normalizer = RunningMeanStd((obs_dim,))
-    normalizer.load_state_dict(_from_safe(state["normalizer"]))
+    normalizer.load_state_dict(tensors_to_arrays(state["normalizer"]))
     t_fisher = 0.0
     if agent.ewc is not None:  # the Fisher's cost does not depend on the values of the samples
         n = cfg.steps_per_epoch

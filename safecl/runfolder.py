@@ -41,11 +41,14 @@ import hashlib
 import io
 import json
 import os
+import platform
+import subprocess
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import torch
 
 from safecl.columns import EPOCH
@@ -216,6 +219,14 @@ def read_status(run_dir: str | Path) -> dict[str, Any]:
     return doc
 
 
+def run_status(run_dir: str | Path) -> dict[str, Any]:
+    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder.
+
+    A ``status.json`` that cannot be read raises :class:`~safecl.runfolder.CorruptFileError`.
+    """
+    return read_status(run_dir)
+
+
 def config_from_document(doc: dict, path: Path) -> TrainConfig:
     """The :class:`TrainConfig` of a ``config.json`` document (extra keys are its annotations)."""
     names = {f.name for f in fields(TrainConfig)}
@@ -236,6 +247,45 @@ def read_run_config(run_dir: str | Path) -> TrainConfig:
             path, f"was edited after the run started (its fields hash to {config_hash(cfg)}, it "
             f"records {stored})", "restore the original or start again with --overwrite")
     return cfg
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import mujoco
+
+    import safecl
+
+    return {"python": platform.python_version(), "torch": torch.__version__,
+            "numpy": np.__version__, "gymnasium": gymnasium.__version__,
+            "mujoco": mujoco.__version__, "safecl": safecl.__version__}
+
+
+def run_config_document(cfg: TrainConfig) -> dict[str, Any]:
+    """The content of ``config.json``: the config plus what it implies and where it ran."""
+    return {
+        **cfg.to_dict(),
+        "schedule": {"tasks": list(cfg.tasks), "steps_per_task": cfg.steps_per_task},
+        "epochs_per_task": cfg.epochs_per_task,
+        "total_epochs": cfg.total_epochs,
+        "config_hash": config_hash(cfg),
+        "versions": _versions(),
+        "git_commit": _git_commit(),
+    }
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` stored in a run folder's ``config.json``."""
+    path = Path(run_dir) / "config.json"
+    return config_from_document(read_json_object(path), path)
 
 
 def is_run_document(path: Path) -> bool:
@@ -286,7 +336,76 @@ def read_log(path: Path) -> tuple[list[str], int]:
         raise CorruptFileError(path, "is not a text progress log") from None
 
 
+class ProgressLog:
+    """``progress.csv``: one row per epoch, fixed columns, each row fsynced as it is written.
+
+    The log keeps its own text (header and rows, as written) so that every checkpoint can carry a
+    copy of it: a resume restores rows the file lost (:func:`open_run`).
+    """
+
+    def __init__(self, path: Path, lines: list[str] | None = None) -> None:
+        self.path = path
+        self.lines: list[str] = list(lines or [])
+        self.columns: list[str] | None = next(csv.reader([self.lines[0]])) if self.lines else None
+
+    def rewrite(self) -> None:
+        """Make the file hold exactly the kept lines (the rows up to the resumed checkpoint)."""
+        atomic_write_text(self.path, "".join(self.lines))
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def append(self, row: dict[str, Any]) -> None:
+        new_file = self.columns is None
+        if new_file:
+            self.columns = list(row)
+        missing = set(row) ^ set(self.columns)
+        if missing:
+            raise RuntimeError(f"progress row columns changed: {sorted(missing)}")
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=self.columns)
+        if new_file:
+            writer.writeheader()
+        writer.writerow({k: repr(float(v)) if isinstance(v, (float, np.floating)) else v
+                         for k, v in row.items()})
+        text = buf.getvalue()
+        with open(self.path, "w" if new_file else "a", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.lines.extend(text.splitlines(keepends=True))
+
+
 # --- checkpoints --------------------------------------------------------------------------------
+
+
+def arrays_to_tensors(obj: Any) -> Any:
+    """numpy arrays and scalars -> tensors and Python numbers, so ``weights_only`` loads it.
+
+    An array becomes ``{"__ndarray__": tensor}`` (a copy, contiguous), so that
+    :func:`tensors_to_arrays` gives back numpy arrays of the same dtype and values; dicts, lists
+    and tuples are converted throughout (tuples become lists).
+    """
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(obj).copy())}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {k: arrays_to_tensors(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [arrays_to_tensors(v) for v in obj]
+    return obj
+
+
+def tensors_to_arrays(obj: Any) -> Any:
+    """The inverse of :func:`arrays_to_tensors`: wrapped tensors back to numpy arrays."""
+    if isinstance(obj, dict):
+        if set(obj) == {"__ndarray__"}:
+            return obj["__ndarray__"].numpy()
+        return {k: tensors_to_arrays(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [tensors_to_arrays(v) for v in obj]
+    return obj
 
 
 def encode_checkpoint(state: dict) -> bytes:

@@ -12,7 +12,8 @@ from safecl.envs import make_env
 from safecl.evaluate import run_episode
 from safecl.policy import PolicyNotFoundError, list_policies, load_policy
 from safecl.config import profile_config
-from safecl.train import evaluation_seed, train
+from safecl.train import train
+from safecl.train_eval import evaluation_seed
 
 
 def test_one_snapshot_per_visit_and_last(trained_run):

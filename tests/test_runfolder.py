@@ -20,13 +20,15 @@ from safecl.config import profile_config
 from safecl.runfolder import (
     CorruptFileError,
     FolderLock,
+    ProgressLog,
     RunBusyError,
     RunFolderError,
     is_finished_run,
     read_checkpoint,
+    run_status,
     split_log,
 )
-from safecl.train import ProgressLog, run_status, train
+from safecl.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,10 +27,10 @@ from safecl.runfolder import (
     read_json_object,
     read_log,
     read_run_config,
+    run_config_document,
     split_log,
     write_status,
 )
-from safecl.train import run_config_document
 
 
 def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
