@@ -5,7 +5,9 @@ The library behind the reproducible book of Coursey, Quinones-Grueiro and Biswas
 
 - :mod:`safecl.envs`: HalfCheetah and Ant with a velocity cost, leg-loss faults, task schedules;
 - :mod:`safecl.agents`: PPO, PPO+EWC, Safe EWC, PPO-Lagrangian, CPO on shared pieces;
-- :mod:`safecl.train`: the one on-policy training loop, resumable and deterministic;
+- :mod:`safecl.train`: the one on-policy training loop, resumable and deterministic, over
+  :mod:`safecl.rollout` (collecting an epoch), :mod:`safecl.train_eval` and
+  :mod:`safecl.runfolder`; :mod:`safecl.columns` names every column of its log;
 - :mod:`safecl.metrics` and :mod:`safecl.plots`: the paper's metrics, tables and figures;
 - :mod:`safecl.experiments`: grids of runs, a run cache, local and Ray backends;
 - :func:`load_policy` (:mod:`safecl.policy`), :mod:`safecl.evaluate`, :mod:`safecl.video`: use a

@@ -26,6 +26,12 @@ Stuck states repair themselves: a folder holding only the start of a run (``chec
 ``.tmp`` file, no ``config.json``: killed or out of disk while being created) is started afresh,
 and a run whose final checkpoint was written but not its final status is marked finished.
 
+The module also holds the folder's files as the loop writes them: ``config.json``
+(:func:`run_config_document`), ``status.json`` (:func:`write_status`, :func:`run_status`),
+``progress.csv`` (:class:`ProgressLog`) and the checkpoint codec (:func:`encode_checkpoint`,
+:func:`read_checkpoint`, and :func:`arrays_to_tensors` / :func:`tensors_to_arrays` for the numpy
+parts of a state).
+
 Format 1 (folders written before this module: a bare state dict, no checksum, no copy of the log)
 still resumes and still counts as cached; the first resume verifies it against the log and
 rewrites the checkpoint in format 2 (:func:`upgrade_legacy_checkpoint`). Finished folders are only
