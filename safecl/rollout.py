@@ -13,7 +13,7 @@ fast variant) and fills a :class:`~safecl.agents.buffer.RolloutBuffer`:
 - time-limit bootstrapping: the critics' values of the true next states are stored, from
   ``info["final_obs"]`` where an episode ended, and masked where it terminated; the buffer cuts
   GAE at episode ends and at the epoch's end (spec §3; Schulman et al. 2016, GAE);
-- the rewards the agent learns from are shaped by its hook (Safe EWC's cost penalty).
+- the rewards the agent learns from are shaped by its hook (Safe EWC's r - beta * c).
 
 :class:`EpisodeTracker` keeps the running sums of the episodes in progress and the window of the
 last finished ones, from which the ``Metrics/`` and ``Episodes/`` columns are computed as SafePO
