@@ -68,6 +68,9 @@ def test_checkpoint_loads_with_weights_only(smoke_run):
     state = read_checkpoint(out / "checkpoints" / "last.pt").state  # checksum verified
     assert state["epoch"] == 6 and set(state["agent"]["ewc"]["memory"]) == {"nominal", "back"}
     assert state["progress_csv"] == (out / "progress.csv").read_bytes().decode()
+    # The keys every checkpoint of the study has: changing them would stop committed runs resuming.
+    assert list(state) == ["epoch", "task", "agent", "normalizer", "tracker", "action_generator",
+                           "env_states", "obs", "config_hash", "progress_csv"]
 
 
 def test_same_seed_twice_is_identical_and_another_seed_differs(smoke_run, tmp_path):
