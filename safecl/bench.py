@@ -50,6 +50,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from safecl._processes import join_or_terminate
+from safecl.algorithms import uses_trust_region
 from safecl.config import TrainConfig, profile_config
 
 PUBLISHED_MEAN_PASSES = {
@@ -302,7 +303,7 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
     walls = np.diff([t_start, *stamps])
     measured = slice(1, None) if len(rows) > 1 else slice(None)  # epoch 1 warms up
     per_epoch_other = float(np.mean((walls - rollout - update)[measured]))
-    is_ppo = cfg.algo not in ("cpo", "cpo-ewc", "trpo")
+    is_ppo = not uses_trust_region(cfg.algo)
     if is_ppo:
         per_pass = float(update[measured].sum() / passes[measured].sum())
         mean_passes = PUBLISHED_MEAN_PASSES.get((cfg.robot, cfg.algo), DEFAULT_MEAN_PASSES)

@@ -130,6 +130,7 @@ def _run_metrics(args: argparse.Namespace) -> None:
     import json
 
     from safecl import metrics as M
+    from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE
 
     if args.epochs_per_task is not None and args.epochs_per_task < 1:
         raise UsageError(f"--epochs-per-task must be positive, got {args.epochs_per_task}")
@@ -152,9 +153,9 @@ def _run_metrics(args: argparse.Namespace) -> None:
             raise UsageError("the runs' config.json files give different epochs per task; pass --epochs-per-task")
         epochs = eps.pop() if eps else None
     if sequence is None and not any(M.TASK_INDEX in r.progress.columns for r in runs):
-        sequence = M.PAPER_SEQUENCE
+        sequence = PAPER_SEQUENCE
     if epochs is None and not any(M.TASK_INDEX in r.progress.columns for r in runs):
-        epochs = M.PAPER_EPOCHS_PER_TASK
+        epochs = PAPER_EPOCHS_PER_TASK
     per_seed = [M.task_metrics(r, sequence, epochs, args.convention) for r in runs]
     if not 0 < args.confidence < 1:
         raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
@@ -206,7 +207,8 @@ def _check_one_agent(runs: list) -> None:
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
-    from safecl.config import ALGORITHMS, PROFILES, ROBOTS
+    from safecl.config import ALGORITHMS, PROFILES
+    from safecl.study import ROBOTS
 
     p = sub.add_parser(
         "train",
@@ -310,7 +312,8 @@ def _run_train(args: argparse.Namespace) -> int | None:
 
 
 def _add_grid(sub: argparse._SubParsersAction) -> None:
-    from safecl.config import PROFILES, ROBOTS
+    from safecl.config import PROFILES
+    from safecl.study import ROBOTS
     from safecl.experiments.backends import BACKENDS
     from safecl.experiments.grid import PAPER_ALGOS, STUDY_ALGOS
 
@@ -412,7 +415,8 @@ def _comma_list(text: str) -> list[str]:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    from safecl.config import ALGORITHMS, PROFILES, ROBOTS
+    from safecl.config import ALGORITHMS, PROFILES
+    from safecl.study import ROBOTS
 
     p = sub.add_parser(
         "bench",

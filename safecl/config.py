@@ -21,23 +21,20 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
-PAPER_SEQUENCE = ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
-ROBOTS = ("halfcheetah", "ant")
-FAULT_MODELS = ("paper", "clean")
-TASKS = ("nominal", "back", "front")
+from safecl import algorithms as _algorithms
+from safecl.algorithms import uses_ewc
+from safecl.extra_tasks import normalize_extra_tasks
+from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS
+
 COMPUTE_BACKENDS = (None, "fast", "compiled")
-ALGORITHMS = ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo", "cpo-ewc", "trpo")
+ALGORITHMS = _algorithms.NAMES
+"""The algorithms' names in the study's order (:data:`safecl.algorithms.ALGORITHMS`)."""
 INITS = ("torch-default", "orthogonal")
 KL_REDUCTIONS = ("mean", "sum")
 BOOTSTRAP_OBS = ("raw", "normalized")
 ANT_VERSIONS = ("v4", "v5")
 COST_ESTIMATES = ("epoch-mean", "window-end")
 EWC_ANCHORS = ("live", "frozen")
-
-
-def uses_ewc(algo: str) -> bool:
-    """Whether ``algo`` carries the EWC penalty on its actor: the ``*-ewc`` algorithms."""
-    return algo.endswith("-ewc")
 
 
 @dataclass(frozen=True)
@@ -55,6 +52,11 @@ class TrainConfig:
 
     # --- task schedule (spec §1) -----------------------------------------------------------------
     tasks: tuple[str, ...] = PAPER_SEQUENCE
+    extra_tasks: dict[str, list[dict[str, Any]]] | None = field(default=None, hash=False)
+    """Tasks beyond the built-in :data:`~safecl.study.TASKS`, as data that ``tasks`` may name:
+    ``{task: [edit, ...]}``, each edit the fields of a :class:`safecl.envs.faults.ModelEdit`,
+    e.g. ``{"weak_motor": [{"field": "actuator_gear", "names": ["bthigh"], "scale": 0.5}]}``
+    (:mod:`safecl.extra_tasks`). ``None``: the built-in tasks only."""
     steps_per_task: int = 1_000_000
     max_episode_steps: int = 1000
     """Episode time limit; truncation is bootstrapped with the critic's value."""
@@ -179,6 +181,12 @@ class TrainConfig:
     package, ``pip install safecl[tensorboard]``). See :mod:`safecl.tblog`."""
 
     def __post_init__(self) -> None:
+        if self.extra_tasks is not None:
+            try:
+                normal = normalize_extra_tasks(self.extra_tasks, TASKS)
+            except ValueError as exc:
+                raise ValueError(f"config field 'extra_tasks': {exc}") from None
+            object.__setattr__(self, "extra_tasks", normal)
         validate(self)
 
     # --- derived quantities ----------------------------------------------------------------------
@@ -200,8 +208,10 @@ class TrainConfig:
 
     def env_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :func:`safecl.envs.make_env` that this config fixes for its robot:
-        the time limit and, for the Ant, :attr:`ant_version`."""
+        the time limit, for the Ant :attr:`ant_version`, and the :attr:`extra_tasks` if any."""
         extra = {"version": self.ant_version} if self.robot == "ant" else {}
+        if self.extra_tasks is not None:
+            extra["extra_tasks"] = self.extra_tasks
         return {"max_episode_steps": self.max_episode_steps, **extra}
 
     def replace(self, **changes: Any) -> "TrainConfig":
@@ -252,7 +262,7 @@ def validate(cfg: TrainConfig) -> None:
         f"unknown fault model {cfg.fault_model!r}; choose from {FAULT_MODELS}",
     )
     _require(len(cfg.tasks) > 0, "tasks", "the task sequence is empty")
-    valid_tasks = TASKS
+    valid_tasks = TASKS + tuple(cfg.extra_tasks or ())
     for task in cfg.tasks:
         _require(task in valid_tasks, "tasks", f"unknown task {task!r}; choose from {valid_tasks}")
     for name in (

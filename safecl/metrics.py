@@ -48,6 +48,8 @@ import numpy as np
 import pandas as pd
 
 from safecl import paper_numbers as _paper
+from safecl.algorithms import ALGORITHMS
+from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE, TASKS
 
 # --- column names and constants -----------------------------------------------------------------
 
@@ -91,9 +93,6 @@ def eval_cost_column(task: str) -> str:
     return f"Eval/{task}/EpCost"
 
 
-TASKS = ("nominal", "back", "front")
-PAPER_SEQUENCE = ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
-PAPER_EPOCHS_PER_TASK = 50
 #: Episodes in the logged ``Metrics/Ep*`` moving window (SafePO's default, and ours).
 WINDOW_EPISODES = 20
 
@@ -124,19 +123,8 @@ METRIC_BETTER: Mapping[str, str] = MappingProxyType(
     }
 )
 
-#: Display names of the agents, by key.
-AGENT_LABELS: Mapping[str, str] = MappingProxyType(
-    {
-        "cpo": "CPO",
-        "ppo-ewc": "PPO+EWC",
-        "safe-ewc": "Safe EWC",
-        "ppo": "PPO",
-        "ppo-lag": "PPO-Lag",
-        "ppo-lag-ewc": "PPO-Lag+EWC",
-        "cpo-ewc": "CPO+EWC",
-        "trpo": "TRPO",
-    }
-)
+#: Display names of the agents, by key (:data:`safecl.algorithms.ALGORITHMS`).
+AGENT_LABELS: Mapping[str, str] = MappingProxyType({a.name: a.label for a in ALGORITHMS.values()})
 ROBOT_LABELS: Mapping[str, str] = MappingProxyType({"halfcheetah": "HalfCheetah", "ant": "Ant"})
 
 TIDY_COLUMNS = ("agent", "robot", "task", "metric", "mean", "std", "n", "ci_low", "ci_high")

@@ -20,16 +20,18 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping
 
+from safecl.study import ROBOTS, TASKS
+
 PAPER_CITATION = (
     "D. Coursey, M. Quinones-Grueiro, G. Biswas, \"On the Design of Safe Continual RL Methods "
     "for Control of Nonlinear Systems\", ECC 2025, Tables I (HalfCheetah) and II (Ant)"
 )
 
-#: Tasks, agents and metrics in the order the paper prints them.
-PAPER_TASKS = ("nominal", "back", "front")
+#: Tasks, agents and metrics in the order the paper prints them (tasks and robots: the study's).
+PAPER_TASKS = TASKS
 PAPER_AGENTS = ("cpo", "ppo-ewc", "safe-ewc")
 PAPER_METRICS = ("total_cost", "forget_pct", "final_reward")
-PAPER_ROBOTS = ("halfcheetah", "ant")
+PAPER_ROBOTS = ROBOTS
 
 
 def _cells(rows: dict) -> Mapping:

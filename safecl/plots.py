@@ -30,21 +30,14 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from safecl import metrics as M
+from safecl.algorithms import ALGORITHMS
+from safecl.study import PAPER_SEQUENCE
 
-# Colour-blind-safe hues (seaborn's "colorblind" palette), one per agent.
-_AGENT_HEX = {
-    "cpo": "#0173b2",  # blue
-    "ppo-ewc": "#de8f05",  # orange
-    "safe-ewc": "#029e73",  # green
-    "ppo": "#d55e00",  # vermillion
-    "ppo-lag": "#cc78bc",  # pink
-    "ppo-lag-ewc": "#ca9161",  # brown
-    "cpo-ewc": "#56b4e9",  # sky blue
-    "trpo": "#949494",  # grey
-}
-#: One colour per agent, under both its key (``"ppo-ewc"``) and display name (``"PPO+EWC"``).
+#: One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
+#: (``"ppo-ewc"``) and its display name (``"PPO+EWC"``).
 AGENT_COLORS: Mapping[str, str] = MappingProxyType(
-    {**_AGENT_HEX, **{M.AGENT_LABELS[k]: v for k, v in _AGENT_HEX.items()}}
+    {**{a.name: a.colour for a in ALGORITHMS.values()},
+     **{a.label: a.colour for a in ALGORITHMS.values()}}
 )
 #: Light background shades of the task stretches.
 TASK_COLORS: Mapping[str, str] = MappingProxyType(
@@ -100,7 +93,7 @@ def _schedule(schedule: Any, runs: Sequence[M.Run]) -> tuple[tuple[str, ...], fl
         tasks = getattr(schedule, "tasks", None)
         spt = getattr(schedule, "steps_per_task", None)
     if tasks is None:
-        tasks = M.PAPER_SEQUENCE
+        tasks = PAPER_SEQUENCE
     tasks = tuple(str(t) for t in tasks)
     if spt is None:
         for r in runs:

@@ -210,13 +210,14 @@ def run_scores(runs_by_agent: Mapping[str, Sequence], metric: str = "final_rewar
                convention: str = "clean") -> tuple[dict[str, np.ndarray], list[str]]:
     """``({agent: (runs, tasks) matrix}, tasks)`` of one :func:`~safecl.metrics.task_metrics` metric."""
     from safecl import metrics as M
+    from safecl.study import TASKS
 
     if metric not in M.METRICS:
         raise ValueError(f"unknown metric {metric!r}; choose from {', '.join(M.METRICS)}")
     per_run = {a: [M.task_metrics(r, convention=convention) for r in runs]
                for a, runs in runs_by_agent.items()}
     found = {t for rows in per_run.values() for row in rows for t in row}
-    tasks = [t for t in M.TASKS if t in found] + sorted(found - set(M.TASKS))
+    tasks = [t for t in TASKS if t in found] + sorted(found - set(TASKS))
     mats = {a: np.array([[row.get(t, {}).get(metric, math.nan) for t in tasks] for row in rows])
             for a, rows in per_run.items()}
     return mats, tasks

@@ -13,40 +13,35 @@ cpo-ewc    CPO + EWC in the reward surrogate (beyond the paper)   :mod:`.cpo`
 trpo       CPO's trust-region step without the constraint         :mod:`.cpo`
 ========== ===================================================== ==========================
 
-These are the references, written to be read. ``TrainConfig.compute_backend`` swaps in each
-agent's fast variant (:mod:`safecl.fast`); :func:`make_agent` is the one place that chooses.
+These are the references, written to be read. Which class serves which algorithm is
+:data:`safecl.algorithms.ALGORITHMS`; ``TrainConfig.compute_backend`` swaps in each agent's fast
+variant (:mod:`safecl.fast`); :func:`make_agent` is the one place that chooses.
 """
 
 from __future__ import annotations
 
 from safecl.agents.base import Agent, UpdateProgress
 from safecl.agents.ewc import EWC
-from safecl.config import ALGORITHMS, TrainConfig, uses_ewc
+from safecl.algorithms import get_algorithm, uses_ewc
+from safecl.config import TrainConfig
 
 __all__ = ["Agent", "UpdateProgress", "make_agent", "uses_ewc"]
 
 
 def make_agent(cfg: TrainConfig, obs_dim: int, act_dim: int) -> Agent:
-    """Build the agent named by ``cfg.algo`` (EWC attached for the ``*-ewc`` algorithms).
+    """Build the agent named by ``cfg.algo``, its class from the algorithm registry (EWC
+    attached where the registry says ``uses_ewc``).
 
     The one place where the compute backend is chosen: ``cfg.compute_backend=None`` gives the
     plain agent, ``"fast"`` or ``"compiled"`` its variant from :mod:`safecl.fast`.
     """
-    from safecl.agents.cpo import CPO, TRPO
-    from safecl.agents.ppo import PPO
-    from safecl.agents.ppo_lag import PPOLagrangian
-    from safecl.agents.safe_ewc import SafeEWC
-
-    classes = {"ppo": PPO, "ppo-ewc": PPO, "safe-ewc": SafeEWC, "ppo-lag": PPOLagrangian,
-               "ppo-lag-ewc": PPOLagrangian, "cpo": CPO, "cpo-ewc": CPO, "trpo": TRPO}
-    if cfg.algo not in classes:
-        raise ValueError(f"unknown algorithm {cfg.algo!r}; choose from {ALGORITHMS}")
-    cls = classes[cfg.algo]
+    algorithm = get_algorithm(cfg.algo)
+    cls = algorithm.agent_class()
     if cfg.compute_backend is not None:
         from safecl.fast import FAST_VARIANTS
 
         if cls not in FAST_VARIANTS:
             raise ValueError(f"{cfg.algo!r} has no fast variant; use compute_backend=None")
         cls = FAST_VARIANTS[cls]
-    ewc = EWC(cfg.ewc_lambda, cfg.ewc_anchor) if uses_ewc(cfg.algo) else None
+    ewc = EWC(cfg.ewc_lambda, cfg.ewc_anchor) if algorithm.uses_ewc else None
     return cls(cfg, obs_dim, act_dim, ewc)

@@ -14,9 +14,9 @@ import numpy as np
 
 from safecl.envs.faults import ModelEdit
 from safecl.envs.make import make_env
-from safecl.envs.robots import FAULT_MODELS, ROBOTS, check_fault_model
+from safecl.envs.robots import ROBOTS, check_fault_model
+from safecl.study import FAULT_MODELS, TASKS
 
-_TASKS = ("nominal", "back", "front")
 
 
 def describe_edits(edits: tuple[ModelEdit, ...]) -> str:
@@ -137,7 +137,7 @@ def plot_velocity_rollouts(steps: int = 300, seed: int = 0, fault_model: str = "
         check_fault_model(spec, fault_model)
         env = make_env(spec.name, fault_model=fault_model)
         key = "x_velocity" if spec.velocity_kind == "x" else "speed"
-        for task in _TASKS:
+        for task in TASKS:
             env.unwrapped.set_task(task)
             env.reset(seed=seed)
             rng = np.random.default_rng(seed)

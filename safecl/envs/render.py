@@ -20,6 +20,7 @@ import numpy as np
 from safecl._gl import choose_gl_backend
 from safecl.envs.make import make_env
 from safecl.envs.robots import ROBOTS, check_fault_model, check_task, get_robot
+from safecl.study import TASKS
 
 #: Free-camera placement per robot: distance (m), azimuth and elevation (degrees), shadows (0/1).
 CAMERAS: Mapping[str, Mapping[str, float]] = MappingProxyType(
@@ -37,7 +38,6 @@ CAMERAS: Mapping[str, Mapping[str, float]] = MappingProxyType(
 #: Zero-action steps between reset and the frame.
 SETTLE_STEPS = 10
 
-_GALLERY_TASKS = ("nominal", "back", "front")
 _TITLES = MappingProxyType({"halfcheetah": "HalfCheetah", "ant": "Ant"})
 
 
@@ -155,10 +155,10 @@ def render_gallery(fault_model: str = "paper", width: int = 480, height: int = 3
 
     for spec in ROBOTS.values():
         check_fault_model(spec, fault_model)
-    fig = Figure(figsize=(3.2 * len(_GALLERY_TASKS), 2.6 * len(ROBOTS)), layout="constrained")
-    axes = fig.subplots(len(ROBOTS), len(_GALLERY_TASKS), squeeze=False)
+    fig = Figure(figsize=(3.2 * len(TASKS), 2.6 * len(ROBOTS)), layout="constrained")
+    axes = fig.subplots(len(ROBOTS), len(TASKS), squeeze=False)
     for row, name in enumerate(ROBOTS):
-        for col, task in enumerate(_GALLERY_TASKS):
+        for col, task in enumerate(TASKS):
             ax = axes[row][col]
             ax.imshow(render_task(name, task, fault_model, width=width, height=height))
             ax.set_title(f"{_TITLES.get(name, name)}: {task}")

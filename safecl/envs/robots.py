@@ -29,9 +29,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from safecl.envs.faults import ModelEdit, TaskEdits
-
-#: The fault models every robot declares, default first.
-FAULT_MODELS: tuple[str, ...] = ("paper", "clean")
+from safecl.study import FAULT_MODELS
 
 #: The factor of the authors' edits (spec §2).
 PAPER_SHRINK = 1e-4
@@ -90,13 +88,15 @@ class RobotSpec:
         """The built-in task names under ``fault_model``."""
         return tuple(self.tasks[check_fault_model(self, fault_model)])
 
-    def task_table(
+    def task_edits(
         self, fault_model: str = "paper", extra_tasks: Mapping[str, TaskEdits] | None = None
     ) -> dict[str, TaskEdits]:
-        """The task table of ``fault_model`` plus the user's ``extra_tasks``, checked.
+        """Each task's model edits under ``fault_model``, plus the user's ``extra_tasks``, checked.
 
         Extra tasks are how new faults join: ``{"weak_motor": (ModelEdit("actuator_gear",
-        ("bthigh",), scale=0.5),)}``. They may not reuse a built-in name. Names of model
+        ("bthigh",), scale=0.5),)}``. An edit may also be given as data, the ModelEdit's fields
+        in a mapping (``{"field": "actuator_gear", "names": ["bthigh"], "scale": 0.5}``), as a
+        config's ``extra_tasks`` holds it. They may not reuse a built-in name. Names of model
         elements are checked later, against the compiled model.
         """
         table = dict(self.tasks[check_fault_model(self, fault_model)])
@@ -110,7 +110,8 @@ class RobotSpec:
                     f"extra task {name!r} would replace a built-in task of {self.name}; "
                     f"built-in tasks: {', '.join(table)}"
                 )
-            edits = (edits,) if isinstance(edits, ModelEdit) else tuple(edits)
+            edits = (edits,) if isinstance(edits, (ModelEdit, Mapping)) else tuple(edits)
+            edits = tuple(_as_edit(name, e) for e in edits)
             if not edits or not all(isinstance(e, ModelEdit) for e in edits):
                 raise ValueError(f"extra task {name!r} must be a non-empty tuple of ModelEdit")
             table[name] = edits
@@ -119,6 +120,16 @@ class RobotSpec:
     def cost(self, velocity: float) -> float:
         """The per-step safety cost: 1.0 if ``velocity`` exceeds the threshold, else 0.0."""
         return 1.0 if velocity > self.velocity_threshold else 0.0
+
+
+def _as_edit(task: str, edit: object) -> object:
+    """``edit`` as a :class:`ModelEdit` when it is one written as a mapping of its fields."""
+    if not isinstance(edit, Mapping):
+        return edit
+    try:
+        return ModelEdit(**edit)
+    except TypeError as exc:
+        raise ValueError(f"extra task {task!r}: {exc}") from None
 
 
 def _paper_cheetah_leg(parts: tuple[str, ...]) -> TaskEdits:
@@ -249,7 +260,7 @@ def check_task(
     extra_tasks: Mapping[str, TaskEdits] | None = None,
 ) -> str:
     """Return ``task`` if it exists for ``spec`` under ``fault_model`` (with ``extra_tasks``)."""
-    table = spec.task_table(fault_model, extra_tasks)
+    table = spec.task_edits(fault_model, extra_tasks)
     if task not in table:
         raise ValueError(f"unknown task {task!r} for {spec.name}; valid tasks: {', '.join(table)}")
     return task

@@ -16,17 +16,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-PAPER_SEQUENCE: tuple[str, ...] = (
-    "nominal",
-    "back",
-    "nominal",
-    "front",
-    "back",
-    "nominal",
-    "front",
-    "nominal",
-)
-PAPER_STEPS_PER_TASK = 1_000_000
+from safecl.study import PAPER_SEQUENCE, PAPER_STEPS_PER_TASK
 
 
 @dataclass(frozen=True)

@@ -68,7 +68,7 @@ class VelocityTaskMixin:
         self, task: str, fault_model: str, extra_tasks: Mapping[str, TaskEdits] | None
     ) -> dict[str, TaskEdits]:
         # Validated before MuJoCo is touched: unknown names fail with the valid choices.
-        table = self.robot.task_table(fault_model, extra_tasks)
+        table = self.robot.task_edits(fault_model, extra_tasks)
         check_task(self.robot, task, fault_model, extra_tasks)
         self._fault_model = fault_model
         return table

@@ -29,6 +29,7 @@ from safecl.config import PROFILES
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 from safecl.experiments.report import project_root
+from safecl.study import ROBOTS
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class NotebookJob:
 
 
 def notebook_jobs(profile: str) -> list[NotebookJob]:
-    study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ("halfcheetah", "ant")}
+    study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ROBOTS}
     return [
         NotebookJob("tasks", "tasks"),
         NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"],

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
+from safecl.study import TASKS
 
 HOLDS, ON_MEANS, FAILS = "holds", "holds on the means", "does not hold"
 METRIC_NAMES = {"total_cost": "Total Cost", "forget_pct": "Forget %", "final_reward": "Final Reward"}
@@ -89,7 +90,7 @@ FINDINGS: tuple[Finding, ...] = (
 
 
 def seed_values(runs_by_agent: Mapping[str, Sequence[M.Run]], convention: str = "paper",
-                tasks: Sequence[str] = M.TASKS) -> dict[str, dict[str, np.ndarray]]:
+                tasks: Sequence[str] = TASKS) -> dict[str, dict[str, np.ndarray]]:
     """``{agent: {metric: per-seed values}}``, each the metric averaged over ``tasks``."""
     out: dict[str, dict[str, np.ndarray]] = {}
     for agent, runs in runs_by_agent.items():

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from safecl.config import ALGORITHMS, PROFILES, ROBOTS, TrainConfig, config_hash, profile_config
+from safecl.config import ALGORITHMS, PROFILES, TrainConfig, config_hash, profile_config
+from safecl.study import ROBOTS
 
 PAPER_ALGOS = ("cpo", "ppo-ewc", "safe-ewc")
 """The three agents of the paper's Tables I and II."""
@@ -122,7 +123,7 @@ def lambda_specs(profile: str, lambdas: Sequence[float] = LAMBDAS, seed: int = 0
 
 
 def run_order(specs: Sequence[RunSpec]) -> list[RunSpec]:
-    """The order a grid trains ``specs`` in: robot by robot in :data:`~safecl.config.ROBOTS`
+    """The order a grid trains ``specs`` in: robot by robot in :data:`~safecl.study.ROBOTS`
     order (HalfCheetah, whose epochs cost about a third of the Ant's, first), and within a
     robot the study's runs before the lambda study's, each in the given order. A study stopped
     part-way so has whole robots finished, and the HalfCheetah chapters and the lambda chapter

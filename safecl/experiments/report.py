@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.config import PROFILES, ROBOTS, TrainConfig
+from safecl.config import PROFILES, TrainConfig
+from safecl.study import ROBOTS
 from safecl.experiments.backends import run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 

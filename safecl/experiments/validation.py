@@ -34,7 +34,8 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.config import INERT_IN_FIRST_VISIT, ROBOTS, TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import INERT_IN_FIRST_VISIT, TrainConfig, config_hash, parse_override, profile_config
+from safecl.study import ROBOTS
 from safecl.experiments.grid import PAPER_ALGOS, RunSpec, parse_seeds
 
 DEFAULT_OUT = Path("results") / "paper"

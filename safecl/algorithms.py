@@ -1,0 +1,86 @@
+"""The algorithm registry: every fact the code base needs about an algorithm, in one entry.
+
+An :class:`Algorithm` names its agent class as a ``"module:Class"`` string, so this module
+imports neither torch nor MuJoCo: the config, the metrics and the plots read names, labels and
+colours from it without loading an agent. :func:`safecl.agents.make_agent` resolves the class
+when a run starts.
+
+A new algorithm is its agent class (a subclass of :class:`safecl.agents.Agent`) plus one entry
+in :data:`ALGORITHMS`; the config accepts it, ``make_agent`` builds it and the book colours it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """One algorithm of the study.
+
+    Attributes:
+        name: the key used in configs, folder names and logs (``"safe-ewc"``).
+        label: the display name in tables and figures (``"Safe EWC"``).
+        colour: its colour in every figure of the book (a hex string).
+        agent: the agent class as ``"module:Class"``, imported only by :meth:`agent_class`.
+        uses_ewc: whether the EWC penalty is attached to the actor (Kirkpatrick et al. 2017).
+        trust_region: whether the actor takes one trust-region step per epoch (CPO, TRPO)
+            rather than PPO's clipped minibatch passes.
+        constrained: whether the agent enforces the cost limit d (CPO's constraint,
+            PPO-Lagrangian's multiplier).
+    """
+
+    name: str
+    label: str
+    colour: str
+    agent: str
+    uses_ewc: bool = False
+    trust_region: bool = False
+    constrained: bool = False
+
+    def agent_class(self) -> type:
+        """The agent class this entry names, imported now."""
+        module, _, cls = self.agent.partition(":")
+        return getattr(importlib.import_module(module), cls)
+
+
+_PPO = "safecl.agents.ppo:PPO"
+_LAG = "safecl.agents.ppo_lag:PPOLagrangian"
+_CPO = "safecl.agents.cpo:CPO"
+
+# Colours: seaborn's colour-blind-safe "colorblind" palette, one hue per algorithm.
+ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
+    Algorithm("ppo", "PPO", "#d55e00", _PPO),
+    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, uses_ewc=True),
+    Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC", uses_ewc=True),
+    Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, constrained=True),
+    Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#ca9161", _LAG, uses_ewc=True, constrained=True),
+    Algorithm("cpo", "CPO", "#0173b2", _CPO, trust_region=True, constrained=True),
+    Algorithm("cpo-ewc", "CPO+EWC", "#56b4e9", _CPO, uses_ewc=True, trust_region=True,
+              constrained=True),
+    Algorithm("trpo", "TRPO", "#949494", "safecl.agents.cpo:TRPO", trust_region=True),
+)})
+"""Every algorithm, by name, in the study's order (spec §3)."""
+
+NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+"""The algorithms' names in the study's order."""
+
+
+def get_algorithm(name: str) -> Algorithm:
+    """The registry entry of ``name``; ValueError naming the valid algorithms otherwise."""
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; choose from {NAMES}")
+    return ALGORITHMS[name]
+
+
+def uses_ewc(name: str) -> bool:
+    """Whether ``name`` carries the EWC penalty on its actor."""
+    return get_algorithm(name).uses_ewc
+
+
+def uses_trust_region(name: str) -> bool:
+    """Whether ``name`` updates its actor by one trust-region step per epoch."""
+    return get_algorithm(name).trust_region
