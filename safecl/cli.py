@@ -355,13 +355,21 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field of every run, e.g. --set steps_per_task=4000 "
                    "(changes the runs' hashes, so they get their own folders)")
+    p.add_argument("--sweep", default=None, metavar="KEY=V1,V2,...",
+                   help="vary one config field: the grid is run once per value, each value's "
+                   "runs in their own folders (by hash), e.g. --sweep ewc_lambda=1,10 or "
+                   "--sweep cost_limit=10,25; a field that is a comma list takes its values "
+                   "separated by ';' (--sweep 'hidden_sizes=64,64;32,32'); --set applies to "
+                   "every value; robot, algo and seed are the grid's own axes")
     p.set_defaults(func=_run_grid)
 
 
 def _run_grid(args: argparse.Namespace) -> None:
     from safecl.config import parse_override
     from safecl.experiments.backends import default_layout, grid_status, run_grid, summarize
-    from safecl.experiments.grid import lambda_specs, parse_seeds, run_order, study_specs
+    from safecl.experiments.grid import (
+        lambda_specs, parse_seeds, parse_sweep, run_order, study_specs, swept,
+    )
 
     seeds = parse_seeds(args.seeds) if args.seeds else None
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -375,14 +383,22 @@ def _run_grid(args: argparse.Namespace) -> None:
                                              profile_config(args.profile).num_envs)
     if "processes" not in overrides:
         overrides["processes"] = processes
+    sweep_key, sweep = parse_sweep(args.sweep) if args.sweep else (None, ((None, None),))
+    if sweep_key is not None and sweep_key in overrides:
+        raise UsageError(f"--sweep {sweep_key} and --set {sweep_key}: give the field one way")
     specs = []
-    if args.lambda_study != "only":
-        specs += study_specs(args.profile, _comma_list(args.robots), algos, seeds, **overrides)
-    if args.lambda_study != "no":
-        fixed = sorted({"robot", "algo", "seed", "tasks", "ewc_lambda", "eval_every"} & set(overrides))
-        if fixed:
-            raise UsageError(f"--set {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
-        specs += lambda_specs(args.profile, **overrides)
+    for text, value in sweep:
+        values = overrides if sweep_key is None else {**overrides, sweep_key: value}
+        some = []
+        if args.lambda_study != "only":
+            some += study_specs(args.profile, _comma_list(args.robots), algos, seeds, **values)
+        if args.lambda_study != "no":
+            fixed = sorted({"robot", "algo", "seed", "tasks", "ewc_lambda", "eval_every"} & set(values))
+            if fixed:
+                how = "--sweep" if fixed == [sweep_key] else "--set"
+                raise UsageError(f"{how} {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
+            some += lambda_specs(args.profile, **values)
+        specs += some if sweep_key is None else swept(some, sweep_key, text)
     specs = run_order(specs)
     results = args.results or f"results/{args.profile}"
     if not results.strip():

@@ -355,6 +355,10 @@ def profile_config(profile: str, **overrides: Any) -> TrainConfig:
     return TrainConfig.from_dict(values)
 
 
+COMMA_LIST_FIELDS = ("tasks", "hidden_sizes")
+"""Fields that ``--set`` reads as comma lists."""
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse one ``--set key=value``; the value is read as JSON, else as a plain string.
 
@@ -367,7 +371,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     known = {f.name: f for f in fields(TrainConfig)}
     if key not in known:
         raise ValueError(f"unknown config field {key!r}; valid fields: {sorted(known)}")
-    if key in ("tasks", "hidden_sizes"):
+    if key in COMMA_LIST_FIELDS:
         parts = [p.strip() for p in raw.split(",")]
         if any(not p for p in parts):
             raise ValueError(f"config field '{key}': malformed list {raw!r}")

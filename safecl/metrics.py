@@ -926,7 +926,7 @@ def published_metrics(
     return tidy(agg)
 
 
-def load_lambda_runs(reference_dir: str | Path) -> dict[float, Run]:
+def load_published_lambda_runs(reference_dir: str | Path) -> dict[float, Run]:
     """The lambda-study logs, ``{lambda: Run}`` (nominal then back, 50 epochs each)."""
     ref = Path(reference_dir)
     out = {}

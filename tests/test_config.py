@@ -2,7 +2,8 @@
 
 import pytest
 
-from safecl.config import PAPER_SEQUENCE, TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import TrainConfig, config_hash, parse_override, profile_config
+from safecl.study import PAPER_SEQUENCE
 
 
 def test_defaults_are_the_paper_hyperparameters():

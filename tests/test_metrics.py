@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from safecl import cli
 from safecl import metrics as M
 from safecl import paper_numbers as P
+from safecl.study import PAPER_SEQUENCE
 
 # --- the published tables -----------------------------------------------------------------------
 
@@ -97,8 +98,8 @@ def test_published_tidy_columns(published):
 def test_clean_convention_on_published_logs(published_logs):
     """The clean convention runs on SafePO logs, estimating window purity from EpLen."""
     runs = M.load_published_runs(published_logs, "halfcheetah")["ppo-ewc"]
-    clean = M.task_metrics(runs[0], M.PAPER_SEQUENCE, 50, "clean")
-    paper = M.task_metrics(runs[0], M.PAPER_SEQUENCE, 50, "paper")
+    clean = M.task_metrics(runs[0], PAPER_SEQUENCE, 50, "clean")
+    paper = M.task_metrics(runs[0], PAPER_SEQUENCE, 50, "paper")
     # the paper's front cost sums windows still full of the nominal episodes before it
     assert clean["front"]["total_cost"] < paper["front"]["total_cost"]
     assert set(clean) == {"nominal", "back", "front"}

@@ -19,6 +19,8 @@ import pytest  # noqa: E402
 
 from safecl import metrics as M  # noqa: E402
 from safecl import plots  # noqa: E402
+from safecl.algorithms import ALGORITHMS  # noqa: E402
+from safecl.study import PAPER_SEQUENCE  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -50,7 +52,8 @@ def test_agent_colors_read_only_and_complete():
                 "CPO", "PPO+EWC", "Safe EWC", "PPO-Lag", "PPO-Lag+EWC", "CPO+EWC"):
         assert key in plots.AGENT_COLORS
     assert plots.AGENT_COLORS["PPO+EWC"] == plots.AGENT_COLORS["ppo-ewc"]
-    assert len(set(plots._AGENT_HEX.values())) == len(plots._AGENT_HEX)
+    colours = [a.colour for a in ALGORITHMS.values()]
+    assert len(set(colours)) == len(colours)
     with pytest.raises(TypeError):
         plots.AGENT_COLORS["cpo"] = "#000000"
     assert plots.agent_color("ppo_ewc") == plots.AGENT_COLORS["ppo-ewc"]
@@ -73,7 +76,7 @@ def test_fig2_halfcheetah_curves(cheetah, tmp_path):
     assert a.get_xlim() == (0.0, 8.0)
     assert a.get_xlabel() == plots.STEPS_LABEL and "return" in a.get_ylabel().lower()
     texts = [t.get_text() for t in a.texts]
-    assert texts == list(M.PAPER_SEQUENCE)
+    assert texts == list(PAPER_SEQUENCE)
     assert len(a.patches) >= 8  # one shaded span per task
     labels = [t.get_text() for t in a.get_legend().get_texts()]
     assert labels == ["CPO (n=5)", "PPO+EWC (n=5)", "Safe EWC (n=5)"]
@@ -94,19 +97,19 @@ def test_fig4_ant_cost_log_scale(ant, tmp_path):
 
 
 def test_fig3_nominal_revisits(cheetah, tmp_path):
-    values = plots.nominal_revisit_returns(cheetah["cpo"], sequence=M.PAPER_SEQUENCE, epochs_per_task=50)
+    values = plots.nominal_revisit_returns(cheetah["cpo"], sequence=PAPER_SEQUENCE, epochs_per_task=50)
     assert values.shape == (5, 4)
     last = [r.progress[M.RETURN].iloc[-1] for r in cheetah["cpo"]]
     assert values[:, 3] == pytest.approx(last)
     fig, ax = plt.subplots(layout="constrained")
-    plots.plot_nominal_revisits(cheetah, sequence=M.PAPER_SEQUENCE, epochs_per_task=50, ax=ax)
+    plots.plot_nominal_revisits(cheetah, sequence=PAPER_SEQUENCE, epochs_per_task=50, ax=ax)
     assert list(ax.get_xticks()) == [0, 1, 2, 3]
     assert "visited" in ax.get_xlabel()
     _saved(fig, tmp_path / "fig3")
 
 
 def test_lambda_figures(published_logs, tmp_path):
-    runs = M.load_lambda_runs(published_logs)
+    runs = M.load_published_lambda_runs(published_logs)
     fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
     plots.plot_lambda_nominal(runs, ax=ax)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]

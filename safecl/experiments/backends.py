@@ -248,7 +248,8 @@ def grid_status(specs: Sequence[RunSpec], results: str | Path, parallel: int) ->
     return table, summary
 
 
-def format_table(rows: list[dict]) -> str:
+def format_status_table(rows: list[dict]) -> str:
+    """The grid's live status rows (one per run, :func:`live_row`) as a text table."""
     return pd.DataFrame(rows).to_string(index=False) if rows else "(no runs)"
 
 
@@ -310,7 +311,7 @@ def _run_local_locked(specs: Sequence[RunSpec], results: Path, max_parallel: int
                 for i, spec in enumerate(specs):
                     state = outcomes[i].state if i in outcomes else ("running" if i in running else "pending")
                     rows.append(live_row(spec, spec.folder(results), state))
-                report(format_table(rows))
+                report(format_status_table(rows))
                 last_report = now
             time.sleep(0.2)
     finally:

@@ -11,11 +11,15 @@ study is PPO+EWC on HalfCheetah {nominal, back} for each lambda, evaluated every
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
-from safecl.config import ALGORITHMS, PROFILES, TrainConfig, config_hash, profile_config
+from safecl.config import (
+    ALGORITHMS, COMMA_LIST_FIELDS, LOGGING_FIELDS, PROFILES, SPEED_FIELDS, TrainConfig, config_hash,
+    parse_override, profile_config,
+)
 from safecl.study import ROBOTS
 
 PAPER_ALGOS = ("cpo", "ppo-ewc", "safe-ewc")
@@ -77,6 +81,42 @@ def _check_choices(values: Iterable[str], valid: Sequence[str], what: str) -> tu
     if not values:
         raise ValueError(f"no {what} given; choose from {tuple(valid)}")
     return values
+
+
+SWEEP_REFUSED = ("robot", "algo", "seed")
+"""Fields a sweep may not vary: the grid's own axes (``--robots``, ``--algos``, ``--seeds``)."""
+
+
+def parse_sweep(text: str) -> tuple[str, tuple[tuple[str, Any], ...]]:
+    """``KEY=v1,v2,...`` -> ``(KEY, ((text1, value1), (text2, value2), ...))``, each value read
+    as ``--set KEY=v`` reads it (:func:`~safecl.config.parse_override`).
+
+    A field whose value is itself a comma list (``tasks``, ``hidden_sizes``) takes its values
+    separated by ``;``: ``hidden_sizes=64,64;32,32``. A sweep varies what a run computes, so the
+    grid's axes and the fields outside the config hash are refused, and so are repeated values:
+    each value must name other run folders.
+    """
+    if "=" not in text:
+        raise ValueError(f"sweep {text!r} is not of the form KEY=v1,v2,...")
+    key, raw = (part.strip() for part in text.split("=", 1))
+    if key in SWEEP_REFUSED:
+        raise ValueError(f"sweep {key!r}: use --{key}s to vary the grid's {key}s")
+    if key in SPEED_FIELDS or key in LOGGING_FIELDS:
+        raise ValueError(f"sweep {key!r}: the field is not part of a run's identity, so every "
+                         "value would train the same runs")
+    texts = [t.strip() for t in raw.split(";" if key in COMMA_LIST_FIELDS else ",")]
+    if any(not t for t in texts):
+        raise ValueError(f"sweep {text!r}: an empty value; separate the values by "
+                         f"{'; (the field is a comma list)' if key in COMMA_LIST_FIELDS else 'commas'}")
+    values = tuple((t, parse_override(f"{key}={t}")[1]) for t in texts)
+    if len({repr(v) for _, v in values}) < len(values):
+        raise ValueError(f"sweep {text!r}: a value is repeated")
+    return key, values
+
+
+def swept(specs: Sequence[RunSpec], key: str, text: str) -> list[RunSpec]:
+    """``specs`` with `` key=text`` added to their names: the runs of one value of a sweep."""
+    return [dataclasses.replace(spec, name=f"{spec.name} {key}={text}") for spec in specs]
 
 
 def study_specs(

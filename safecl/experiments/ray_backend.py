@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from safecl.config import TrainConfig
-from safecl.experiments.backends import RunOutcome, format_table, live_row, lock_results
+from safecl.experiments.backends import RunOutcome, format_status_table, live_row, lock_results
 from safecl.experiments.grid import RunSpec
 from safecl.runfolder import is_finished_run
 
@@ -121,7 +121,7 @@ def _run_ray_locked(ray, specs: Sequence[RunSpec], results: Path, address: str |
                 rows = [live_row(spec, spec.folder(results),
                                  outcomes[i].state if i in outcomes else ("running" if i in running else "pending"))
                         for i, spec in enumerate(specs)]
-                report(format_table(rows))
+                report(format_status_table(rows))
                 last_report = now
     finally:
         for s, handler in previous.items():

@@ -249,7 +249,7 @@ def pick_lambda(lambda_runs: dict[float, M.Run], second_task: str = "back", last
     return float(normalised.min(axis=1).idxmax())
 
 
-def raw_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
+def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
     """Steps per second of one environment with random actions (the physics limit, one core)."""
     import time
 
