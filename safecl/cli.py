@@ -357,10 +357,12 @@ def _add_grid(sub: argparse._SubParsersAction) -> None:
                    "(changes the runs' hashes, so they get their own folders)")
     p.add_argument("--sweep", default=None, metavar="KEY=V1,V2,...",
                    help="vary one config field: the grid is run once per value, each value's "
-                   "runs in their own folders (by hash), e.g. --sweep ewc_lambda=1,10 or "
-                   "--sweep cost_limit=10,25; a field that is a comma list takes its values "
-                   "separated by ';' (--sweep 'hidden_sizes=64,64;32,32'); --set applies to "
-                   "every value; robot, algo and seed are the grid's own axes")
+                   "runs in their own folders (by hash), e.g. --sweep cost_limit=10,25 or "
+                   "--sweep init=torch-default,orthogonal; a field that is a comma list takes "
+                   "its values separated by ';' (--sweep 'hidden_sizes=64,64;32,32'); --set "
+                   "applies to every value; robot, algo and seed are the grid's own axes, and "
+                   "the fields the lambda study fixes (tasks, ewc_lambda, eval_every) need "
+                   "--lambda-study no")
     p.set_defaults(func=_run_grid)
 
 

@@ -1,0 +1,56 @@
+"""The algorithm registry and the study's vocabulary: one definition, read everywhere."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from safecl import algorithms, config, metrics, plots, study
+from safecl.algorithms import ALGORITHMS, get_algorithm
+
+
+def test_the_registry_names_the_configs_algorithms_in_the_studys_order():
+    assert config.ALGORITHMS == tuple(ALGORITHMS) == algorithms.NAMES
+    assert config.ALGORITHMS == ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo",
+                                 "cpo-ewc", "trpo")
+    for a in ALGORITHMS.values():
+        assert config.uses_ewc(a.name) == a.name.endswith("-ewc") == a.uses_ewc
+        assert a.trust_region == (a.name in ("cpo", "cpo-ewc", "trpo"))
+        assert metrics.AGENT_LABELS[a.name] == a.label and metrics.agent_label(a.name) == a.label
+        assert plots.AGENT_COLORS[a.name] == plots.AGENT_COLORS[a.label] == a.colour
+    with pytest.raises(ValueError, match="unknown algorithm 'sac'; choose from"):
+        get_algorithm("sac")
+
+
+def test_every_entry_resolves_to_an_agent_with_a_fast_variant():
+    from safecl.agents import Agent, make_agent
+    from safecl.fast import FAST_VARIANTS
+
+    for a in ALGORITHMS.values():
+        cls = a.agent_class()
+        assert issubclass(cls, Agent) and cls in FAST_VARIANTS, a.name
+        agent = make_agent(config.profile_config("smoke", algo=a.name), 17, 6)
+        assert type(agent) is cls and (agent.ewc is not None) == a.uses_ewc
+
+
+def test_vocabulary_and_registry_load_without_torch_or_mujoco():
+    code = ("import sys; import safecl.study, safecl.algorithms, safecl.config; "
+            "print(sorted({'torch', 'mujoco'} & set(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_robots_declare_the_studys_robots_tasks_and_fault_models():
+    from safecl import envs, paper_numbers
+    from safecl.envs.schedule import TaskSchedule
+
+    assert tuple(envs.ROBOTS) == study.ROBOTS == config.ROBOTS == paper_numbers.PAPER_ROBOTS
+    assert envs.FAULT_MODELS == study.FAULT_MODELS
+    for spec in envs.ROBOTS.values():
+        assert spec.fault_models == study.FAULT_MODELS
+        for fault_model in study.FAULT_MODELS:
+            assert spec.task_names(fault_model) == study.TASKS
+    assert TaskSchedule.paper().sequence == study.PAPER_SEQUENCE == config.TrainConfig().tasks
+    assert config.TrainConfig().epochs_per_task == study.PAPER_EPOCHS_PER_TASK
