@@ -10,9 +10,9 @@ import safecl  # noqa: F401  (chooses MUJOCO_GL before mujoco is first imported)
 import mujoco
 import numpy as np
 
-ROBOT_NAMES = ("halfcheetah", "ant")
-FAULT_MODEL_NAMES = ("paper", "clean")
-TASK_NAMES = ("nominal", "back", "front")
+from safecl.study import FAULT_MODELS as FAULT_MODEL_NAMES
+from safecl.study import ROBOTS as ROBOT_NAMES
+from safecl.study import TASKS as TASK_NAMES
 
 
 def model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
