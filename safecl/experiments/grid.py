@@ -20,10 +20,11 @@ from safecl.config import (
     ALGORITHMS, COMMA_LIST_FIELDS, LOGGING_FIELDS, PROFILES, SPEED_FIELDS, TrainConfig, config_hash,
     parse_override, profile_config,
 )
+from safecl.paper_numbers import PAPER_AGENTS
 from safecl.study import ROBOTS
 
-PAPER_ALGOS = ("cpo", "ppo-ewc", "safe-ewc")
-"""The three agents of the paper's Tables I and II."""
+PAPER_ALGOS = PAPER_AGENTS
+"""The three agents of the paper's Tables I and II (:data:`safecl.paper_numbers.PAPER_AGENTS`)."""
 EXTRA_ALGOS = ("ppo-lag", "ppo-lag-ewc", "cpo-ewc")
 """Beyond the paper: the authors' extra baseline and two safe-and-continual combinations."""
 STUDY_ALGOS = PAPER_ALGOS + EXTRA_ALGOS
