@@ -14,6 +14,7 @@ Profiles scale the study without touching the algorithms:
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -211,7 +212,7 @@ class TrainConfig:
         the time limit, for the Ant :attr:`ant_version`, and the :attr:`extra_tasks` if any."""
         extra = {"version": self.ant_version} if self.robot == "ant" else {}
         if self.extra_tasks is not None:
-            extra["extra_tasks"] = self.extra_tasks
+            extra["extra_tasks"] = copy.deepcopy(self.extra_tasks)
         return {"max_episode_steps": self.max_episode_steps, **extra}
 
     def replace(self, **changes: Any) -> "TrainConfig":

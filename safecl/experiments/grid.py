@@ -102,6 +102,9 @@ def parse_sweep(text: str) -> tuple[str, tuple[tuple[str, Any], ...]]:
     key, raw = (part.strip() for part in text.split("=", 1))
     if key in SWEEP_REFUSED:
         raise ValueError(f"sweep {key!r}: use --{key}s to vary the grid's {key}s")
+    if key == "extra_tasks":
+        raise ValueError("sweep 'extra_tasks': its values are JSON objects; give each with "
+                         "--set extra_tasks=... in a grid call of its own")
     if key in SPEED_FIELDS or key in LOGGING_FIELDS:
         raise ValueError(f"sweep {key!r}: the field is not part of a run's identity, so every "
                          "value would train the same runs")

@@ -14,6 +14,7 @@ def test_parse_sweep_reads_each_value_as_set_does():
     assert parse_sweep("init=orthogonal") == ("init", (("orthogonal", "orthogonal"),))
     for bad, message in (("cost_limit", "not of the form"), ("seed=0,1", "use --seeds"),
                          ("processes=1,2", "not part of a run's identity"),
+                         ('extra_tasks={"a": []}', "in a grid call of its own"),
                          ("cost_limit=10,,25", "an empty value"), ("cost_limit=10,10", "repeated"),
                          ("nope=1,2", "unknown config field"), ("cost_limit=a,b", "expected float")):
         with pytest.raises(ValueError, match=message):
