@@ -141,7 +141,8 @@ def evaluate_policy(
     video_size: tuple[int, int] = (480, 360),
     progress_bar: bool = True,
 ) -> EvalResult:
-    """Evaluate ``policy`` on ``tasks`` (default: nominal and the robot's leg-loss tasks).
+    """Evaluate ``policy`` on ``tasks`` (default: nominal, the robot's leg-loss tasks and the
+    tasks the run declared as data, ``extra_tasks``).
 
     ``deterministic`` defaults to the policy's own setting (the mean action unless loaded with
     ``deterministic=False``); stochastic actions are drawn from a generator seeded by ``seed``.
@@ -153,9 +154,10 @@ def evaluate_policy(
 
     spec = get_robot(policy.robot)
     fault_model = policy.info.get("fault_model", "paper")
-    tasks = list(tasks) if tasks else list(spec.task_names(fault_model))
+    extra = policy.env_kwargs().get("extra_tasks")
+    tasks = list(tasks) if tasks else list(spec.task_edits(fault_model, extra))
     for task in tasks:
-        check_task(spec, task, fault_model)
+        check_task(spec, task, fault_model, extra)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     if video is not None:
@@ -231,7 +233,7 @@ def episode_frames(policy: Policy, task: str, seed: int = 0, *, max_episode_step
 
     spec = get_robot(policy.robot)
     fault_model = policy.info.get("fault_model", "paper")
-    check_task(spec, task, fault_model)
+    check_task(spec, task, fault_model, policy.env_kwargs().get("extra_tasks"))
     steps = int(max_episode_steps or policy.info.get("max_episode_steps") or spec.max_episode_steps)
     deterministic = policy.deterministic if deterministic is None else bool(deterministic)
     frames: list[np.ndarray] = []

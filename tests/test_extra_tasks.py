@@ -61,6 +61,7 @@ def test_bad_extra_tasks_fail_in_one_line_naming_the_field(bad, message):
 
 def test_a_smoke_run_trains_on_a_fault_declared_as_data(tmp_path):
     from safecl.envs import make_env
+    from safecl.evaluate import evaluate_policy
     from safecl.policy import load_policy
     from safecl.runfolder import read_run_config
     from safecl.train import train
@@ -79,6 +80,8 @@ def test_a_smoke_run_trains_on_a_fault_declared_as_data(tmp_path):
     gear, nominal_gear = env.unwrapped.model.actuator_gear[:, 0], nominal.unwrapped.model.actuator_gear[:, 0]
     np.testing.assert_allclose(gear[[0, 3]], 0.5 * nominal_gear[[0, 3]])
     np.testing.assert_array_equal(np.delete(gear, [0, 3]), np.delete(nominal_gear, [0, 3]))
+    result = evaluate_policy(policy, episodes=1, progress_bar=False)
+    assert list(result.episodes) == ["nominal", "back", "front", "weak_motor"]
 
 
 def test_an_element_the_model_lacks_fails_naming_the_task():
