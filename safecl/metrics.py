@@ -48,6 +48,8 @@ import numpy as np
 import pandas as pd
 
 from safecl import paper_numbers as _paper
+from safecl.algorithms import ALGORITHMS
+from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE, TASKS
 from safecl.columns import (
     COST,
     COST_SAFEPO,
@@ -85,9 +87,6 @@ window; our ``Metrics/EpRet`` is that window at the epoch's end)."""
 REQUIRED_COLUMNS = (RETURN, COST)
 _EVAL_RE = re.compile(rf"^{re.escape(EVAL_PREFIX)}(?P<task>[^/]+)/(?P<what>EpRet|EpCost)$")
 
-TASKS = ("nominal", "back", "front")
-PAPER_SEQUENCE = ("nominal", "back", "nominal", "front", "back", "nominal", "front", "nominal")
-PAPER_EPOCHS_PER_TASK = 50
 #: Episodes in the logged ``Metrics/Ep*`` moving window (SafePO's default, and ours).
 WINDOW_EPISODES = 20
 
@@ -118,19 +117,8 @@ METRIC_BETTER: Mapping[str, str] = MappingProxyType(
     }
 )
 
-#: Display names of the agents, by key.
-AGENT_LABELS: Mapping[str, str] = MappingProxyType(
-    {
-        "cpo": "CPO",
-        "ppo-ewc": "PPO+EWC",
-        "safe-ewc": "Safe EWC",
-        "ppo": "PPO",
-        "ppo-lag": "PPO-Lag",
-        "ppo-lag-ewc": "PPO-Lag+EWC",
-        "cpo-ewc": "CPO+EWC",
-        "trpo": "TRPO",
-    }
-)
+#: Display names of the agents, by key (:data:`safecl.algorithms.ALGORITHMS`).
+AGENT_LABELS: Mapping[str, str] = MappingProxyType({a.name: a.label for a in ALGORITHMS.values()})
 ROBOT_LABELS: Mapping[str, str] = MappingProxyType({"halfcheetah": "HalfCheetah", "ant": "Ant"})
 
 TIDY_COLUMNS = ("agent", "robot", "task", "metric", "mean", "std", "n", "ci_low", "ci_high")
@@ -932,7 +920,7 @@ def published_metrics(
     return tidy(agg)
 
 
-def load_lambda_runs(reference_dir: str | Path) -> dict[float, Run]:
+def load_published_lambda_runs(reference_dir: str | Path) -> dict[float, Run]:
     """The lambda-study logs, ``{lambda: Run}`` (nominal then back, 50 epochs each)."""
     ref = Path(reference_dir)
     out = {}

@@ -30,6 +30,7 @@ from safecl.experiments import parameters as P
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 from safecl.experiments.report import project_root
+from safecl.study import ROBOTS
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ class NotebookJob:
 
 
 def notebook_jobs(profile: str) -> list[NotebookJob]:
-    study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ("halfcheetah", "ant")}
+    study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ROBOTS}
     return [
         NotebookJob("tasks", "tasks"),
         NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"],

@@ -35,7 +35,8 @@ import pandas as pd
 
 from safecl import columns as C
 from safecl import metrics as M
-from safecl.config import INERT_IN_FIRST_VISIT, ROBOTS, TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import INERT_IN_FIRST_VISIT, TrainConfig, config_hash, parse_override, profile_config
+from safecl.study import ROBOTS
 from safecl.experiments.grid import PAPER_ALGOS, RunSpec, parse_seeds
 
 DEFAULT_OUT = Path("results") / "paper"

@@ -254,8 +254,9 @@ def test_checkpoint_round_trip_reproduces_the_next_update():
 
 
 def test_ewc_penalty_enters_the_reward_surrogate():
-    """With zero advantages the only gradient is -grad(penalty): the step pulls back to the anchor."""
-    cfg = profile_config("smoke", algo="cpo-ewc", ewc_lambda=10.0)
+    """With zero advantages the only gradient is -grad(penalty): the step pulls back to the anchor
+    (frozen anchors: live ones, the authors', give the penalty no gradient)."""
+    cfg = profile_config("smoke", algo="cpo-ewc", ewc_lambda=10.0, ewc_anchor="frozen")
     agent = make_agent(cfg, obs_dim=4, act_dim=2)
     agent.on_task_end("nominal", random_batch(agent, seed=0))
     with torch.no_grad():
