@@ -3,7 +3,7 @@
 Runs :func:`safecl.bench.run_bench` (what ``safecl bench`` runs) twice in one process, the
 fast path first (its numbers matter most if the machine gets busy later):
 
-- ``before``: the plain reference (``compute_backend=None``, ``processes=None``: autograd and
+- ``before``: the plain reference (``compute_backend="plain"``, ``processes=None``: autograd and
   ``torch.optim`` per minibatch, Gymnasium's ``SyncVectorEnv`` in this process, one core);
 - ``after``: ``compute_backend="compiled"`` and ``processes`` = the cores this process may use.
 
@@ -80,7 +80,7 @@ def main() -> None:
     target = out / f"{stem}.json"
     previous = json.loads(target.read_text()) if target.exists() else None
     if not args.skip_before:
-        doc["before"] = run_bench(robots, algos, args.before_epochs or args.epochs, None, None)
+        doc["before"] = run_bench(robots, algos, args.before_epochs or args.epochs, "plain", None)
         doc["load"]["before_done"] = os.getloadavg()
     elif previous and "before" in previous:
         doc["before"] = previous["before"]

@@ -217,7 +217,7 @@ def _pss_kb(pid: int) -> int:
 # --- one benchmark ----------------------------------------------------------------------------
 
 
-def bench_config(robot: str, algo: str, backend: str | None, processes: int | None,
+def bench_config(robot: str, algo: str, backend: str, processes: int | None,
                  profile: str = "paper", **overrides: Any) -> TrainConfig:
     """The profile's config (paper hyperparameters) with the chosen speed settings."""
     return profile_config(profile, robot=robot, algo=algo, compute_backend=backend,
@@ -384,7 +384,7 @@ def machine_info() -> dict[str, Any]:
             "torch": torch.__version__, "mujoco": mujoco.__version__}
 
 
-def run_bench(robots: Sequence[str], algos: Sequence[str], epochs: int, backend: str | None,
+def run_bench(robots: Sequence[str], algos: Sequence[str], epochs: int, backend: str,
               processes: int | None, profile: str = "paper", raw_steps: int = 20_000,
               **overrides: Any) -> dict[str, dict[str, dict[str, Any]]]:
     """``{robot: {algo: {...}}}`` of :func:`bench_one` for every robot and algorithm."""

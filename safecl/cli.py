@@ -433,7 +433,7 @@ def _comma_list(text: str) -> list[str]:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    from safecl.config import ALGORITHMS, PROFILES
+    from safecl.config import ALGORITHMS, COMPUTE_BACKENDS, PROFILES
     from safecl.study import ROBOTS
 
     p = sub.add_parser(
@@ -453,8 +453,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default="halfcheetah,ant", help=f"comma list of {', '.join(ROBOTS)}")
     p.add_argument("--algo", default="safe-ewc", help=f"comma list of {', '.join(ALGORITHMS)}")
     p.add_argument("--epochs", type=int, default=20, help="training epochs per benchmark (default 20)")
-    p.add_argument("--backend", choices=("plain", "fast", "compiled"), default="compiled",
-                   help="compute_backend: plain (the reference), fast, compiled (default)")
+    p.add_argument("--compute", choices=COMPUTE_BACKENDS, default="compiled",
+                   help="the config's compute_backend: plain (the reference), fast, compiled (default)")
     p.add_argument("--processes", type=int, default=None, metavar="K",
                    help="the config's processes: envs stepped by K processes, this one included, "
                    "and the critics' steps in a second one (default: one per core; 0: None, "
@@ -479,14 +479,13 @@ def _run_bench(args: argparse.Namespace) -> None:
         processes = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     if processes < 0:
         raise UsageError("--processes must be >= 0")
-    backend = None if args.backend == "plain" else args.backend
     if args.json:
         _check_writable(args.json)  # fail now, not after the whole benchmark
     info = machine_info()
     print(f"safecl bench: {info['cpu']}, {info['cores']} cores, torch {info['torch']}, "
-          f"mujoco {info['mujoco']}; backend {args.backend}, "
+          f"mujoco {info['mujoco']}; compute {args.compute}, "
           f"processes {processes or None}, {args.epochs} epochs, profile {args.profile}")
-    results = run_bench(_comma_list(args.robot), _comma_list(args.algo), args.epochs, backend,
+    results = run_bench(_comma_list(args.robot), _comma_list(args.algo), args.epochs, args.compute,
                         processes or None, profile=args.profile, raw_steps=args.raw_steps)
     print(format_table(results))
     if args.json:

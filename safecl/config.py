@@ -27,7 +27,7 @@ from safecl.algorithms import uses_ewc
 from safecl.extra_tasks import normalize_extra_tasks
 from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS
 
-COMPUTE_BACKENDS = (None, "fast", "compiled")
+COMPUTE_BACKENDS = ("plain", "fast", "compiled")
 ALGORITHMS = _algorithms.NAMES
 """The algorithms' names in the study's order (:data:`safecl.algorithms.ALGORITHMS`)."""
 INITS = ("torch-default", "orthogonal")
@@ -90,6 +90,8 @@ class TrainConfig:
     clip_ratio: float = 0.2
     minibatch_size: int = 64
     update_iters: int = 40
+    """The most passes over the epoch's data PPO makes; the KL early stop (``target_kl``) usually
+    ends them sooner, and the log's ``Train/StopIter`` (the authors' name) counts those made."""
     target_kl: float = 0.02
     """Stop the passes after the first one whose mean KL(old || new) exceeds this."""
 
@@ -160,14 +162,15 @@ class TrainConfig:
     """Checkpoint every N epochs (and always at task boundaries and at the end)."""
     torch_threads: int = 1
 
-    # --- speed (None: the plain implementation; see safecl.bench) --------------------------------
-    compute_backend: str | None = None
-    """``None``: the plain PyTorch reference (autograd, ``torch.optim`` per minibatch). ``"fast"``:
+    # --- speed (see safecl.bench) ----------------------------------------------------------------
+    compute_backend: str = "plain"
+    """``"plain"``: the plain PyTorch reference (autograd, ``torch.optim`` per minibatch). ``"fast"``:
     the same maths on flat parameter vectors with hand-written gradients, one fused actor-critic
     forward while collecting and the Fisher as one matrix product per layer (the agents'
     variants in :mod:`safecl.fast`, chosen by :func:`safecl.agents.make_agent`); ``"compiled"``:
     their minibatch steps through ``torch.compile`` (eager if compiling fails). Results agree
-    with the plain agents to float rounding, not bit for bit."""
+    with the plain agents to float rounding, not bit for bit. ``None``, how configs written
+    before ``"plain"`` had a name said it, is read as ``"plain"``."""
     processes: int | None = None
     """``None``: everything in this process, as the plain code runs it. ``k``: use ``k``
     processes, one per core: the training envs are stepped by ``k`` processes at once (this one
@@ -182,6 +185,8 @@ class TrainConfig:
     package, ``pip install safecl[tensorboard]``). See :mod:`safecl.tblog`."""
 
     def __post_init__(self) -> None:
+        if self.compute_backend is None:  # configs written before "plain" was a value
+            object.__setattr__(self, "compute_backend", "plain")
         if self.extra_tasks is not None:
             try:
                 normal = normalize_extra_tasks(self.extra_tasks, TASKS)

@@ -45,8 +45,8 @@ from safecl.envs.robots import RobotSpec
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 PLATFORM_FILE = GOLDEN_DIR / "platform.json"
 TIMING_PREFIX = "Time/"
-PATHS = {"plain": None, "fast": "fast", "compiled": "compiled"}
-"""The compute paths by file-name label: ``compute_backend`` None (the plain reference), fast,
+PATHS = {"plain": "plain", "fast": "fast", "compiled": "compiled"}
+"""The compute paths by file-name label: ``compute_backend`` plain (the reference), fast,
 compiled (:data:`safecl.config.COMPUTE_BACKENDS`)."""
 
 SPEED_LIMIT = 0.2

@@ -25,7 +25,7 @@ def test_raw_rate_of_two_processes_is_positive():
 def test_bench_cli_prints_the_table_and_writes_the_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--robot", "halfcheetah", "--algo", "safe-ewc,cpo", "--epochs", "2",
-                 "--profile", "smoke", "--backend", "fast", "--processes", "2",
+                 "--profile", "smoke", "--compute", "fast", "--processes", "2",
                  "--raw-steps", "300", "--json", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "raw/s" in printed and "8M min" in printed and "cpo" in printed
@@ -51,10 +51,10 @@ def test_bench_cli_prints_the_table_and_writes_the_json(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_plain_in_process_baseline_runs():
-    results = run_bench(["halfcheetah"], ["ppo"], epochs=1, backend=None, processes=None,
+    results = run_bench(["halfcheetah"], ["ppo"], epochs=1, backend="plain", processes=None,
                         profile="smoke", raw_steps=300)
     r = results["halfcheetah"]["ppo"]
-    assert r["compute_backend"] is None and r["processes"] is None and r["cores"] == 1
+    assert r["compute_backend"] == "plain" and r["processes"] is None and r["cores"] == 1
     table = format_table(results, markdown=True)
     assert table.startswith("| robot | algo |") and "| halfcheetah | ppo |" in table
 

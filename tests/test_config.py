@@ -16,7 +16,7 @@ def test_defaults_are_the_paper_hyperparameters():
     assert (cfg.lagrange_init, cfg.lagrange_lr) == (0.001, 0.035)
     assert (cfg.trust_region_kl, cfg.cg_iters, cfg.cg_damping) == (0.01, 15, 0.1)
     paper = profile_config("paper")
-    assert paper.compute_backend == "compiled" and paper.replace(compute_backend=None) == cfg
+    assert paper.compute_backend == "compiled" and paper.replace(compute_backend="plain") == cfg
     assert config_hash(paper) == config_hash(cfg)  # a speed setting, not part of the identity
 
 

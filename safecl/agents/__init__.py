@@ -32,16 +32,16 @@ def make_agent(cfg: TrainConfig, obs_dim: int, act_dim: int) -> Agent:
     """Build the agent named by ``cfg.algo``, its class from the algorithm registry (EWC
     attached where the registry says ``uses_ewc``).
 
-    The one place where the compute backend is chosen: ``cfg.compute_backend=None`` gives the
+    The one place where the compute backend is chosen: ``cfg.compute_backend="plain"`` gives the
     plain agent, ``"fast"`` or ``"compiled"`` its variant from :mod:`safecl.fast`.
     """
     algorithm = get_algorithm(cfg.algo)
     cls = algorithm.agent_class()
-    if cfg.compute_backend is not None:
+    if cfg.compute_backend != "plain":
         from safecl.fast import FAST_VARIANTS
 
         if cls not in FAST_VARIANTS:
-            raise ValueError(f"{cfg.algo!r} has no fast variant; use compute_backend=None")
+            raise ValueError(f"{cfg.algo!r} has no fast variant; use compute_backend='plain'")
         cls = FAST_VARIANTS[cls]
     ewc = EWC(cfg.ewc_lambda, cfg.ewc_anchor) if algorithm.uses_ewc else None
     return cls(cfg, obs_dim, act_dim, ewc)

@@ -265,7 +265,7 @@ def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
 
 BENCHMARK_VERSIONS = {"before": "plain", "after": "fast"}
 """The two sides of a results file: ``before`` the plain reference on one core
-(``compute_backend=None``, ``processes=None``), ``after`` the compiled fast path on every core."""
+(``compute_backend="plain"``, ``processes=None``), ``after`` the compiled fast path on every core."""
 
 
 def _newest(pattern: str, folder: str | Path | None) -> Path | None:

@@ -313,7 +313,7 @@ def test_compile_failure_falls_back_to_eager_with_one_warning():
 
 def test_the_new_config_fields_default_to_the_old_behaviour_and_hash():
     cfg = profile_config("smoke")
-    assert cfg.compute_backend is None and cfg.processes is None and cfg.tensorboard is None
+    assert cfg.compute_backend == "plain" and cfg.processes is None and cfg.tensorboard is None
     assert cfg.extra_tasks is None
     # A config written before these fields existed reads back with their defaults, and its hash is
     # the one it had then: the hash of the fields it had, in config_hash's serialisation.
