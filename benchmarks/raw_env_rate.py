@@ -24,17 +24,13 @@ import time
 import mujoco
 import numpy as np
 
+from safecl.bench import step_through
 from safecl.envs import ROBOTS, make_env
 
 
 def _rate_wrapped(env, actions: np.ndarray) -> float:
     env.reset(seed=0)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    return len(actions) / (time.perf_counter() - start)
+    return len(actions) / step_through(env, actions)
 
 
 def _rate_mujoco(model: mujoco.MjModel, data: mujoco.MjData, frame_skip: int, actions) -> float:

@@ -76,23 +76,30 @@ MEMORY_TARGET_MB = 1500.0
 # --- the raw simulator rate -----------------------------------------------------------------------
 
 
-def _raw_worker(robot: str, fault_model: str, steps: int, seed: int, start: Any, out: Any) -> None:
-    from safecl.envs import make_env
+def random_actions(env: Any, steps: int, seed: int) -> np.ndarray:
+    """``steps`` actions drawn uniformly from [-1, 1], the raw rate's input, drawn before timing."""
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, size=(steps, *env.action_space.shape))
 
-    env = make_env(robot, fault_model=fault_model)
-    rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1.0, 1.0, size=(steps, *env.action_space.shape))
-    env.reset(seed=seed)
-    for action in actions[: min(steps, 500)]:  # warm-up
-        if any(env.step(action)[2:4]):
-            env.reset()
-    start.wait()
+
+def step_through(env: Any, actions: np.ndarray) -> float:
+    """Step ``env`` on ``actions``, resetting at episode ends; the wall seconds it took."""
     t0 = time.perf_counter()
     for action in actions:
         _, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             env.reset()
-    out.put(time.perf_counter() - t0)
+    return time.perf_counter() - t0
+
+
+def _raw_worker(robot: str, fault_model: str, steps: int, seed: int, start: Any, out: Any) -> None:
+    from safecl.envs import make_env
+
+    env = make_env(robot, fault_model=fault_model)
+    actions = random_actions(env, steps, seed)
+    env.reset(seed=seed)
+    step_through(env, actions[: min(steps, 500)])  # warm-up
+    start.wait()
+    out.put(step_through(env, actions))
     env.close()
 
 

@@ -240,23 +240,14 @@ def pick_lambda(lambda_runs: dict[float, M.Run], second_task: str = "back", last
 
 
 def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
-    """Steps per second of one environment with random actions (the physics limit, one core)."""
-    import time
-
-    import numpy as np
-
+    """Steps per second of one environment with random actions, in this process (the physics
+    limit on one core; :func:`safecl.bench.raw_env_rate` times several processes at once)."""
+    from safecl.bench import random_actions, step_through
     from safecl.envs import make_env
 
     env = make_env(robot)
     env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1, 1, size=(steps, env.action_space.shape[0]))
-    start = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    rate = steps / (time.perf_counter() - start)
+    rate = steps / step_through(env, random_actions(env, steps, seed))
     env.close()
     return rate
 
