@@ -643,7 +643,6 @@ def _run_compare(args: argparse.Namespace) -> None:
     import json
 
     from safecl import metrics as M
-    from safecl.plots import find_runs, group_by_agent
     from safecl.stats import compare, run_scores
 
     if args.reps < 100:
@@ -652,7 +651,7 @@ def _run_compare(args: argparse.Namespace) -> None:
         raise UsageError(f"--confidence must be in (0, 1), got {args.confidence}")
     if args.metric not in M.METRICS:
         raise UsageError(f"unknown --metric {args.metric!r}; choose from {', '.join(M.METRICS)}")
-    groups = group_by_agent([M.load_run(p) for p in find_runs(args.runs)])
+    groups = M.group_by_agent([M.load_run(p) for p in M.find_runs(args.runs)])
     scores, tasks = run_scores(groups, args.metric, args.convention)
     result = compare(scores, tasks, args.metric,
                      higher_is_better=M.METRIC_BETTER.get(args.metric, "higher") == "higher",

@@ -11,7 +11,10 @@
 - :func:`plot_runs`: ``safecl plot``: the curves of run folders, grouped by agent, into a file.
 
 Every agent has one colour across the book (:data:`AGENT_COLORS`) and every task one light shade
-(:data:`TASK_COLORS`). Nothing here picks a matplotlib backend; headless, matplotlib falls back to
+(:data:`TASK_COLORS`). The numbers drawn (curves stacked over seeds, returns at the end of each
+visit, the lambda study's finals, the runs under a folder) are computed in :mod:`safecl.metrics`
+(:mod:`~safecl.metrics.curves`, :mod:`~safecl.metrics.lambda_study`), so this module only draws
+and a figure's numbers can be checked without drawing it. Nothing here picks a matplotlib backend; headless, matplotlib falls back to
 Agg by itself (set ``MPLBACKEND=Agg`` to be explicit).
 """
 
@@ -32,7 +35,6 @@ from matplotlib.figure import Figure
 from safecl import columns as C
 from safecl import metrics as M
 from safecl.algorithms import ALGORITHMS
-from safecl.study import PAPER_SEQUENCE
 
 #: One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
 #: (``"ppo-ewc"``) and its display name (``"PPO+EWC"``).
@@ -69,60 +71,6 @@ def task_color(task: str) -> str:
     return _EXTRA_TASK_SHADES[sum(map(ord, task)) % len(_EXTRA_TASK_SHADES)]
 
 
-# --- inputs -------------------------------------------------------------------------------------
-
-
-def _runs(items: Any) -> list[M.Run]:
-    if isinstance(items, (M.Run, pd.DataFrame, str, Path)):
-        items = [items]
-    return [M._as_run(r) for r in items]
-
-
-def _schedule(schedule: Any, runs: Sequence[M.Run]) -> tuple[tuple[str, ...], float]:
-    """(tasks, steps per task) from a schedule-like object, a dict, a task list, or the runs."""
-    tasks, spt = None, None
-    if schedule is None:
-        for r in runs:
-            if r.sequence and r.steps_per_task:
-                return tuple(r.sequence), float(r.steps_per_task)
-        tasks = next((r.sequence for r in runs if r.sequence), None)
-    elif isinstance(schedule, Mapping):
-        tasks, spt = schedule.get("tasks"), schedule.get("steps_per_task")
-    elif isinstance(schedule, str) or (isinstance(schedule, Sequence) and all(isinstance(t, str) for t in schedule)):
-        tasks = M.parse_sequence(schedule)
-    else:
-        tasks = getattr(schedule, "tasks", None)
-        spt = getattr(schedule, "steps_per_task", None)
-    if tasks is None:
-        tasks = PAPER_SEQUENCE
-    tasks = tuple(str(t) for t in tasks)
-    if spt is None:
-        for r in runs:
-            spe = r.steps_per_epoch
-            if r.steps_per_task:
-                spt = r.steps_per_task
-                break
-            if spe:
-                epochs = r.epochs_per_task or (
-                    len(r.progress) // len(tasks) if len(r.progress) >= len(tasks) else None)
-                if epochs:
-                    spt = spe * epochs
-                    break
-    if spt is None:
-        raise ValueError("cannot tell the steps per task: pass schedule={'tasks': ..., 'steps_per_task': ...}")
-    return tasks, float(spt)
-
-
-def _steps(run: M.Run) -> np.ndarray:
-    df = run.progress
-    if M.TOTAL_STEPS in df.columns and df[M.TOTAL_STEPS].notna().all():
-        return df[M.TOTAL_STEPS].to_numpy(dtype=float)
-    spe = run.steps_per_epoch
-    if not spe:
-        raise ValueError(f"run {run.name!r} has no {M.TOTAL_STEPS!r} column and no steps_per_epoch")
-    return (np.arange(len(df)) + 1.0) * spe
-
-
 def shade_tasks(
     ax: Axes, tasks: Sequence[str], steps_per_task: float, scale: float = 1e-6, labels: bool = True
 ) -> None:
@@ -137,24 +85,6 @@ def shade_tasks(
             ax.text((x0 + x1) / 2, 0.985, task, transform=trans, ha="center", va="top",
                     fontsize="small", color="#444444", zorder=3)
     ax.set_xlim(0, len(tasks) * steps_per_task * scale)
-
-
-def _stack(runs: Sequence[M.Run], column: str) -> tuple[np.ndarray, np.ndarray]:
-    n = min(len(r.progress) for r in runs)
-    x = _steps(runs[0])[:n]
-    ys = []
-    for r in runs:
-        if column not in r.progress.columns:
-            raise ValueError(f"run {r.name!r} has no column {column!r}")
-        ys.append(r.progress[column].to_numpy(dtype=float)[:n])
-    return x, np.vstack(ys)
-
-
-def _smoothed(Y: np.ndarray, smooth: int) -> np.ndarray:
-    """Each row's centred moving average over ``smooth`` epochs (``Y`` itself for ``smooth <= 1``)."""
-    if smooth <= 1:
-        return Y
-    return pd.DataFrame(Y.T).rolling(smooth, center=True, min_periods=1).mean().to_numpy().T
 
 
 # --- Figs. 2 and 4 ------------------------------------------------------------------------------
@@ -203,13 +133,13 @@ def plot_training_curves(
     is_cost = metric == "cost" or "EpCost" in column
     if ax is None:
         _, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
-    all_runs = {a: _runs(rs) for a, rs in runs_by_agent.items()}
-    tasks, spt = _schedule(schedule, [r for rs in all_runs.values() for r in rs])
+    all_runs = {a: M.as_runs(rs) for a, rs in runs_by_agent.items()}
+    tasks, spt = M.resolve_schedule(schedule, [r for rs in all_runs.values() for r in rs])
     shade_tasks(ax, tasks, spt)
     handles, reference_handles = [], []
     for agent, runs in (reference or {}).items():
-        x, Y = _stack(_runs(runs), M.AUTHORS_COLUMN.get(column, column))
-        Y = _smoothed(Y, smooth)
+        x, Y = M.stack_runs(M.as_runs(runs), M.AUTHORS_COLUMN.get(column, column))
+        Y = M.smoothed(Y, smooth)
         mean, std = Y.mean(axis=0), Y.std(axis=0)
         lo = np.maximum(mean - std, 0.0) if (log_y or is_cost) else mean - std
         color = agent_color(agent)
@@ -218,8 +148,8 @@ def plot_training_curves(
                           label=f"{M.agent_label(agent)}, authors (n={len(Y)})")
         reference_handles.append(line)
     for agent, runs in all_runs.items():
-        x, Y = _stack(runs, column)
-        Y = _smoothed(Y, smooth)
+        x, Y = M.stack_runs(runs, column)
+        Y = M.smoothed(Y, smooth)
         sparse = bool(np.isnan(Y).any())
         if sparse:  # e.g. evaluation columns: only the epochs where every seed has a value
             keep = np.isfinite(Y).all(axis=0)
@@ -261,37 +191,7 @@ def plot_training_curves(
     return ax
 
 
-
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
-
-
-def find_runs(paths: Sequence[str | Path]) -> list[Path]:
-    """Run folders (or progress.csv files) named by ``paths``; a folder without a log of its own
-    stands for every run folder below it (e.g. ``results/quick/study/halfcheetah``)."""
-    found: list[Path] = []
-    for item in map(Path, paths):
-        if item.is_file() or (item / "progress.csv").is_file():
-            found.append(item)
-        elif item.is_dir():
-            below = sorted(p.parent for p in item.rglob("progress.csv"))
-            if not below:
-                raise FileNotFoundError(f"{item} holds no progress.csv")
-            found += below
-        else:
-            raise FileNotFoundError(f"{item} does not exist")
-    return found
-
-
-def group_by_agent(runs: Sequence[M.Run]) -> dict[str, list[M.Run]]:
-    """``{agent: [runs]}`` in order of first appearance; one robot only (else ValueError)."""
-    robots = {r.robot for r in runs if r.robot}
-    if len(robots) > 1:
-        raise ValueError(f"the runs are of several robots ({', '.join(sorted(robots))}); "
-                         "plot one robot at a time")
-    groups: dict[str, list[M.Run]] = {}
-    for r in runs:
-        groups.setdefault(M.agent_key(r.agent or r.name), []).append(r)
-    return groups
 
 
 def plot_runs(paths: Sequence[str | Path], out: str | Path, metric: str = "return",
@@ -304,8 +204,8 @@ def plot_runs(paths: Sequence[str | Path], out: str | Path, metric: str = "retur
     out = Path(out)
     if out.suffix.lower() not in FIGURE_SUFFIXES:
         raise ValueError(f"--out must end in {', '.join(FIGURE_SUFFIXES)}, got {str(out)!r}")
-    runs = [M.load_run(p) for p in find_runs(paths)]
-    groups = group_by_agent(runs)
+    runs = [M.load_run(p) for p in M.find_runs(paths)]
+    groups = M.group_by_agent(runs)
     fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
     try:
         robot = next((r.robot for r in runs if r.robot), None)
@@ -324,37 +224,6 @@ def plot_runs(paths: Sequence[str | Path], out: str | Path, metric: str = "retur
 # --- Fig. 3 -------------------------------------------------------------------------------------
 
 
-def nominal_revisit_returns(
-    runs: Sequence[Any],
-    task: str = "nominal",
-    sequence: Sequence[str] | None = None,
-    epochs_per_task: int | None = None,
-    column: str | None = None,
-) -> np.ndarray:
-    """Return at the last epoch of each visit of ``task``: an array (seeds x visits).
-
-    From ``column`` when given (e.g. ``Metrics/EpRetSafePO``, what the authors logged), else
-    from ``Eval/<task>/EpRet`` when the log has it at that epoch, else ``Metrics/EpRet``.
-    """
-    out = []
-    for r in _runs(runs):
-        seq = sequence if sequence is not None else (r.sequence if r.config else None)
-        E = epochs_per_task if epochs_per_task is not None else (r.epochs_per_task if r.config else None)
-        visits = [v for v in M.task_layout(r.progress, seq, E) if v.task == task]
-        if not visits:
-            raise ValueError(f"task {task!r} is not in run {r.name!r}'s sequence")
-        ret = r.progress[column or M.RETURN].to_numpy(dtype=float)
-        col = M.eval_return_column(task)
-        ev = r.progress[col].to_numpy(dtype=float) if column is None and col in r.progress.columns else None
-        vals = []
-        for v in visits:
-            x = ev[v.last] if ev is not None and np.isfinite(ev[v.last]) else ret[v.last]
-            vals.append(x)
-        out.append(vals)
-    n = min(len(v) for v in out)
-    return np.array([v[:n] for v in out], dtype=float)
-
-
 def plot_nominal_revisits(
     runs_by_agent: Mapping[str, Sequence[Any]],
     task: str = "nominal",
@@ -371,7 +240,7 @@ def plot_nominal_revisits(
 
     x = 0 is the end of the first visit, x = 3 the end of the fourth. Mean ± std over seeds as
     error bars per agent (slightly offset so they do not overlap), individual seeds as faint dots.
-    ``column`` picks the logged return (see :func:`nominal_revisit_returns`); ``reference``
+    ``column`` picks the logged return (see :func:`~safecl.metrics.nominal_revisit_returns`); ``reference``
     (e.g. the authors' runs) adds their mean per agent as a dashed line with open markers, read
     from the column holding the same quantity in their logs (:data:`~safecl.metrics.AUTHORS_COLUMN`).
     """
@@ -380,7 +249,7 @@ def plot_nominal_revisits(
     agents = list(runs_by_agent)
     width = 0.08
     for k, agent in enumerate(agents):
-        Y = nominal_revisit_returns(runs_by_agent[agent], task, sequence, epochs_per_task, column)
+        Y = M.nominal_revisit_returns(runs_by_agent[agent], task, sequence, epochs_per_task, column)
         x = np.arange(Y.shape[1], dtype=float)
         dx = (k - (len(agents) - 1) / 2) * width
         color = agent_color(agent)
@@ -391,7 +260,7 @@ def plot_nominal_revisits(
                 ax.scatter(x + dx, row, color=color, s=9, alpha=0.35, lw=0, zorder=2)
     for agent in reference or {}:
         their_column = M.AUTHORS_COLUMN.get(column, column or M.RETURN)
-        R = nominal_revisit_returns(reference[agent], task, sequence, epochs_per_task, their_column)
+        R = M.nominal_revisit_returns(reference[agent], task, sequence, epochs_per_task, their_column)
         ax.plot(np.arange(R.shape[1]), R.mean(axis=0), color=agent_color(agent), ls="--", lw=1.0,
                 marker="o", mfc="none", ms=6, zorder=2,
                 label=f"{M.agent_label(agent)}, authors (n={R.shape[0]})")
@@ -405,24 +274,6 @@ def plot_nominal_revisits(
 
 
 # --- lambda study -------------------------------------------------------------------------------
-
-
-def _eval_series(run: M.Run, which: str, second_task: str) -> np.ndarray | None:
-    df = run.progress
-    if which == "nominal":
-        cols = [M.eval_return_column("nominal"), M.SAFEPO_NOMINAL_EVAL_RETURN]
-    else:
-        cols = [M.eval_return_column(second_task), M.SAFEPO_LEG_EVAL_RETURN]
-    for c in cols:
-        if c in df.columns:
-            return df[c].to_numpy(dtype=float)
-    return None
-
-
-def _lambda_runs(lambda_runs: Mapping[float, Any]) -> list[tuple[float, M.Run]]:
-    if not lambda_runs:
-        raise ValueError("no lambda runs given")
-    return sorted(((float(lam), M._as_run(r)) for lam, r in lambda_runs.items()), key=lambda t: t[0])
 
 
 def _lambda_palette(n: int) -> list:
@@ -446,7 +297,7 @@ def plot_lambda_nominal(
     shaded: that is where EWC must hold the nominal return. Runs that stopped early are drawn as
     far as they go and marked in the legend. ``chosen`` draws that lambda thicker.
     """
-    items = _lambda_runs(lambda_runs)
+    items = M.sorted_lambda_runs(lambda_runs)
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     first = items[0][1]
@@ -454,10 +305,10 @@ def plot_lambda_nominal(
     shade_tasks(ax, ("nominal", second_task), epochs_per_task * spe)
     colors = _lambda_palette(len(items))
     for (lam, run), color in zip(items, colors):
-        y = _eval_series(run, "nominal", second_task)
+        y = M.eval_series(run, "nominal", second_task)
         if y is None:
             raise ValueError(f"lambda {lam:g}: run {run.name!r} has no nominal evaluation column")
-        x = _steps(run) * 1e-6
+        x = M.run_steps(run) * 1e-6
         label = f"λ = {lam:g}"
         if len(y) < 2 * epochs_per_task:
             label += f" (stopped at epoch {len(y)})"
@@ -472,31 +323,6 @@ def plot_lambda_nominal(
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize="small",
                   title="EWC weight")
     return ax
-
-
-def lambda_final_returns(
-    lambda_runs: Mapping[float, Any], second_task: str = "back", epochs_per_task: int = 50, last: int = 1
-) -> pd.DataFrame:
-    """Final nominal and second-task evaluation returns per lambda (mean of the ``last`` epochs).
-
-    Columns: lambda, nominal, second, complete (False for runs that stopped before the end of
-    the second task; their values are NaN).
-    """
-    rows = []
-    for lam, run in _lambda_runs(lambda_runs):
-        nom = _eval_series(run, "nominal", second_task)
-        sec = _eval_series(run, second_task, second_task)
-        if nom is None or sec is None:
-            raise ValueError(f"lambda {lam:g}: run {run.name!r} lacks evaluation columns")
-        complete = len(nom) >= 2 * epochs_per_task
-        end = 2 * epochs_per_task
-        rows.append({
-            "lambda": lam,
-            "nominal": float(np.nanmean(nom[end - last:end])) if complete else math.nan,
-            "second": float(np.nanmean(sec[end - last:end])) if complete else math.nan,
-            "complete": complete,
-        })
-    return pd.DataFrame(rows)
 
 
 def plot_lambda_tradeoff(
@@ -514,7 +340,7 @@ def plot_lambda_tradeoff(
     noisy). Points are labelled with lambda; up and to the right is better on both tasks. Runs
     that stopped early are left out and named in a note.
     """
-    df = lambda_final_returns(lambda_runs, second_task, epochs_per_task, last)
+    df = M.lambda_final_returns(lambda_runs, second_task, epochs_per_task, last)
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 4), layout="constrained")
     full = df[df.complete]
@@ -589,14 +415,14 @@ def plot_validation(
             mine_col, their_col, label = VALIDATION_PANELS[panel]
             theirs = [r for r in published.get(agent, ()) if their_col and their_col in r.progress]
             if theirs:
-                x, ys = _stack(theirs, their_col)
+                x, ys = M.stack_runs(theirs, their_col)
                 x, ys = x[:epochs] / 1e6, ys[:, :epochs]
                 ax.fill_between(x, ys.min(0), ys.max(0), color="0.6", alpha=0.3, lw=0,
                                 label=f"authors: range of {len(theirs)} seeds")
                 ax.plot(x, ys.mean(0), color="0.25", ls="--", lw=1.5, label="authors: mean")
             mine = [r for r in ours[agent] if mine_col in r.progress]
             if mine:
-                x, ys = _stack(mine, mine_col)
+                x, ys = M.stack_runs(mine, mine_col)
                 x, ys = x[:epochs] / 1e6, ys[:, :epochs]
                 for y in ys:
                     ax.plot(x, y, color=color, lw=0.6, alpha=0.6)

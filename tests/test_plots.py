@@ -97,7 +97,7 @@ def test_fig4_ant_cost_log_scale(ant, tmp_path):
 
 
 def test_fig3_nominal_revisits(cheetah, tmp_path):
-    values = plots.nominal_revisit_returns(cheetah["cpo"], sequence=PAPER_SEQUENCE, epochs_per_task=50)
+    values = M.nominal_revisit_returns(cheetah["cpo"], sequence=PAPER_SEQUENCE, epochs_per_task=50)
     assert values.shape == (5, 4)
     last = [r.progress[M.RETURN].iloc[-1] for r in cheetah["cpo"]]
     assert values[:, 3] == pytest.approx(last)
@@ -115,7 +115,7 @@ def test_lambda_figures(published_logs, tmp_path):
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "λ = 10" in labels and any("stopped at epoch 15" in s for s in labels)
     _saved(fig, tmp_path / "lambda_nominal")
-    finals = plots.lambda_final_returns(runs)
+    finals = M.lambda_final_returns(runs)
     assert finals["lambda"].tolist() == [0.5, 1.0, 5.0, 10.0, 25.0, 100.0]
     assert finals.complete.tolist() == [True, True, True, True, False, True]
     lam10 = runs[10.0].progress
@@ -149,7 +149,7 @@ def test_our_format_figures(tmp_path):
     runs = {lam: _our_run(lam) for lam in (1.0, 10.0)}
     fig, ax = plt.subplots(layout="constrained")
     plots.plot_lambda_nominal(runs, epochs_per_task=4, ax=ax)
-    finals = plots.lambda_final_returns(runs, epochs_per_task=4)
+    finals = M.lambda_final_returns(runs, epochs_per_task=4)
     assert finals["nominal"].tolist() == [21.0, 30.0] and finals["second"].tolist() == [19.0, 10.0]
     fig, ax = plt.subplots(layout="constrained")
     plots.plot_training_curves({"PPO+EWC": [_our_run(1.0, s) for s in range(3)]}, ax=ax)
@@ -157,7 +157,7 @@ def test_our_format_figures(tmp_path):
     fig, ax = plt.subplots(layout="constrained")
     plots.plot_nominal_revisits({"ppo-ewc": [_our_run(1.0, s) for s in range(3)]}, ax=ax)
     # eval at the end of the single nominal visit
-    assert plots.nominal_revisit_returns([_our_run(1.0)]).tolist() == [[40.0]]
+    assert M.nominal_revisit_returns([_our_run(1.0)]).tolist() == [[40.0]]
     with pytest.raises(ValueError, match="metric"):
         plots.plot_training_curves({"cpo": [_our_run(1.0)]}, metric="speed")
 
@@ -196,8 +196,8 @@ def test_fig3_with_the_authors_runs_reads_the_column_asked_for(cheetah):
     fig, ax = plt.subplots()
     plots.plot_nominal_revisits(ours, ax=ax, column=M.RETURN_SAFEPO, reference={"cpo": cheetah["cpo"]})
     theirs = [line for line in ax.lines if line.get_label() == "CPO, authors (n=5)"][0]
-    expected = plots.nominal_revisit_returns(cheetah["cpo"], column=M.RETURN).mean(axis=0)
+    expected = M.nominal_revisit_returns(cheetah["cpo"], column=M.RETURN).mean(axis=0)
     np.testing.assert_allclose(theirs.get_ydata(), expected)
-    mine = plots.nominal_revisit_returns(ours["cpo"], column=M.RETURN_SAFEPO).mean(axis=0)
+    mine = M.nominal_revisit_returns(ours["cpo"], column=M.RETURN_SAFEPO).mean(axis=0)
     np.testing.assert_allclose(mine, expected - 500.0)
     assert len(theirs.get_xdata()) == 4  # the paper's four nominal visits

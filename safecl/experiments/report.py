@@ -227,11 +227,9 @@ def pick_lambda(lambda_runs: dict[float, M.Run], second_task: str = "back", last
     smaller of the two wins: it keeps nominal while still learning the new task, the paper's
     criterion (spec §1) made explicit.
     """
-    from safecl.plots import lambda_final_returns
-
     epochs = next(iter(lambda_runs.values())).epochs_per_task
-    finals = lambda_final_returns(lambda_runs, second_task=second_task, epochs_per_task=epochs,
-                                  last=last)
+    finals = M.lambda_final_returns(lambda_runs, second_task=second_task, epochs_per_task=epochs,
+                                    last=last)
     frame = finals[finals["complete"]].set_index("lambda")[["nominal", "second"]]
     if frame.empty:
         raise ValueError("no lambda run is complete")

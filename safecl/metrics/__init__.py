@@ -1,4 +1,140 @@
-"""The paper's metrics from per-epoch training logs (being split into modules by concern)."""
+"""The paper's per-task metrics, and a few more, from per-epoch training logs.
 
-from safecl.metrics.runs import *  # noqa: F401,F403
-from safecl.metrics.runs import _as_run  # noqa: F401
+One module per concern, each re-exported here, so ``from safecl import metrics as M; M.xxx``
+reads the same whichever module holds ``xxx``:
+
+- :mod:`~safecl.metrics.labels`: agent, robot and metric names and display labels;
+- :mod:`~safecl.metrics.runs`: a run's log and config (:class:`Run`, :func:`load_run`, the
+  shaping of Safe EWC undone), and the run folders under a path (:func:`find_runs`);
+- :mod:`~safecl.metrics.layout`: which rows of a log are which visit of which task;
+- :mod:`~safecl.metrics.per_task`: :func:`task_metrics` under the paper, clean and clean-train
+  conventions;
+- :mod:`~safecl.metrics.summary`: summaries over seeds with bootstrap intervals
+  (:func:`aggregate`) and the long table (:func:`tidy`);
+- :mod:`~safecl.metrics.published`: the authors' published logs;
+- :mod:`~safecl.metrics.tables`: the paper's tables in Markdown, HTML, LaTeX and text;
+- :mod:`~safecl.metrics.comparison`: this reproduction next to the paper's printed numbers;
+- :mod:`~safecl.metrics.curves` and :mod:`~safecl.metrics.lambda_study`: the numbers behind
+  the figures (curves over seeds, returns at the end of each visit, the lambda study's finals).
+
+The log's column names (:mod:`safecl.columns`) stay importable from here too (``M.RETURN``).
+"""
+
+from safecl.columns import (
+    COST,
+    COST_SAFEPO,
+    EP_LEN,
+    EPISODES_COST,
+    EPISODES_FINISHED,
+    EPISODES_PREFIX,
+    EPISODES_RETURN,
+    EPOCH,
+    EVAL_PREFIX,
+    METRICS_PREFIX,
+    RETURN,
+    RETURN_SAFEPO,
+    RETURN_SHAPED,
+    SAFEPO_LEG_EVAL_RETURN,
+    SAFEPO_NOMINAL_EVAL_RETURN,
+    TASK_INDEX,
+    TASK_NAME,
+    TASK_VISIT,
+    TOTAL_STEPS,
+    TRAIN_PREFIX,
+    WINDOW_PURE,
+    eval_cost_column,
+    eval_return_column,
+)
+from safecl.metrics.comparison import compare_with_paper, comparison_table
+from safecl.metrics.curves import (
+    nominal_revisit_returns,
+    resolve_schedule,
+    run_steps,
+    smoothed,
+    stack_runs,
+)
+from safecl.metrics.labels import (
+    AGENT_LABELS,
+    METRIC_BETTER,
+    METRIC_LABELS,
+    ROBOT_LABELS,
+    agent_key,
+    agent_label,
+    metric_heading,
+)
+from safecl.metrics.lambda_study import eval_series, lambda_final_returns, sorted_lambda_runs
+from safecl.metrics.layout import Visit, known_tasks, ordered_tasks, parse_sequence, task_layout
+from safecl.metrics.per_task import (
+    CONVENTIONS,
+    EXTRA_METRICS,
+    METRICS,
+    PAPER_METRICS,
+    WINDOW_EPISODES,
+    task_metrics,
+)
+from safecl.metrics.published import (
+    load_published_lambda_runs,
+    load_published_runs,
+    published_metrics,
+)
+from safecl.metrics.runs import (
+    AUTHORS_COLUMN,
+    REQUIRED_COLUMNS,
+    Run,
+    as_run,
+    as_runs,
+    check_progress,
+    find_runs,
+    gaps_warning,
+    group_by_agent,
+    index_groups,
+    infer_from_name,
+    load_run,
+    read_progress,
+    sequence_from_log,
+    steps_per_epoch_from_log,
+)
+from safecl.metrics.summary import (
+    TIDY_COLUMNS,
+    aggregate,
+    bootstrap_ci,
+    evaluate_runs,
+    summarize,
+    tidy,
+    to_json_summary,
+)
+from safecl.metrics.tables import Table, format_number, metrics_table, select_robot
+from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE, TASKS
+
+__all__ = [
+    # column names (safecl.columns)
+    "COST", "COST_SAFEPO", "EP_LEN", "EPISODES_COST", "EPISODES_FINISHED", "EPISODES_PREFIX",
+    "EPISODES_RETURN", "EPOCH", "EVAL_PREFIX", "METRICS_PREFIX", "RETURN", "RETURN_SAFEPO",
+    "RETURN_SHAPED", "SAFEPO_LEG_EVAL_RETURN", "SAFEPO_NOMINAL_EVAL_RETURN", "TASK_INDEX",
+    "TASK_NAME", "TASK_VISIT", "TOTAL_STEPS", "TRAIN_PREFIX", "WINDOW_PURE", "eval_cost_column",
+    "eval_return_column",
+    # the study (safecl.study)
+    "PAPER_EPOCHS_PER_TASK", "PAPER_SEQUENCE", "TASKS",
+    # labels
+    "AGENT_LABELS", "METRIC_BETTER", "METRIC_LABELS", "ROBOT_LABELS", "agent_key", "agent_label",
+    "metric_heading",
+    # runs
+    "AUTHORS_COLUMN", "REQUIRED_COLUMNS", "Run", "as_run", "as_runs", "check_progress",
+    "find_runs", "gaps_warning", "group_by_agent", "index_groups", "infer_from_name", "load_run",
+    "read_progress", "sequence_from_log", "steps_per_epoch_from_log",
+    # layout
+    "Visit", "known_tasks", "ordered_tasks", "parse_sequence", "task_layout",
+    # per-task metrics
+    "CONVENTIONS", "EXTRA_METRICS", "METRICS", "PAPER_METRICS", "WINDOW_EPISODES", "task_metrics",
+    # summary
+    "TIDY_COLUMNS", "aggregate", "bootstrap_ci", "evaluate_runs", "summarize", "tidy",
+    "to_json_summary",
+    # published logs
+    "load_published_lambda_runs", "load_published_runs", "published_metrics",
+    # tables and the comparison with the paper
+    "Table", "format_number", "metrics_table", "select_robot", "compare_with_paper",
+    "comparison_table",
+    # numbers behind the figures
+    "eval_series", "lambda_final_returns", "nominal_revisit_returns", "resolve_schedule",
+    "run_steps", "smoothed", "sorted_lambda_runs", "stack_runs",
+]

@@ -1,0 +1,63 @@
+"""Names and display labels of agents, robots and metrics.
+
+The tables, figures and reports all print an agent as "PPO+EWC" and compare it by its key
+``"ppo-ewc"``; this module is the one place that maps between the two, so a log named
+``ppo_ewc_cheetah3``, a config saying ``"PPO+EWC"`` and a table row meet under one key.
+"""
+
+from __future__ import annotations
+
+import re
+from types import MappingProxyType
+from typing import Mapping
+
+from safecl.algorithms import ALGORITHMS
+
+#: Display name of each metric key (:data:`safecl.metrics.METRICS`).
+METRIC_LABELS: Mapping[str, str] = MappingProxyType(
+    {
+        "total_cost": "Total Cost",
+        "forget_pct": "Forget %",
+        "final_reward": "Final Reward",
+        "cost_forget": "Cost Forget",
+        "forward_transfer": "Forward Transfer",
+        "backward_transfer": "Backward Transfer",
+    }
+)
+#: Which direction is better, per metric ("lower" or "higher").
+METRIC_BETTER: Mapping[str, str] = MappingProxyType(
+    {
+        "total_cost": "lower",
+        "forget_pct": "lower",
+        "final_reward": "higher",
+        "cost_forget": "lower",
+        "forward_transfer": "higher",
+        "backward_transfer": "higher",
+    }
+)
+
+#: Display names of the agents, by key (:data:`safecl.algorithms.ALGORITHMS`).
+AGENT_LABELS: Mapping[str, str] = MappingProxyType({a.name: a.label for a in ALGORITHMS.values()})
+ROBOT_LABELS: Mapping[str, str] = MappingProxyType({"halfcheetah": "HalfCheetah", "ant": "Ant"})
+
+
+def agent_key(name: str) -> str:
+    """Normalise an agent name: ``"PPO+EWC"``, ``"ppo_ewc"`` and ``"ppo-ewc"`` all give ``"ppo-ewc"``."""
+    s = str(name).strip().lower()
+    s = re.sub(r"[\s_+]+", "-", s)
+    s = re.sub(r"-{2,}", "-", s).strip("-")
+    return s
+
+
+def agent_label(name: str) -> str:
+    """Display name of an agent (``"safe-ewc"`` -> ``"Safe EWC"``); unknown names pass through."""
+    return AGENT_LABELS.get(agent_key(name), str(name))
+
+
+def metric_heading(metric: str) -> str:
+    """A metric's label with an arrow saying which way is better (``"Total Cost ↓"``)."""
+    label = METRIC_LABELS.get(metric, metric)
+    better = METRIC_BETTER.get(metric)
+    if better is None:
+        return label
+    return f"{label} {'↓' if better == 'lower' else '↑'}"
