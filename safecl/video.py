@@ -38,7 +38,7 @@ class EpisodeRenderer:
     """
 
     def __init__(self, env, width: int = 480, height: int = 360) -> None:
-        from safecl.envs.render import CAMERAS, _gl_context
+        from safecl.envs.render import CAMERAS, gl_context
 
         base = env.unwrapped
         self.model, self.data = base.model, base.data
@@ -53,7 +53,7 @@ class EpisodeRenderer:
         self.camera.distance = placement["distance"]
         self.camera.azimuth = placement["azimuth"]
         self.camera.elevation = placement["elevation"]
-        self._context = _gl_context(self.width, self.height)
+        self._context = gl_context(self.width, self.height)
         self._context.make_current()
         self._scene = mujoco.MjvScene(self.model, maxgeom=1000)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(placement["shadows"])

@@ -83,7 +83,7 @@ def render_task(
     return image
 
 
-def _gl_context(width: int, height: int):
+def gl_context(width: int, height: int):
     """An OpenGL context of the backend in ``MUJOCO_GL``, read now rather than at import.
 
     ``mujoco.Renderer`` fixes its backend when ``mujoco`` is first imported; a program that
@@ -110,7 +110,7 @@ def _offscreen_frame(
     shadows: bool = True,
 ) -> np.ndarray:
     """Render one RGB frame of ``data`` seen by ``camera`` into an offscreen buffer."""
-    context = _gl_context(width, height)
+    context = gl_context(width, height)
     context.make_current()
     try:
         scene = mujoco.MjvScene(model, maxgeom=1000)
