@@ -13,17 +13,16 @@ task polls it after each epoch, checkpoints and returns, and the next ``safecl g
 
 from __future__ import annotations
 
-import signal
-import time
 from pathlib import Path
 from typing import Callable, Sequence
 
 from safecl.config import TrainConfig
-from safecl.experiments.backends import RunOutcome, format_status_table, live_row, lock_results
+from safecl.experiments.driver import RunOutcome, drive, lock_results
 from safecl.experiments.grid import RunSpec
-from safecl.runfolder import is_finished_run
 
 STOP_FILE = ".stop-requested"
+WAIT_SECONDS = 1.0
+"""How long :meth:`RayExecutor.wait` waits for a task to end."""
 INSTALL_HINT = "the ray backend needs Ray: pip install 'safecl[ray]' (or pip install -r requirements-ray.txt)"
 
 
@@ -65,68 +64,54 @@ def run_ray(
     results = Path(results).resolve()
     lock = lock_results(results)  # one driver per results folder
     try:
-        return _run_ray_locked(ray, specs, results, address, max_parallel, report, report_every,
-                               max_retries)
+        executor = RayExecutor(ray, results, address, max_retries)
+        try:
+            return drive(specs, results, executor, max_parallel, report, report_every)
+        finally:
+            executor.close()
     finally:
         lock.release()
 
 
-def _run_ray_locked(ray, specs: Sequence[RunSpec], results: Path, address: str | None,
-                    max_parallel: int | None, report: Callable[[str], None] | None,
-                    report_every: float, max_retries: int) -> list[RunOutcome]:
-    stop_file = results / STOP_FILE
-    stop_file.unlink(missing_ok=True)
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                 configure_logging=False)
-    remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_train_task)
+class RayExecutor:
+    """The :class:`~safecl.experiments.driver.Executor` of Ray tasks, one CPU each.
 
-    outcomes: dict[int, RunOutcome] = {}
-    todo: list[int] = []
-    for i, spec in enumerate(specs):
-        if is_finished_run(spec.folder(results)):
-            outcomes[i] = RunOutcome(spec, spec.folder(results), "cached")
-        else:
-            todo.append(i)
-    refs: dict = {}
-    interrupted = {"flag": False}
+    Connects to ``address`` (or starts a local Ray) unless Ray is already initialised, and
+    shuts down in :meth:`close` only what it started. Stopping writes the stop file every task
+    polls.
+    """
 
-    def on_signal(signum, frame):  # noqa: ARG001
-        interrupted["flag"] = True
-        stop_file.touch()
+    def __init__(self, ray, results: Path, address: str | None, max_retries: int) -> None:
+        self.ray = ray
+        self.stop_file = results / STOP_FILE
+        self.stop_file.unlink(missing_ok=True)
+        self.started_here = not ray.is_initialized()
+        if self.started_here:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                     configure_logging=False)
+        self.remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_train_task)
+        self.refs: dict = {}  # Ray object ref -> key
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    limit = max_parallel or len(todo) or 1
-    last_report = 0.0
-    try:
-        while todo or refs:
-            while todo and len(refs) < limit and not interrupted["flag"]:
-                i = todo.pop(0)
-                ref = remote.remote(specs[i].config.to_dict(), str(specs[i].folder(results)), str(stop_file))
-                refs[ref] = i
-            if interrupted["flag"]:
-                todo.clear()
-            ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0) if refs else ([], [])
-            for ref in ready:
-                i = refs.pop(ref)
-                try:
-                    state, message = ray.get(ref)
-                except Exception as exc:  # the task failed for good (after its retries)
-                    state, message = "failed", f"{type(exc).__name__}: {exc}"
-                outcomes[i] = RunOutcome(specs[i], specs[i].folder(results), state, message)
-            now = time.monotonic()
-            if report is not None and (now - last_report >= report_every or not (todo or refs)):
-                running = set(refs.values())
-                rows = [live_row(spec, spec.folder(results),
-                                 outcomes[i].state if i in outcomes else ("running" if i in running else "pending"))
-                        for i, spec in enumerate(specs)]
-                report(format_status_table(rows))
-                last_report = now
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-        stop_file.unlink(missing_ok=True)
-        if started_here:
-            ray.shutdown()
-    return [outcomes[i] for i in sorted(outcomes)]
+    def start(self, key: int, spec: RunSpec, folder: Path) -> None:
+        ref = self.remote.remote(spec.config.to_dict(), str(folder), str(self.stop_file))
+        self.refs[ref] = key
+
+    def wait(self, stopping: bool) -> list[tuple[int, str, str]]:  # noqa: ARG002
+        ready, _ = self.ray.wait(list(self.refs), num_returns=1, timeout=WAIT_SECONDS)
+        ended = []
+        for ref in ready:
+            key = self.refs.pop(ref)
+            try:
+                state, message = self.ray.get(ref)
+            except Exception as exc:  # the task failed for good (after its retries)
+                state, message = "failed", f"{type(exc).__name__}: {exc}"
+            ended.append((key, state, message))
+        return ended
+
+    def stop(self) -> None:
+        self.stop_file.touch()
+
+    def close(self) -> None:
+        self.stop_file.unlink(missing_ok=True)
+        if self.started_here:
+            self.ray.shutdown()

@@ -101,7 +101,7 @@ def test_sigterm_to_the_driver_then_rerun_equals_an_uninterrupted_grid(tmp_path)
 
 
 def test_a_worker_that_dies_without_a_word_is_reported_not_raised():
-    from safecl.experiments.backends import _collect
+    from safecl.experiments.local_backend import _collect
 
     class DeadProcess:
         exitcode = -signal.SIGKILL
