@@ -85,7 +85,7 @@ def test_bad_out_paths(tmp_path, capsys):
 @pytest.mark.slow
 def test_os_errors_are_one_line_naming_the_file(tmp_path, capsys, monkeypatch, error, text):
     """Root ignores permissions, so the OS error is injected where the folder is first written."""
-    import safecl.runfolder as rf
+    import safecl.runfolder.files as rf
 
     real = rf.atomic_write_bytes
 

@@ -1,0 +1,81 @@
+"""Run folders that cannot be corrupted: one writer, verified checkpoints, self-repairing states.
+
+A run folder (see :mod:`safecl.train`) holds ``config.json``, ``status.json``, ``progress.csv``
+and ``checkpoints/last.pt``. What guarantees it keeps, and how, is told beside the code that keeps
+it:
+
+- :mod:`.files`: one writer at a time (an ``flock`` the OS drops with its process) and atomic
+  writes, so a crash never leaves a stale lock or a half-written file;
+- :mod:`.checkpoint`: the checkpoint codec (format 2: the state with its SHA-256 and a copy of the
+  log; format 1 still read and upgraded);
+- :mod:`.opening`: :func:`open_run`, the checks a resume makes (config hash, checksum, status and
+  log against the checkpoint) and the repairs of stuck states; :func:`is_finished_run`, what a
+  grid may reuse;
+- :mod:`.progress`: ``progress.csv`` (:class:`ProgressLog`) and how much of a log is sound;
+- :mod:`.documents`: ``config.json`` (:func:`run_config_document`) and ``status.json``
+  (:func:`write_status`, :func:`run_status`);
+- :mod:`.errors`: the failures, each one line on the command line.
+
+Every public name is importable from ``safecl.runfolder`` itself; the submodules are how the code
+is read, not how it is imported.
+"""
+
+from __future__ import annotations
+
+from safecl.runfolder.checkpoint import (
+    CHECKPOINT_FORMAT,
+    Checkpoint,
+    arrays_to_tensors,
+    encode_checkpoint,
+    read_checkpoint,
+    tensors_to_arrays,
+    upgrade_legacy_checkpoint,
+)
+from safecl.runfolder.documents import (
+    config_from_document,
+    is_run_document,
+    load_run_config,
+    read_run_config,
+    read_status,
+    run_config_document,
+    run_status,
+    write_status,
+)
+from safecl.runfolder.errors import (
+    CorruptFileError,
+    RunBusyError,
+    RunFolderError,
+    SafeclError,
+    describe_os_error,
+)
+from safecl.runfolder.files import (
+    GRID_LOCK_NAME,
+    LOCK_NAME,
+    FolderLock,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_out_path,
+    lock_run_folder,
+    read_json_object,
+)
+from safecl.runfolder.opening import (
+    RUN_ENTRIES,
+    RUN_SUBFOLDERS,
+    OpenedRun,
+    clear_run_folder,
+    is_finished_run,
+    is_run_skeleton,
+    open_run,
+)
+from safecl.runfolder.progress import EPOCH_COLUMN, ProgressLog, read_log, split_log
+
+__all__ = [
+    "CHECKPOINT_FORMAT", "EPOCH_COLUMN", "GRID_LOCK_NAME", "LOCK_NAME", "RUN_ENTRIES",
+    "RUN_SUBFOLDERS", "Checkpoint", "CorruptFileError", "FolderLock", "OpenedRun", "ProgressLog",
+    "RunBusyError", "RunFolderError", "SafeclError", "arrays_to_tensors", "atomic_write_bytes",
+    "atomic_write_text", "check_out_path", "clear_run_folder", "config_from_document",
+    "describe_os_error", "encode_checkpoint", "is_finished_run", "is_run_document",
+    "is_run_skeleton", "load_run_config", "lock_run_folder", "open_run", "read_checkpoint",
+    "read_json_object", "read_log", "read_run_config", "read_status", "run_config_document",
+    "run_status", "split_log", "tensors_to_arrays", "upgrade_legacy_checkpoint", "write_status",
+]

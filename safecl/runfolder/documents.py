@@ -1,0 +1,119 @@
+"""A run folder's two documents: ``config.json`` (the run's config and where it ran) and
+``status.json`` (how far it got).
+
+``config.json`` stores the config's hash beside its fields, so a file edited by hand is refused
+(:func:`read_run_config`); :func:`load_run_config` reads it without that check.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from safecl.config import TrainConfig, config_hash
+from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT
+from safecl.runfolder.errors import CorruptFileError
+from safecl.runfolder.files import atomic_write_text, read_json_object
+
+
+def read_status(run_dir: str | Path) -> dict[str, Any]:
+    """``status.json`` of a run folder, ``{"state": "missing", "epoch": 0}`` when absent."""
+    path = Path(run_dir) / "status.json"
+    if not path.exists():
+        return {"state": "missing", "epoch": 0}
+    doc = read_json_object(path)
+    if doc.get("state") not in ("running", "finished", "failed") or not isinstance(doc.get("epoch"), int):
+        raise CorruptFileError(path, "is not a run status (needs a state and an integer epoch)")
+    return doc
+
+
+def run_status(run_dir: str | Path) -> dict[str, Any]:
+    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder.
+
+    A ``status.json`` that cannot be read raises :class:`~safecl.runfolder.CorruptFileError`.
+    """
+    return read_status(run_dir)
+
+
+def config_from_document(doc: dict, path: Path) -> TrainConfig:
+    """The :class:`TrainConfig` of a ``config.json`` document (extra keys are its annotations)."""
+    names = {f.name for f in fields(TrainConfig)}
+    try:
+        return TrainConfig.from_dict({k: v for k, v in doc.items() if k in names})
+    except (TypeError, ValueError) as exc:
+        raise CorruptFileError(path, f"does not hold a valid run config ({exc})") from None
+
+
+def read_run_config(run_dir: str | Path) -> TrainConfig:
+    """The config in ``config.json``, after checking that the file was not edited by hand."""
+    path = Path(run_dir) / "config.json"
+    doc = read_json_object(path)
+    cfg = config_from_document(doc, path)
+    stored = doc.get("config_hash")
+    if stored is not None and stored != config_hash(cfg):
+        raise CorruptFileError(
+            path, f"was edited after the run started (its fields hash to {config_hash(cfg)}, it "
+            f"records {stored})", "restore the original or start again with --overwrite")
+    return cfg
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import mujoco
+
+    import safecl
+
+    return {"python": platform.python_version(), "torch": torch.__version__,
+            "numpy": np.__version__, "gymnasium": gymnasium.__version__,
+            "mujoco": mujoco.__version__, "safecl": safecl.__version__}
+
+
+def run_config_document(cfg: TrainConfig) -> dict[str, Any]:
+    """The content of ``config.json``: the config plus what it implies and where it ran."""
+    return {
+        **cfg.to_dict(),
+        "schedule": {"tasks": list(cfg.tasks), "steps_per_task": cfg.steps_per_task},
+        "epochs_per_task": cfg.epochs_per_task,
+        "total_epochs": cfg.total_epochs,
+        "config_hash": config_hash(cfg),
+        "versions": _versions(),
+        "git_commit": _git_commit(),
+    }
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` stored in a run folder's ``config.json``."""
+    path = Path(run_dir) / "config.json"
+    return config_from_document(read_json_object(path), path)
+
+
+def is_run_document(path: Path) -> bool:
+    """True when ``path`` is a ``config.json`` written by :func:`safecl.train.train`."""
+    try:
+        doc = read_json_object(path)
+        config_from_document(doc, path)
+    except (OSError, CorruptFileError):
+        return False
+    return "config_hash" in doc
+
+
+def write_status(out: Path, state: str, epoch: int, total_epochs: int) -> None:
+    """Replace ``status.json``: the run's state, the epoch it reached and the checkpoint format."""
+    atomic_write_text(out / "status.json", json.dumps(
+        {"state": state, "epoch": epoch, "total_epochs": total_epochs, "format": CHECKPOINT_FORMAT}))

@@ -1,0 +1,253 @@
+"""Opening a run folder: the checks before a resume, and the repairs of stuck states.
+
+Before a resume, :func:`open_run` checks
+
+- ``config.json``: valid JSON, its fields make a config, and its stored ``config_hash`` matches
+  those fields (an edited ``config.json`` is refused);
+- the checkpoint: its checksum, and that its config hash is this run's (a checkpoint copied from
+  another seed or another config is refused);
+- ``status.json`` against the checkpoint: the status may lag the checkpoint (a crash between the
+  two writes; repaired), never lead it (an older checkpoint put back; refused);
+- ``progress.csv`` against the checkpoint: rows lost, cut mid-row, repeated or deleted are
+  restored from the checkpoint's copy; rows past the checkpoint are dropped (they are recomputed
+  identically).
+
+Stuck states repair themselves: a folder holding only the start of a run (``checkpoints/`` or a
+``.tmp`` file, no ``config.json``: killed or out of disk while being created) is started afresh,
+and a run whose final checkpoint was written but not its final status is marked finished.
+
+A format-1 checkpoint (:mod:`safecl.runfolder.checkpoint`) still resumes and its folder still
+counts as cached; finished folders are only read, never rewritten. :func:`clear_run_folder` is
+``--overwrite``, which deletes a run and nothing else.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
+from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT, read_checkpoint, upgrade_legacy_checkpoint
+from safecl.runfolder.documents import is_run_document, read_run_config, read_status, write_status
+from safecl.runfolder.errors import CorruptFileError, RunFolderError, _note
+from safecl.runfolder.files import LOCK_NAME, atomic_write_text
+from safecl.runfolder.progress import read_log
+
+RUN_SUBFOLDERS: dict[str, tuple[str, ...] | None] = {
+    "checkpoints": (".pt", ".tmp"), "policies": (".pt", ".tmp"), "tensorboard": None}
+"""A run's subfolders and the file endings they may hold (None: anything, e.g. event files)."""
+RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", LOCK_NAME, *RUN_SUBFOLDERS})
+"""What a run folder holds; ``--overwrite`` deletes these (and ``*.tmp`` files) and refuses a
+folder holding anything else. A new kind of file a run writes must be added here."""
+
+
+@dataclass
+class OpenedRun:
+    """What :func:`open_run` found: a finished run, or where training starts."""
+
+    finished: bool
+    start_epoch: int = 0
+    state: dict | None = None
+    log_lines: list[str] = field(default_factory=list)
+    """``progress.csv`` as it must read before the next epoch (header and ``start_epoch`` rows)."""
+
+
+def is_run_skeleton(out: str | Path) -> bool:
+    """Whether ``out`` holds only the start of a run (killed before ``config.json`` was written)."""
+    out = Path(out)
+    entries = [e for e in out.iterdir() if e.name != LOCK_NAME] if out.is_dir() else []
+    return bool(entries) and _is_skeleton(out, entries) or (out.is_dir() and not entries and
+                                                            (out / LOCK_NAME).exists())
+
+
+def _is_skeleton(out: Path, entries: list[Path]) -> bool:
+    """Only what the first moments of a run leave: ``checkpoints/`` without a checkpoint, tmp files."""
+    for entry in entries:
+        if entry.name in _TMP_NAMES and entry.is_file():
+            continue
+        if entry.name == "checkpoints" and entry.is_dir() and all(
+                e.name == "last.pt.tmp" for e in entry.iterdir()):
+            continue
+        return False
+    return True
+
+
+_TMP_NAMES = frozenset(f"{name}.tmp" for name in ("config.json", "status.json", "progress.csv"))
+"""The half-written files :func:`atomic_write_bytes` can leave in a run folder."""
+
+
+def _remove(entry: Path) -> None:
+    if entry.is_dir() and not entry.is_symlink():
+        for child in entry.iterdir():
+            _remove(child)
+        entry.rmdir()
+    else:
+        entry.unlink()
+
+
+def clear_run_folder(out: Path) -> None:
+    """Delete the run that ``out`` holds (``--overwrite``), refusing anything else.
+
+    Deleted only when every entry is a run's (:data:`RUN_ENTRIES`, ``*.tmp``) and ``config.json``
+    is a run document (or, damaged, sits beside a checkpoint); never the working directory or
+    one of its parents.
+    """
+    here = Path.cwd().resolve()
+    target = out.resolve()
+    if target == here or target in here.parents:
+        raise RunFolderError(f"{out} is the working directory or one of its parents; refusing to delete it")
+    entries = [e for e in out.iterdir() if e.name != LOCK_NAME]
+    if not entries or _is_skeleton(out, entries):
+        for entry in entries:
+            _remove(entry)
+        return
+    foreign = sorted(e.name for e in entries if e.name not in RUN_ENTRIES and not e.name.endswith(".tmp"))
+    for sub, endings in RUN_SUBFOLDERS.items():
+        if (out / sub).is_dir() and endings is not None:
+            foreign += sorted(f"{sub}/{e.name}" for e in (out / sub).iterdir()
+                              if not (e.is_file() and e.name.endswith(endings)))
+    ckpt_dir = out / "checkpoints"
+    # a run: its config.json is safecl's, or (config.json damaged) it holds a run's checkpoint
+    if not (is_run_document(out / "config.json") or (
+            not foreign and (out / "config.json").exists() and (ckpt_dir / "last.pt").exists())):
+        raise RunFolderError(f"{out} is not a run folder (no config.json written by safecl); "
+                             "refusing to delete it")
+    if foreign:
+        raise RunFolderError(f"{out} holds files that are not part of a run ({', '.join(foreign)}); "
+                             "move them away before --overwrite")
+    for entry in entries:
+        _remove(entry)
+
+
+def _start_new(cfg: TrainConfig, out: Path, document: Callable[[TrainConfig], dict]) -> OpenedRun:
+    atomic_write_text(out / "config.json", json.dumps(document(cfg), indent=2))
+    (out / "checkpoints").mkdir(exist_ok=True)
+    return OpenedRun(finished=False)
+
+
+def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
+             document: Callable[[TrainConfig], dict]) -> OpenedRun:
+    """Check, repair and prepare the locked run folder ``out`` for ``cfg`` (see the module doc).
+
+    Raises :class:`RunFolderError` (with the way out) when the folder must not be used, and
+    :class:`CorruptFileError` naming the file that cannot be trusted.
+    """
+    entries = [e for e in out.iterdir() if e.name != LOCK_NAME]
+    if entries and _is_skeleton(out, entries):
+        for entry in entries:  # killed (or out of disk) while the folder was being created
+            _remove(entry)
+        entries = []
+    if entries and overwrite:
+        clear_run_folder(out)
+        entries = []
+    if not entries:
+        return _start_new(cfg, out, document)
+    if not (out / "config.json").exists():
+        raise RunFolderError(f"{out} is not empty and holds no run (no config.json); choose another --out")
+    existing = read_run_config(out)
+    diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
+    if any(k not in SPEED_FIELDS for k in diff):  # speed fields may differ (same maths)
+        raise RunFolderError(
+            f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it")
+    total = cfg.total_epochs
+    ckpt_path = out / "checkpoints" / "last.pt"
+    ckpt = read_checkpoint(ckpt_path) if ckpt_path.exists() else None
+    if ckpt is not None and ckpt.state.get("config_hash") != config_hash(cfg):
+        raise RunFolderError(
+            f"{ckpt_path} belongs to another run (config hash {ckpt.state.get('config_hash')}, this "
+            f"run's is {config_hash(cfg)}); put back this run's checkpoint or start again with --overwrite")
+    if ckpt is not None and not 0 < ckpt.epoch <= total:
+        raise CorruptFileError(ckpt_path, f"is at epoch {ckpt.epoch}, outside 1..{total}",
+                               "start again with --overwrite")
+    try:
+        status = read_status(out)
+    except CorruptFileError as exc:
+        if ckpt is None:
+            raise
+        _note(f"{exc}; rebuilt it from the checkpoint")
+        status = {"state": "missing", "epoch": 0}
+    ckpt_epoch = ckpt.epoch if ckpt is not None else 0
+    if status["epoch"] > ckpt_epoch and not (ckpt is None and status["state"] == "finished"):
+        where = f"the checkpoint is at epoch {ckpt_epoch}" if ckpt else f"{ckpt_path} is missing"
+        raise RunFolderError(
+            f"{out}: status.json says epoch {status['epoch']} but {where}; put back the run's "
+            "checkpoint or start again with --overwrite")
+
+    log_path = out / "progress.csv"
+    try:
+        disk_lines, disk_good = read_log(log_path)
+    except CorruptFileError:
+        if ckpt is None or ckpt.log_text is None:
+            raise
+        disk_lines, disk_good = [], 0  # garbage: restored from the checkpoint's copy below
+    finished = ckpt_epoch == total
+    if ckpt is None and status["state"] == "finished":
+        # a finished run whose checkpoint is gone (e.g. the committed results): its log is the run
+        if disk_good != total:
+            raise RunFolderError(
+                f"{out}: status.json says finished but {log_path} has {disk_good} of {total} rows and "
+                "there is no checkpoint to restore them from; start again with --overwrite")
+        finished = True
+    if not resume:
+        if finished:
+            raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")
+        raise RunFolderError(
+            f"{out} holds an unfinished run of this config (epoch {ckpt_epoch}); use --resume to "
+            "continue it or --overwrite to start again")
+
+    # resume: bring the log and the status in line with the checkpoint
+    if ckpt is None:
+        log_lines = disk_lines if finished else []
+    elif ckpt.log_text is not None:
+        log_lines = ckpt.log_text.splitlines(keepends=True)
+        if disk_lines[: ckpt_epoch + 1] != log_lines:
+            _note(f"{log_path} did not match the checkpoint (it had {disk_good} good rows, the "
+                  f"checkpoint is at epoch {ckpt_epoch}); restored its rows from the checkpoint")
+    elif disk_good < ckpt_epoch:
+        raise RunFolderError(
+            f"{log_path} has {disk_good} complete rows but the checkpoint is at epoch {ckpt_epoch} "
+            "and, written before checkpoints kept a copy of the log, cannot restore them; start "
+            "again with --overwrite")
+    else:
+        log_lines = disk_lines[: ckpt_epoch + 1]
+        ckpt = upgrade_legacy_checkpoint(ckpt, log_lines)
+        _note(f"upgraded {ckpt_path} to checkpoint format {CHECKPOINT_FORMAT} "
+              "(checksummed, with a copy of the log)")
+    if ckpt is not None:
+        want = "finished" if finished else ("failed" if status["state"] == "failed" else "running")
+        if status["state"] != want or status["epoch"] != ckpt_epoch:
+            # the checkpoint was written, the status after it was not (or was damaged)
+            write_status(out, want, ckpt_epoch, total)
+            if finished:
+                _note(f"{out}: the final checkpoint was written but not the final status; "
+                      "marked finished")
+    if finished:
+        if disk_lines != log_lines:
+            atomic_write_text(log_path, "".join(log_lines))
+        return OpenedRun(finished=True, start_epoch=total, log_lines=log_lines)
+    (out / "checkpoints").mkdir(exist_ok=True)  # killed between config.json and this folder
+    return OpenedRun(finished=False, start_epoch=ckpt_epoch,
+                     state=ckpt.state if ckpt is not None else None, log_lines=log_lines)
+
+
+def is_finished_run(run_dir: str | Path) -> bool:
+    """Whether a run folder is a finished run the grid may reuse as cached.
+
+    Its status says finished and its ``progress.csv`` holds every epoch, in order; anything else
+    (a damaged log, an unreadable status) is not cached, so the grid resumes it and the resume
+    repairs it or says what is wrong.
+    """
+    try:
+        status = read_status(run_dir)
+    except (CorruptFileError, OSError):
+        return False
+    if status["state"] != "finished":
+        return False
+    try:
+        lines, good = read_log(Path(run_dir) / "progress.csv")
+    except (CorruptFileError, OSError):
+        return False
+    total = status.get("total_epochs", status["epoch"])
+    return good == total == status["epoch"] and len(lines) == total + 1
