@@ -140,7 +140,7 @@ def _logs_folder(folder: str | Path) -> Path:
 
 def candidates(explicit: str | Path | None = None) -> list[tuple[str, Path]]:
     """The places looked in, in order, as ``(what, folder)``; see the module docstring."""
-    from safecl.experiments.report import project_root
+    from safecl.paths import project_root
 
     out = []
     if explicit:

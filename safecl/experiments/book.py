@@ -29,7 +29,7 @@ from safecl.config import PROFILES
 from safecl.experiments import parameters as P
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
-from safecl.experiments.report import project_root
+from safecl.paths import project_root
 from safecl.study import ROBOTS
 
 

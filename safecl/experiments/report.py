@@ -20,15 +20,7 @@ from safecl import metrics as M
 from safecl.config import TrainConfig
 from safecl.experiments.backends import run_grid, summarize
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
-
-
-def project_root() -> Path:
-    """The repository root: the folder holding ``_config.yml`` above this package."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / "_config.yml").exists() and (parent / "safecl").is_dir():
-            return parent
-    return Path.cwd()
+from safecl.paths import project_root
 
 
 def default_results_dir(profile: str) -> Path:
