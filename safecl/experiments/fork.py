@@ -43,8 +43,8 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
     source, target = Path(source), Path(target)
     old = read_run_config(source)
     ignored = {*SPEED_FIELDS, *LOGGING_FIELDS}
-    changed = sorted(k for k, v in cfg.to_dict().items()
-                     if k not in ignored and old.to_dict()[k] != v)
+    before = old.to_dict()
+    changed = sorted(k for k, v in cfg.to_dict().items() if k not in ignored and before[k] != v)
     if not changed:
         raise ValueError(f"{source} already is a run of this config: nothing to fork")
     if not set(changed) <= set(INERT_IN_FIRST_VISIT):
