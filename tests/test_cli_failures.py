@@ -196,8 +196,12 @@ def test_a_signal_checkpoints_at_the_next_epoch_and_resume_matches(tmp_path, sig
 
 @pytest.mark.slow
 def test_two_writers_on_one_run_the_second_is_refused(tmp_path):
-    """A `train` in progress, then `train --resume` and `--overwrite` on the same folder."""
-    extra = ["--set", "steps_per_task=4000"]
+    """A `train` in progress, then `train --resume` and `--overwrite` on the same folder.
+
+    The first run is far longer than the test needs (it must still hold the lock when the second
+    command has imported torch, however fast the machine), so the test stops it with SIGTERM and
+    checks that its log is intact."""
+    extra = ["--set", "steps_per_task=400000"]
     cmd = [sys.executable, "-m", "safecl.cli", "train", *SMALL, *extra, "--out", str(tmp_path / "r")]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
@@ -205,9 +209,14 @@ def test_two_writers_on_one_run_the_second_is_refused(tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= 2):
         time.sleep(0.05)
-    for flag in ("--resume", "--overwrite"):
-        second = subprocess.run([*cmd, flag], env=env, capture_output=True, text=True, timeout=120)
-        assert second.returncode == 2 and f"pid {first.pid}" in second.stderr, second.stderr
-    assert first.wait(timeout=300) == 0, first.stderr.read()
+    try:
+        for flag in ("--resume", "--overwrite"):
+            second = subprocess.run([*cmd, flag], env=env, capture_output=True, text=True, timeout=120)
+            assert first.poll() is None, "the first run ended before the second was refused"
+            assert second.returncode == 2 and f"pid {first.pid}" in second.stderr, second.stderr
+    finally:
+        first.send_signal(signal.SIGTERM)
+        code = first.wait(timeout=300)
+    assert code == 128 + signal.SIGTERM, first.stderr.read()
     epochs = pd.read_csv(log)["Train/Epoch"].tolist()
-    assert epochs == list(range(1, 21))
+    assert epochs == list(range(1, len(epochs) + 1)) and len(epochs) >= 1
