@@ -7,6 +7,8 @@ reads the same whichever module holds ``xxx``:
 - :mod:`~safecl.metrics.runs`: a run's log and config (:class:`Run`, :func:`load_run`, the
   shaping of Safe EWC undone), and the run folders under a path (:func:`find_runs`);
 - :mod:`~safecl.metrics.layout`: which rows of a log are which visit of which task;
+- :mod:`~safecl.metrics.definitions`: every metric, defined once (:data:`METRIC_DEFINITIONS`;
+  add a metric there);
 - :mod:`~safecl.metrics.per_task`: :func:`task_metrics` under the paper, clean and clean-train
   conventions;
 - :mod:`~safecl.metrics.summary`: summaries over seeds with bootstrap intervals
@@ -53,6 +55,7 @@ from safecl.metrics.curves import (
     smoothed,
     stack_runs,
 )
+from safecl.metrics.definitions import METRIC_DEFINITIONS, METRIC_REGISTRY, Metric, Readings
 from safecl.metrics.labels import (
     AGENT_LABELS,
     METRIC_BETTER,
@@ -124,6 +127,8 @@ __all__ = [
     "read_progress", "sequence_from_log", "steps_per_epoch_from_log",
     # layout
     "Visit", "known_tasks", "ordered_tasks", "parse_sequence", "task_layout",
+    # metric definitions
+    "METRIC_DEFINITIONS", "METRIC_REGISTRY", "Metric", "Readings",
     # per-task metrics
     "CONVENTIONS", "EXTRA_METRICS", "METRICS", "PAPER_METRICS", "WINDOW_EPISODES", "task_metrics",
     # summary

@@ -12,29 +12,12 @@ from types import MappingProxyType
 from typing import Mapping
 
 from safecl.algorithms import ALGORITHMS
+from safecl.metrics.definitions import METRIC_DEFINITIONS
 
-#: Display name of each metric key (:data:`safecl.metrics.METRICS`).
-METRIC_LABELS: Mapping[str, str] = MappingProxyType(
-    {
-        "total_cost": "Total Cost",
-        "forget_pct": "Forget %",
-        "final_reward": "Final Reward",
-        "cost_forget": "Cost Forget",
-        "forward_transfer": "Forward Transfer",
-        "backward_transfer": "Backward Transfer",
-    }
-)
+#: Display name of each metric key (:data:`safecl.metrics.definitions.METRIC_DEFINITIONS`).
+METRIC_LABELS: Mapping[str, str] = MappingProxyType({m.key: m.label for m in METRIC_DEFINITIONS})
 #: Which direction is better, per metric ("lower" or "higher").
-METRIC_BETTER: Mapping[str, str] = MappingProxyType(
-    {
-        "total_cost": "lower",
-        "forget_pct": "lower",
-        "final_reward": "higher",
-        "cost_forget": "lower",
-        "forward_transfer": "higher",
-        "backward_transfer": "higher",
-    }
-)
+METRIC_BETTER: Mapping[str, str] = MappingProxyType({m.key: m.better for m in METRIC_DEFINITIONS})
 
 #: Display names of the agents, by key (:data:`safecl.algorithms.ALGORITHMS`).
 AGENT_LABELS: Mapping[str, str] = MappingProxyType({a.name: a.label for a in ALGORITHMS.values()})

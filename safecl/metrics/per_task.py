@@ -1,18 +1,10 @@
 """The per-task metrics of one run under the three conventions (paper, clean, clean-train).
 
-Per task (nominal, back, front) a log gives, under one of the conventions (see
-:func:`task_metrics` for the formulas):
-
-=================  ==================================================================  =======
-key                metric                                                              better
-=================  ==================================================================  =======
-total_cost         Total Cost: cost summed over a visit's epochs, averaged over visits  lower
-forget_pct         Task Forget Percentage, 100 (final - immediate) / |final|            lower
-final_reward       Final Task Reward: return at the end of the task's last visit        higher
-cost_forget        Cost Forget: rise of the episode cost on returning to the task       lower
-forward_transfer   revisit's mean return minus the first visit's, epoch by epoch        higher
-backward_transfer  return at the end of the run minus return at the end of 1st visit    higher
-=================  ==================================================================  =======
+The metrics themselves (Total Cost, Forget %, Final Reward and those beyond the paper) are
+defined once in :mod:`safecl.metrics.definitions`, as functions of a few numbers read at a
+task's visit boundaries. This module reads those numbers, a
+:class:`~safecl.metrics.definitions.Readings` per task, from a log under one of three
+conventions (see :func:`task_metrics` for the rows each one reads).
 
 The ``paper`` convention reproduces the published analysis row for row (its reading rows
 drift from the visit boundaries); ``clean`` and ``clean-train`` read each number at the visit
@@ -23,7 +15,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -42,6 +34,7 @@ from safecl.columns import (
     eval_cost_column,
     eval_return_column,
 )
+from safecl.metrics.definitions import METRIC_DEFINITIONS, Readings, compute_metrics, nanmean
 from safecl.metrics.layout import Visit, ordered_tasks, task_layout
 from safecl.metrics.runs import Run, as_run, steps_per_epoch_from_log
 
@@ -50,24 +43,13 @@ WINDOW_EPISODES = 20
 
 #: The ways :func:`task_metrics` can read a log (see its docstring).
 CONVENTIONS = ("paper", "clean", "clean-train")
+#: Every metric key :func:`task_metrics` returns (:data:`~safecl.metrics.definitions.METRIC_DEFINITIONS`).
+METRICS = tuple(m.key for m in METRIC_DEFINITIONS)
 PAPER_METRICS = _paper.PAPER_METRICS
-EXTRA_METRICS = ("cost_forget", "forward_transfer", "backward_transfer")
-#: Every metric key :func:`task_metrics` returns, the paper's first.
-METRICS = PAPER_METRICS + EXTRA_METRICS
-
-
-def _nanmean(values: Iterable[float]) -> float:
-    arr = np.asarray(list(values), dtype=float)
-    arr = arr[~np.isnan(arr)]
-    return float(arr.mean()) if len(arr) else math.nan
-
-
-def _rel_drop(final: float, immediate: float) -> float:
-    if math.isnan(final) or math.isnan(immediate):
-        return math.nan
-    if final == 0:
-        return math.nan if immediate == 0 else math.copysign(math.inf, -immediate)
-    return (final - immediate) / abs(final)
+#: The metrics beyond the paper's three.
+EXTRA_METRICS = tuple(k for k in METRICS if k not in PAPER_METRICS)
+if METRICS[: len(PAPER_METRICS)] != PAPER_METRICS:
+    raise ImportError("METRIC_DEFINITIONS must start with the paper's metrics, in its order")
 
 
 def _pure_mask(df: pd.DataFrame, visits: list[Visit], steps_per_epoch: int | None, window: int) -> np.ndarray:
@@ -100,7 +82,7 @@ def _pure_mask(df: pd.DataFrame, visits: list[Visit], steps_per_epoch: int | Non
     return pure
 
 
-def _paper_task(ret: np.ndarray, cost: np.ndarray, visits: list[Visit]) -> dict[str, float]:
+def _paper_readings(ret: np.ndarray, cost: np.ndarray, visits: list[Visit]) -> Readings:
     lengths = {v.stop - v.start for v in visits}
     if len(lengths) != 1:
         raise ValueError("the paper convention needs visits of equal length (epochs_per_task)")
@@ -113,23 +95,19 @@ def _paper_task(ret: np.ndarray, cost: np.ndarray, visits: list[Visit]) -> dict[
             f"the paper convention's row (E+1)*(i+1) runs past the log for E = {E} epochs per "
             f"task and {n} visits; use convention='clean'"
         )
-    total_cost = float(np.mean([C[j * E : (j + 1) * E].sum() for j in range(n)]))
-    finals = [R[(E - 1) * (i + 1)] for i in range(n - 1)]
-    imms = [R[(E + 1) * (i + 1)] for i in range(n - 1)]
-    cfinals = [C[(E - 1) * (i + 1)] for i in range(n - 1)]
-    cimms = [C[(E + 1) * (i + 1)] for i in range(n - 1)]
-    final_reward = float(R[(E - 1) * n])
-    first = R[:E]
-    return {
-        "total_cost": total_cost,
-        "forget_pct": 100.0 * _nanmean(_rel_drop(f, i) for f, i in zip(finals, imms)),
-        "final_reward": final_reward,
-        "cost_forget": _nanmean(i - f for f, i in zip(cfinals, cimms)),
-        "forward_transfer": _nanmean(
-            float(np.mean(R[j * E : (j + 1) * E] - first)) for j in range(1, n)
-        ),
-        "backward_transfer": final_reward - float(R[E - 1]) if n > 1 else math.nan,
-    }
+    revisits = range(n - 1)
+    final = float(R[(E - 1) * n])
+    return Readings(
+        visit_costs=tuple(float(C[j * E : (j + 1) * E].sum()) for j in range(n)),
+        left=tuple(float(R[(E - 1) * (i + 1)]) for i in revisits),
+        returned=tuple(float(R[(E + 1) * (i + 1)]) for i in revisits),
+        cost_left=tuple(float(C[(E - 1) * (i + 1)]) for i in revisits),
+        cost_returned=tuple(float(C[(E + 1) * (i + 1)]) for i in revisits),
+        transfer=tuple(float(np.mean(R[j * E : (j + 1) * E] - R[:E])) for j in range(1, n)),
+        final=final,
+        first_final=float(R[E - 1]),
+        end_of_run=final if n > 1 else math.nan,
+    )
 
 
 def _auc_difference(series: np.ndarray, first: Visit, other: Visit) -> float:
@@ -148,59 +126,57 @@ def _last_finite(series: np.ndarray, lo: int, hi: int) -> float:
     return math.nan
 
 
-def _clean_task(
+def _clean_readings(
     df: pd.DataFrame, visits: list[Visit], all_visits: list[Visit], pure: np.ndarray, use_eval: bool
-) -> dict[str, float]:
+) -> Readings:
     task = visits[0].task
     ret = df[RETURN].to_numpy(dtype=float)
     cost = df[COST].to_numpy(dtype=float)
     pure_ret = np.where(pure, ret, np.nan)
     pure_cost = np.where(pure, cost, np.nan)
 
-    # Total Cost: per visit, (epochs in the visit) x (mean per-epoch episode cost), averaged.
+    # Cost of a visit: (epochs in the visit) x (mean per-epoch episode cost).
     if EPISODES_COST in df.columns:
         epoch_cost = df[EPISODES_COST].to_numpy(dtype=float)
     else:
         epoch_cost = pure_cost
-    per_visit = []
-    for v in visits:
-        seg = epoch_cost[v.start : v.stop]
-        per_visit.append((v.stop - v.start) * _nanmean(seg))
-    total_cost = _nanmean(per_visit)
+    visit_costs = tuple((v.stop - v.start) * nanmean(epoch_cost[v.start : v.stop]) for v in visits)
 
     if use_eval:
         eret = df[eval_return_column(task)].to_numpy(dtype=float)
         ecol = eval_cost_column(task)
         ecost = df[ecol].to_numpy(dtype=float) if ecol in df.columns else None
         finals = [_last_finite(eret, v.start, v.stop) for v in visits]
-        # immediate: the latest evaluation after the previous visit ended and before the revisit
-        imms = [
+        # returned: the latest evaluation after the previous visit ended and before the revisit
+        returned = [
             _last_finite(eret, prev.stop, v.start) for prev, v in zip(visits[:-1], visits[1:])
         ]
         if ecost is not None:
-            cfin = [_last_finite(ecost, v.start, v.stop) for v in visits[:-1]]
-            cimm = [_last_finite(ecost, p.stop, v.start) for p, v in zip(visits[:-1], visits[1:])]
+            cost_left = [_last_finite(ecost, v.start, v.stop) for v in visits[:-1]]
+            cost_returned = [_last_finite(ecost, p.stop, v.start) for p, v in zip(visits[:-1], visits[1:])]
         else:
-            cfin = [pure_cost[v.last] for v in visits[:-1]]
-            cimm = [_first_finite(pure_cost, v.start, v.stop) for v in visits[1:]]
+            cost_left = [pure_cost[v.last] for v in visits[:-1]]
+            cost_returned = [_first_finite(pure_cost, v.start, v.stop) for v in visits[1:]]
         auc_series = eret
         end_of_run = _last_finite(eret, 0, all_visits[-1].stop)
-        bwt = end_of_run - finals[0]
     else:
         finals = [pure_ret[v.last] for v in visits]
-        imms = [_first_finite(pure_ret, v.start, v.stop) for v in visits[1:]]
-        cfin = [pure_cost[v.last] for v in visits[:-1]]
-        cimm = [_first_finite(pure_cost, v.start, v.stop) for v in visits[1:]]
+        returned = [_first_finite(pure_ret, v.start, v.stop) for v in visits[1:]]
+        cost_left = [pure_cost[v.last] for v in visits[:-1]]
+        cost_returned = [_first_finite(pure_cost, v.start, v.stop) for v in visits[1:]]
         auc_series = df[EPISODES_RETURN].to_numpy(dtype=float) if EPISODES_RETURN in df.columns else pure_ret
-        bwt = finals[-1] - finals[0] if len(visits) > 1 else math.nan
-    return {
-        "total_cost": total_cost,
-        "forget_pct": 100.0 * _nanmean(_rel_drop(f, i) for f, i in zip(finals[:-1], imms)),
-        "final_reward": float(finals[-1]),
-        "cost_forget": _nanmean(i - f for f, i in zip(cfin, cimm)),
-        "forward_transfer": _nanmean(_auc_difference(auc_series, visits[0], v) for v in visits[1:]),
-        "backward_transfer": float(bwt),
-    }
+        end_of_run = finals[-1] if len(visits) > 1 else math.nan
+    return Readings(
+        visit_costs=visit_costs,
+        left=tuple(float(x) for x in finals[:-1]),
+        returned=tuple(float(x) for x in returned),
+        cost_left=tuple(float(x) for x in cost_left),
+        cost_returned=tuple(float(x) for x in cost_returned),
+        transfer=tuple(_auc_difference(auc_series, visits[0], v) for v in visits[1:]),
+        final=float(finals[-1]),
+        first_final=float(finals[0]),
+        end_of_run=float(end_of_run),
+    )
 
 
 def _first_finite(series: np.ndarray, lo: int, hi: int) -> float:
@@ -273,7 +249,8 @@ def task_metrics(
     - Total Cost stays the training cost (the cost paid while learning).
     Tasks without evaluation columns fall back to ``clean-train``.
 
-    Beyond the paper (all conventions, same final/immediate epochs as above):
+    Beyond the paper (defined in :mod:`safecl.metrics.definitions`; read in every convention at
+    the same epochs as above):
 
     - ``cost_forget``: mean over revisits of (immediate cost - final cost), in cost units per
       episode; the safety analogue of forgetting (positive: the agent is less safe on returning).
@@ -312,7 +289,7 @@ def task_metrics(
         ret = df[ret_col].to_numpy(dtype=float)
         cost = df[cost_col].to_numpy(dtype=float)
         for t in tasks:
-            out[t] = _paper_task(ret, cost, [v for v in visits if v.task == t])
+            out[t] = compute_metrics(_paper_readings(ret, cost, [v for v in visits if v.task == t]))
         return out
     spe = steps_per_epoch or (run.steps_per_epoch if run.config else None) or steps_per_epoch_from_log(df)
     pure = _pure_mask(df, visits, spe, window)
@@ -320,5 +297,5 @@ def task_metrics(
     for t in tasks:
         mine = [v for v in visits if v.task == t]
         use_eval = convention == "clean" and _has_eval(df, t, rows)
-        out[t] = _clean_task(df, mine, visits, pure, use_eval)
+        out[t] = compute_metrics(_clean_readings(df, mine, visits, pure, use_eval))
     return out
