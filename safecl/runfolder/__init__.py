@@ -11,6 +11,8 @@ it:
 - :mod:`.opening`: :func:`open_run`, the checks a resume makes (config hash, checksum, status and
   log against the checkpoint) and the repairs of stuck states; :func:`is_finished_run`, what a
   grid may reuse;
+- :mod:`.contents`: what a run folder may hold, and ``--overwrite``'s deleting of a run and
+  nothing else;
 - :mod:`.progress`: ``progress.csv`` (:class:`ProgressLog`) and how much of a log is sound;
 - :mod:`.documents`: ``config.json`` (:func:`run_config_document`) and ``status.json``
   (:func:`write_status`, :func:`run_status`);
@@ -58,24 +60,24 @@ from safecl.runfolder.files import (
     lock_run_folder,
     read_json_object,
 )
-from safecl.runfolder.opening import (
+from safecl.runfolder.contents import (
     RUN_ENTRIES,
     RUN_SUBFOLDERS,
-    OpenedRun,
     clear_run_folder,
-    is_finished_run,
+    clear_run_skeleton,
     is_run_skeleton,
-    open_run,
 )
+from safecl.runfolder.opening import OpenedRun, is_finished_run, open_run
 from safecl.runfolder.progress import EPOCH_COLUMN, ProgressLog, read_log, split_log
 
 __all__ = [
     "CHECKPOINT_FORMAT", "EPOCH_COLUMN", "GRID_LOCK_NAME", "LOCK_NAME", "RUN_ENTRIES",
     "RUN_SUBFOLDERS", "Checkpoint", "CorruptFileError", "FolderLock", "OpenedRun", "ProgressLog",
     "RunBusyError", "RunFolderError", "SafeclError", "arrays_to_tensors", "atomic_write_bytes",
-    "atomic_write_text", "check_out_path", "clear_run_folder", "config_from_document",
-    "describe_os_error", "encode_checkpoint", "is_finished_run", "is_run_document",
-    "is_run_skeleton", "load_run_config", "lock_run_folder", "open_run", "read_checkpoint",
-    "read_json_object", "read_log", "read_run_config", "read_status", "run_config_document",
-    "run_status", "split_log", "tensors_to_arrays", "upgrade_legacy_checkpoint", "write_status",
+    "atomic_write_text", "check_out_path", "clear_run_folder", "clear_run_skeleton",
+    "config_from_document", "describe_os_error", "encode_checkpoint", "is_finished_run",
+    "is_run_document", "is_run_skeleton", "load_run_config", "lock_run_folder", "open_run",
+    "read_checkpoint", "read_json_object", "read_log", "read_run_config", "read_status",
+    "run_config_document", "run_status", "split_log", "tensors_to_arrays",
+    "upgrade_legacy_checkpoint", "write_status",
 ]

@@ -17,8 +17,8 @@ Stuck states repair themselves: a folder holding only the start of a run (``chec
 and a run whose final checkpoint was written but not its final status is marked finished.
 
 A format-1 checkpoint (:mod:`safecl.runfolder.checkpoint`) still resumes and its folder still
-counts as cached; finished folders are only read, never rewritten. :func:`clear_run_folder` is
-``--overwrite``, which deletes a run and nothing else.
+counts as cached; finished folders are only read, never rewritten. What a run folder may hold,
+and ``--overwrite``'s deleting of it, are in :mod:`safecl.runfolder.contents`.
 """
 
 from __future__ import annotations
@@ -30,18 +30,11 @@ from typing import Callable
 
 from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
 from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT, read_checkpoint, upgrade_legacy_checkpoint
-from safecl.runfolder.documents import is_run_document, read_run_config, read_status, write_status
+from safecl.runfolder.contents import clear_run_folder, clear_run_skeleton
+from safecl.runfolder.documents import read_run_config, read_status, write_status
 from safecl.runfolder.errors import CorruptFileError, RunFolderError, _note
 from safecl.runfolder.files import LOCK_NAME, atomic_write_text
 from safecl.runfolder.progress import read_log
-
-RUN_SUBFOLDERS: dict[str, tuple[str, ...] | None] = {
-    "checkpoints": (".pt", ".tmp"), "policies": (".pt", ".tmp"), "tensorboard": None}
-"""A run's subfolders and the file endings they may hold (None: anything, e.g. event files)."""
-RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", LOCK_NAME, *RUN_SUBFOLDERS})
-"""What a run folder holds; ``--overwrite`` deletes these (and ``*.tmp`` files) and refuses a
-folder holding anything else. A new kind of file a run writes must be added here."""
-
 
 @dataclass
 class OpenedRun:
@@ -52,73 +45,6 @@ class OpenedRun:
     state: dict | None = None
     log_lines: list[str] = field(default_factory=list)
     """``progress.csv`` as it must read before the next epoch (header and ``start_epoch`` rows)."""
-
-
-def is_run_skeleton(out: str | Path) -> bool:
-    """Whether ``out`` holds only the start of a run (killed before ``config.json`` was written)."""
-    out = Path(out)
-    entries = [e for e in out.iterdir() if e.name != LOCK_NAME] if out.is_dir() else []
-    return bool(entries) and _is_skeleton(out, entries) or (out.is_dir() and not entries and
-                                                            (out / LOCK_NAME).exists())
-
-
-def _is_skeleton(out: Path, entries: list[Path]) -> bool:
-    """Only what the first moments of a run leave: ``checkpoints/`` without a checkpoint, tmp files."""
-    for entry in entries:
-        if entry.name in _TMP_NAMES and entry.is_file():
-            continue
-        if entry.name == "checkpoints" and entry.is_dir() and all(
-                e.name == "last.pt.tmp" for e in entry.iterdir()):
-            continue
-        return False
-    return True
-
-
-_TMP_NAMES = frozenset(f"{name}.tmp" for name in ("config.json", "status.json", "progress.csv"))
-"""The half-written files :func:`atomic_write_bytes` can leave in a run folder."""
-
-
-def _remove(entry: Path) -> None:
-    if entry.is_dir() and not entry.is_symlink():
-        for child in entry.iterdir():
-            _remove(child)
-        entry.rmdir()
-    else:
-        entry.unlink()
-
-
-def clear_run_folder(out: Path) -> None:
-    """Delete the run that ``out`` holds (``--overwrite``), refusing anything else.
-
-    Deleted only when every entry is a run's (:data:`RUN_ENTRIES`, ``*.tmp``) and ``config.json``
-    is a run document (or, damaged, sits beside a checkpoint); never the working directory or
-    one of its parents.
-    """
-    here = Path.cwd().resolve()
-    target = out.resolve()
-    if target == here or target in here.parents:
-        raise RunFolderError(f"{out} is the working directory or one of its parents; refusing to delete it")
-    entries = [e for e in out.iterdir() if e.name != LOCK_NAME]
-    if not entries or _is_skeleton(out, entries):
-        for entry in entries:
-            _remove(entry)
-        return
-    foreign = sorted(e.name for e in entries if e.name not in RUN_ENTRIES and not e.name.endswith(".tmp"))
-    for sub, endings in RUN_SUBFOLDERS.items():
-        if (out / sub).is_dir() and endings is not None:
-            foreign += sorted(f"{sub}/{e.name}" for e in (out / sub).iterdir()
-                              if not (e.is_file() and e.name.endswith(endings)))
-    ckpt_dir = out / "checkpoints"
-    # a run: its config.json is safecl's, or (config.json damaged) it holds a run's checkpoint
-    if not (is_run_document(out / "config.json") or (
-            not foreign and (out / "config.json").exists() and (ckpt_dir / "last.pt").exists())):
-        raise RunFolderError(f"{out} is not a run folder (no config.json written by safecl); "
-                             "refusing to delete it")
-    if foreign:
-        raise RunFolderError(f"{out} holds files that are not part of a run ({', '.join(foreign)}); "
-                             "move them away before --overwrite")
-    for entry in entries:
-        _remove(entry)
 
 
 def _start_new(cfg: TrainConfig, out: Path, document: Callable[[TrainConfig], dict]) -> OpenedRun:
@@ -134,11 +60,8 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
     Raises :class:`RunFolderError` (with the way out) when the folder must not be used, and
     :class:`CorruptFileError` naming the file that cannot be trusted.
     """
+    clear_run_skeleton(out)  # killed (or out of disk) while the folder was being created
     entries = [e for e in out.iterdir() if e.name != LOCK_NAME]
-    if entries and _is_skeleton(out, entries):
-        for entry in entries:  # killed (or out of disk) while the folder was being created
-            _remove(entry)
-        entries = []
     if entries and overwrite:
         clear_run_folder(out)
         entries = []
