@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from safecl import algorithms as _algorithms
-from safecl.algorithms import uses_ewc
+from safecl.algorithms import uses_ewc, uses_trust_region
 from safecl.extra_tasks import normalize_extra_tasks
 from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS
 
@@ -36,6 +36,7 @@ BOOTSTRAP_OBS = ("raw", "normalized")
 ANT_VERSIONS = ("v4", "v5")
 COST_ESTIMATES = ("epoch-mean", "window-end")
 EWC_ANCHORS = ("live", "frozen")
+GRAD_CLIPS = ("per-network", "joint")
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,13 @@ class TrainConfig:
     PPO, Safe EWC as PPO on r - beta c. ``"frozen"``: detached copies, the penalty of
     Kirkpatrick et al. (2017) as the paper writes it, whose gradient 2 lambda F (theta - theta*)
     anchors the actor."""
+    grad_clip: str = "per-network"
+    """How PPO's minibatch step clips the gradient norm at ``max_grad_norm`` (gradient-step
+    algorithms only; CPO and TRPO clip each critic on its own). ``"per-network"``: the actor and
+    each critic on its own norm, three clips. ``"joint"``: one norm over the actor and both critics
+    together, as the authors' PPO code clips the gradient of ``loss_pi + loss_r + loss_c`` over
+    all the policy's parameters; the critics' gradients, far larger than the actor's, then set
+    how much the actor's step is scaled down."""
     ant_version: str = "v4"
     """Which Gymnasium Ant the ``ant`` robot follows (HalfCheetah ignores it). ``"v4"``: Ant-v4's
     defaults, the environment of the authors' published runs: 27 observations (no contact forces)
@@ -281,7 +289,8 @@ def validate(cfg: TrainConfig) -> None:
         _require(isinstance(value, int) and value > 0, name, f"must be a positive integer, got {value!r}")
     for name, choices in (("init", INITS), ("trust_region_kl_reduction", KL_REDUCTIONS),
                           ("bootstrap_obs", BOOTSTRAP_OBS), ("ant_version", ANT_VERSIONS),
-                          ("cost_estimate", COST_ESTIMATES), ("ewc_anchor", EWC_ANCHORS)):
+                          ("cost_estimate", COST_ESTIMATES), ("ewc_anchor", EWC_ANCHORS),
+                          ("grad_clip", GRAD_CLIPS)):
         value = getattr(cfg, name)
         _require(value in choices, name, f"unknown value {value!r}; choose from {choices}")
     _require(cfg.num_envs <= MAX_NUM_ENVS, "num_envs", f"must be at most {MAX_NUM_ENVS}, got {cfg.num_envs}")
@@ -408,7 +417,7 @@ INERT_IN_FIRST_VISIT = ("ewc_anchor",)
 the agent consolidates, at the visit's last epoch after that epoch's update. Runs that differ
 in them only share their first ``epochs_per_task`` epochs bit for bit."""
 
-VALUES_BEFORE_FIELD: Mapping[str, Any] = {"ewc_anchor": "frozen"}
+VALUES_BEFORE_FIELD: Mapping[str, Any] = {"ewc_anchor": "frozen", "grad_clip": "per-network"}
 """Fields added after runs were cached whose default is not ``None``, with the value that gives
 the behaviour from before the field existed: at that value the field is left out of the key, so
 those runs keep their names."""
@@ -421,13 +430,16 @@ def config_hash(cfg: TrainConfig) -> str:
     "behave as before") keeps the hashes, and so the cached runs, of existing configs. The
     :data:`SPEED_FIELDS` are left out too: they choose how the same maths is computed (results
     agree to float rounding), not what is computed, so a run cached by one backend serves all;
-    so are the :data:`LOGGING_FIELDS`, a field at its :data:`VALUES_BEFORE_FIELD` value, and
-    ``ewc_anchor`` for an algorithm without EWC (where it changes nothing).
+    so are the :data:`LOGGING_FIELDS`, a field at its :data:`VALUES_BEFORE_FIELD` value,
+    ``ewc_anchor`` for an algorithm without EWC and ``grad_clip`` for a trust-region algorithm
+    (where they change nothing).
     """
     values = {k: v for k, v in cfg.to_dict().items()
               if v is not None and k not in SPEED_FIELDS and k not in LOGGING_FIELDS
               and not (k in VALUES_BEFORE_FIELD and v == VALUES_BEFORE_FIELD[k])}
     if not uses_ewc(cfg.algo):
         values.pop("ewc_anchor", None)
+    if uses_trust_region(cfg.algo):
+        values.pop("grad_clip", None)
     text = json.dumps(values, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:12]

@@ -49,26 +49,42 @@ def test_round_trip_and_hash():
         TrainConfig.from_dict({"learning_rate": 1})
 
 
-def test_ewc_anchor_keeps_the_names_of_runs_cached_before_it_existed():
-    """``frozen`` (the behaviour before the field) and any anchor of an algorithm without EWC
-    hash as the config without the field did; ``live`` EWC runs are new runs."""
+def _hash_without(cfg, *fields):
+    """The hash the config had before ``fields`` existed (config_hash's serialisation)."""
     import hashlib
     import json
 
-    def hash_without_the_field(cfg):
-        values = {k: v for k, v in cfg.to_dict().items() if v is not None and k != "ewc_anchor"
-                  and k not in ("compute_backend", "processes", "tensorboard")}
-        return hashlib.sha256(json.dumps(values, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:12]
+    left_out = ("compute_backend", "processes", "tensorboard", *fields)
+    values = {k: v for k, v in cfg.to_dict().items() if v is not None and k not in left_out}
+    return hashlib.sha256(json.dumps(values, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:12]
 
+
+def test_ewc_anchor_keeps_the_names_of_runs_cached_before_it_existed():
+    """``frozen`` (the behaviour before the field) and any anchor of an algorithm without EWC
+    hash as the config without the field did; ``live`` EWC runs are new runs."""
     for algo in ("ppo-ewc", "safe-ewc", "cpo", "ppo"):
         frozen = profile_config("paper", algo=algo, ewc_anchor="frozen")
         live = frozen.replace(ewc_anchor="live")
-        assert config_hash(frozen) == hash_without_the_field(frozen)
+        assert config_hash(frozen) == _hash_without(frozen, "ewc_anchor", "grad_clip")
         if algo.endswith("-ewc"):
             assert config_hash(live) != config_hash(frozen)
         else:
             assert config_hash(live) == config_hash(frozen)
     assert TrainConfig().ewc_anchor == "live"  # the authors' code
+
+
+def test_grad_clip_keeps_the_names_of_runs_cached_before_it_existed():
+    """``per-network`` (the clip before the field) hashes as the config without the field did;
+    ``joint`` names new runs of the gradient-step algorithms and changes nothing for CPO/TRPO."""
+    for algo in ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "cpo", "trpo"):
+        per_network = profile_config("paper", algo=algo)
+        assert per_network.grad_clip == "per-network"
+        without_anchor = () if algo.endswith("-ewc") else ("ewc_anchor",)  # not hashed there
+        assert config_hash(per_network) == _hash_without(per_network, "grad_clip", *without_anchor)
+        joint = per_network.replace(grad_clip="joint")
+        assert (config_hash(joint) == config_hash(per_network)) == (algo in ("cpo", "trpo"))
+    with pytest.raises(ValueError, match="grad_clip"):
+        profile_config("smoke", grad_clip="global")
 
 
 def test_overrides_parse_types():

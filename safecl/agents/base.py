@@ -90,17 +90,22 @@ class Agent:
         perm = torch.randperm(n, generator=self.generator)
         return [perm[i : i + size] for i in range(0, n, size)]
 
-    def critic_step(self, batch: RolloutBatch, idx: torch.Tensor) -> tuple[float, float]:
-        """One Adam step of both critics on minibatch ``idx``; returns their losses."""
+    def critic_gradients(self, batch: RolloutBatch, idx: torch.Tensor) -> tuple[float, float]:
+        """Both critics' gradients on minibatch ``idx`` (in ``.grad``, not yet clipped); returns their losses."""
         obs = batch.obs[idx]
         loss_r = critic_loss(self.model.reward_critic, obs, batch.ret_r[idx], self.cfg.critic_l2)
         loss_c = critic_loss(self.model.cost_critic, obs, batch.ret_c[idx], self.cfg.critic_l2)
         self.reward_critic_opt.zero_grad()
         self.cost_critic_opt.zero_grad()
         (loss_r + loss_c).backward()
+        return loss_r.item(), loss_c.item()
+
+    def critic_step(self, batch: RolloutBatch, idx: torch.Tensor) -> tuple[float, float]:
+        """One Adam step of both critics on minibatch ``idx``, each clipped on its own norm; returns their losses."""
+        losses = self.critic_gradients(batch, idx)
         clip_and_step(self.model.reward_critic, self.reward_critic_opt, self.cfg.max_grad_norm)
         clip_and_step(self.model.cost_critic, self.cost_critic_opt, self.cfg.max_grad_norm)
-        return loss_r.item(), loss_c.item()
+        return losses
 
     def close(self) -> None:
         """The run is over (the training loop calls this at the end): release what the agent holds."""

@@ -6,7 +6,8 @@ each minibatch takes one Adam step of the actor on
     L_actor = -mean( min(rho A, clip(rho, 1 - eps, 1 + eps) A) ) + EWC penalty,
     rho = pi_theta(a|s) / pi_old(a|s),
 
-and one step of each critic on its MSE + L2 loss. After each pass the mean KL(old || new) over the
+and one step of each critic on its MSE + L2 loss, the gradients clipped per network or jointly
+(``grad_clip``). After each pass the mean KL(old || new) over the
 whole batch is measured and the passes stop once it exceeds ``target_kl``. The actor's learning
 rate decays linearly to 0 over the run. Subclasses change the advantage ``A`` only
 (:meth:`PPO.policy_advantage`): PPO-Lagrangian mixes in the cost advantage.
@@ -19,9 +20,10 @@ parameter vectors, and the tests hold the two together.
 from __future__ import annotations
 
 import torch
+from torch import nn
 
 from safecl import columns as C
-from safecl.agents.base import Agent, UpdateProgress, clip_and_step, gaussian_kl
+from safecl.agents.base import Agent, UpdateProgress, gaussian_kl
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
 from safecl.config import TrainConfig
@@ -83,8 +85,8 @@ class PPO(Agent):
                     raise FloatingPointError(f"non-finite actor loss {loss.item()} at epoch {progress.epoch}")
                 self.actor_opt.zero_grad()
                 loss.backward()
-                clip_and_step(actor, self.actor_opt, cfg.max_grad_norm)
-                loss_r, loss_c = self.critic_step(batch, idx)
+                loss_r, loss_c = self.critic_gradients(batch, idx)
+                self.step_all_networks()
                 sums["actor"] += surrogate.item()
                 sums["ewc"] += penalty.item()
                 sums["reward_critic"] += loss_r
@@ -95,6 +97,21 @@ class PPO(Agent):
             if kl > cfg.target_kl:
                 break
         return sums, steps, passes, kl
+
+    def step_all_networks(self) -> None:
+        """Clip the minibatch's gradients at ``max_grad_norm``, then step the actor and both critics.
+
+        ``grad_clip="per-network"`` clips each of the three networks on its own norm;
+        ``"joint"`` clips all three on the norm of their concatenated gradients, as the authors'
+        code clips the gradient of one summed loss."""
+        nets = (self.model.actor, self.model.reward_critic, self.model.cost_critic)
+        if self.cfg.grad_clip == "joint":
+            nn.utils.clip_grad_norm_([p for net in nets for p in net.parameters()], self.cfg.max_grad_norm)
+        else:
+            for net in nets:
+                nn.utils.clip_grad_norm_(net.parameters(), self.cfg.max_grad_norm)
+        for optimizer in (self.actor_opt, self.reward_critic_opt, self.cost_critic_opt):
+            optimizer.step()
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "actor_opt": self.actor_opt.state_dict()}

@@ -33,16 +33,14 @@ from safecl.fast.steps import (
 )
 
 
-def critic_pair_update_(
-    theta: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, obs: torch.Tensor,
-    targets: torch.Tensor, schedule: torch.Tensor, shapes: tuple, l2: float, max_norm: float,
-    betas: tuple[float, float], eps: float,
-) -> torch.Tensor:
-    """:meth:`safecl.agents.base.Agent.critic_step` on the flat critic pair: returns both losses, steps ``theta``.
+def critic_pair_gradients(
+    theta: torch.Tensor, obs: torch.Tensor, targets: torch.Tensor, shapes: tuple, l2: float,
+) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """Both critics' losses and gradients on a minibatch, not yet clipped: (gradients, losses).
 
-    ``targets`` is ``(2, B)`` (reward then cost lambda-returns), ``schedule`` one row of
-    :meth:`FlatAdam.schedule`. Loss_j = mean((V_j - target_j)^2) + l2 * sum of squared weights;
-    its gradient by hand (:func:`stacked_mlp_backward`), each critic clipped on its own norm.
+    ``targets`` is ``(2, B)`` (reward then cost lambda-returns). Loss_j = mean((V_j - target_j)^2)
+    + l2 * sum of squared weights; its gradient by hand (:func:`stacked_mlp_backward`), one
+    tensor per layer with the two critics on the leading dimension.
     """
     params = unflatten(theta, shapes)
     acts = stacked_mlp_forward(params, obs)
@@ -52,8 +50,21 @@ def critic_pair_update_(
     grads = stacked_mlp_backward(params, acts, (2.0 / obs.shape[0]) * err.unsqueeze(-1))
     for j in range(0, len(grads), 2):
         grads[j] = grads[j] + (2.0 * l2) * params[j]
-    grads = clip_grad_norms(grads, max_norm)
-    grad = torch.cat([g.reshape(-1) for g in grads])
+    return grads, losses
+
+
+def critic_pair_update_(
+    theta: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, obs: torch.Tensor,
+    targets: torch.Tensor, schedule: torch.Tensor, shapes: tuple, l2: float, max_norm: float,
+    betas: tuple[float, float], eps: float,
+) -> torch.Tensor:
+    """:meth:`safecl.agents.base.Agent.critic_step` on the flat critic pair: returns both losses, steps ``theta``.
+
+    :func:`critic_pair_gradients`, each critic clipped on its own norm, then Adam with
+    ``schedule``, one row of :meth:`FlatAdam.schedule`.
+    """
+    grads, losses = critic_pair_gradients(theta, obs, targets, shapes, l2)
+    grad = torch.cat([g.reshape(-1) for g in clip_grad_norms(grads, max_norm)])
     adam_update_(theta, grad, exp_avg, exp_avg_sq, schedule[0], schedule[1], betas, eps)
     return losses
 
@@ -81,11 +92,13 @@ class CriticPair:
     whose losses :meth:`pass_sums` returns in order), then :meth:`end`. With
     ``TrainConfig.processes >= 2`` the passes run in a second process (:class:`CriticProcess`)
     while this one goes on with the actor's steps; PPO in one process instead fuses each
-    critic step into its minibatch step (:func:`safecl.fast.ppo.ppo_minibatch_update_`).
+    critic step into its minibatch step (:func:`safecl.fast.ppo.ppo_minibatch_update_`), and so
+    does PPO with ``grad_clip="joint"`` (``allow_remote=False``), whose clip needs the actor's
+    and the critics' gradients together.
     """
 
     def __init__(self, model: ActorCritic, optimizers: Sequence[torch.optim.Optimizer],
-                 cfg: TrainConfig, minibatch_size: int) -> None:
+                 cfg: TrainConfig, minibatch_size: int, allow_remote: bool = True) -> None:
         nets = [model.reward_critic.net, model.cost_critic.net]
         obs_dim = nets[0][0].in_features
         self.net = StackedMLP([obs_dim, *cfg.hidden_sizes, 1], k=2)
@@ -97,7 +110,7 @@ class CriticPair:
         self.compiled = cfg.compute_backend == "compiled"
         self.unroll = UNROLL if self.compiled else 1
         self.steps = CompiledStep(critic_minibatch_updates_, self.compiled)
-        self.remote = cfg.processes is not None and cfg.processes >= 2
+        self.remote = allow_remote and cfg.processes is not None and cfg.processes >= 2
         self._process = None
         if self.remote:
             shapes = [(count, rows, obs_dim + 2) for _, count, rows in

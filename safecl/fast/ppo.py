@@ -22,7 +22,7 @@ from safecl.agents.ppo_lag import PPOLagrangian
 from safecl.agents.safe_ewc import SafeEWC
 from safecl.config import TrainConfig
 from safecl.fast.base import FastAgent, subnormals_flushed
-from safecl.fast.critics import CriticPair, critic_pair_update_
+from safecl.fast.critics import CriticPair, critic_pair_gradients, critic_pair_update_
 from safecl.fast.networks import FlatLayout, StackedMLP, stacked_mlp_backward, stacked_mlp_forward, unflatten
 from safecl.fast.steps import UNROLL, CompiledStep, FlatAdam, adam_update_, clip_grad_norms, run_minibatches
 
@@ -35,7 +35,7 @@ class FastPPO(FastAgent, PPO):
     def __init__(self, cfg: TrainConfig, obs_dim: int, act_dim: int, ewc: EWC | None = None) -> None:
         super().__init__(cfg, obs_dim, act_dim, ewc)
         self.critic_pair = CriticPair(self.model, (self.reward_critic_opt, self.cost_critic_opt),
-                                      cfg, cfg.minibatch_size)
+                                      cfg, cfg.minibatch_size, allow_remote=cfg.grad_clip != "joint")
         self.flat_actor = FlatActor(self.model.actor, self.actor_opt)
         self.unroll = UNROLL if self.compiled else 1
         self.fast_steps = CompiledStep(ppo_minibatch_updates_, self.compiled)
@@ -75,7 +75,8 @@ class FastPPO(FastAgent, PPO):
         dims = (batch.obs.shape[1], batch.act.shape[1])
         consts = (cfg.clip_ratio, cfg.max_grad_norm, cfg.critic_l2,
                   self.ewc.strength if self.ewc is not None else 0.0,
-                  self.ewc.gradient_strength if self.ewc is not None else 0.0)
+                  self.ewc.gradient_strength if self.ewc is not None else 0.0,
+                  cfg.grad_clip == "joint")
         adam_settings = (actor.adam.betas, actor.adam.eps, critics.adam.betas, critics.adam.eps)
         actor_state = (actor.adam.theta, actor.adam.exp_avg, actor.adam.exp_avg_sq)
         critic_state = (critics.adam.theta, critics.adam.exp_avg, critics.adam.exp_avg_sq)
@@ -157,23 +158,20 @@ class FlatActor:
         return weight, anchor, torch.tensor(ewc.strength * const, dtype=torch.float32)
 
 
-def ppo_actor_update_(
+def ppo_actor_gradient(
     mb: torch.Tensor,
-    schedule: torch.Tensor,
-    actor: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    theta: torch.Tensor,
     ewc_weight: torch.Tensor,
     ewc_anchor: torch.Tensor,
     ewc_const: torch.Tensor,
     dims: tuple[int, int],
     actor_shapes: tuple,
-    consts: tuple[float, float, float, float, float],
-    adam_settings: tuple,
-) -> torch.Tensor:
-    """The actor's half of a PPO minibatch step on flat vectors; returns (surrogate, EWC penalty).
+    consts: tuple,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The actor's loss gradient on a PPO minibatch, not yet clipped: (gradient, (surrogate, EWC penalty)).
 
     ``mb`` packs the minibatch's columns: observation, action, log pi_old, advantage (and the
-    critics' returns, unused here). ``actor`` is (parameters, exp_avg, exp_avg_sq), updated in
-    place; ``schedule`` starts with the actor's Adam scalars (:meth:`FlatAdam.schedule`).
+    critics' returns, unused here); ``theta`` is the flat actor.
 
     The gradient, written out: with r = exp(log pi - log pi_old), the surrogate
     -mean(min(r A, clip(r) A)) has d/d log pi = -r A / B except where the clip is active
@@ -182,15 +180,13 @@ def ppo_actor_update_(
     - log s_j - log sqrt(2 pi): d/d mu_j = (a_j - mu_j) / s_j^2 and d/d log s_j
     = (a_j - mu_j)^2 / s_j^2 - 1. The EWC penalty lambda sum w (theta - m)^2 + c adds
     2 lambda' w (theta - m), lambda' = :attr:`~safecl.agents.ewc.EWC.gradient_strength` (0 with
-    live anchors); ``consts`` is (clip ratio, max grad norm, critic L2, lambda, lambda'). Then
-    the gradient-norm clip and Adam, as the plain agent takes them.
+    live anchors); ``consts`` is (clip ratio, max grad norm, critic L2, lambda, lambda', joint
+    clip).
     """
     obs_dim, act_dim = dims
-    clip_ratio, max_grad_norm, _, ewc_lambda, ewc_grad_lambda = consts
-    betas, eps = adam_settings[:2]
+    clip_ratio, _, _, ewc_lambda, ewc_grad_lambda, _ = consts
     obs, act = mb[:, :obs_dim], mb[:, obs_dim : obs_dim + act_dim]
     logp_old, adv = mb[:, obs_dim + act_dim], mb[:, obs_dim + act_dim + 1]
-    theta = actor[0]
 
     params = unflatten(theta, actor_shapes)
     acts = stacked_mlp_forward(params[:-1], obs)
@@ -208,9 +204,32 @@ def ppo_actor_update_(
     offset = theta - ewc_anchor
     penalty = ewc_lambda * (ewc_weight * offset * offset).sum() + ewc_const
     grad = torch.cat([*(g.reshape(-1) for g in grads), d_log_std]) + (2 * ewc_grad_lambda) * ewc_weight * offset
-    grad = clip_grad_norms([grad.unsqueeze(0)], max_grad_norm)[0][0]
-    adam_update_(theta, grad, actor[1], actor[2], schedule[0], schedule[1], betas, eps)
-    return torch.stack([surrogate, penalty])
+    return grad, torch.stack([surrogate, penalty])
+
+
+def ppo_actor_update_(
+    mb: torch.Tensor,
+    schedule: torch.Tensor,
+    actor: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    ewc_weight: torch.Tensor,
+    ewc_anchor: torch.Tensor,
+    ewc_const: torch.Tensor,
+    dims: tuple[int, int],
+    actor_shapes: tuple,
+    consts: tuple,
+    adam_settings: tuple,
+) -> torch.Tensor:
+    """The actor's half of a PPO minibatch step on flat vectors; returns (surrogate, EWC penalty).
+
+    :func:`ppo_actor_gradient`, clipped on its own norm, then Adam, as the plain agent takes them.
+    ``actor`` is (parameters, exp_avg, exp_avg_sq), updated in place; ``schedule`` starts with the
+    actor's Adam scalars (:meth:`FlatAdam.schedule`).
+    """
+    grad, losses = ppo_actor_gradient(mb, actor[0], ewc_weight, ewc_anchor, ewc_const, dims,
+                                      actor_shapes, consts)
+    grad = clip_grad_norms([grad.unsqueeze(0)], consts[1])[0][0]
+    adam_update_(actor[0], grad, actor[1], actor[2], schedule[0], schedule[1], *adam_settings[:2])
+    return losses
 
 
 def ppo_minibatch_update_(
@@ -224,19 +243,35 @@ def ppo_minibatch_update_(
     dims: tuple[int, int],
     actor_shapes: tuple,
     critic_shapes: tuple,
-    consts: tuple[float, float, float, float, float],
+    consts: tuple,
     adam_settings: tuple,
 ) -> torch.Tensor:
-    """A whole PPO minibatch step: :func:`ppo_actor_update_`, then both critics'
+    """A whole PPO minibatch step; returns (surrogate, EWC penalty, reward critic loss, cost critic loss).
+
+    Per network (``consts[5]`` false): :func:`ppo_actor_update_`, then both critics'
     (:func:`~safecl.fast.critics.critic_pair_update_`, on the returns in ``mb``'s last two
-    columns); returns (surrogate, EWC penalty, reward critic loss, cost critic loss)."""
+    columns). Joint: the three gradients scaled together by min(1, max_norm / (||g|| + 1e-6)),
+    ||g|| the norm of all of them, as ``clip_grad_norm_`` over the three networks' parameters.
+    """
     obs_dim, act_dim = dims
-    _, max_grad_norm, critic_l2, _, _ = consts
-    actor_losses = ppo_actor_update_(mb, schedule, actor, ewc_weight, ewc_anchor, ewc_const, dims,
-                                     actor_shapes, consts, adam_settings)
-    critic_losses = critic_pair_update_(
-        *critics, mb[:, :obs_dim], mb[:, obs_dim + act_dim + 2 :].t(), schedule[2:], critic_shapes,
-        critic_l2, max_grad_norm, adam_settings[2], adam_settings[3])
+    _, max_grad_norm, critic_l2, _, _, joint = consts
+    obs, targets = mb[:, :obs_dim], mb[:, obs_dim + act_dim + 2 :].t()
+    if not joint:
+        actor_losses = ppo_actor_update_(mb, schedule, actor, ewc_weight, ewc_anchor, ewc_const,
+                                         dims, actor_shapes, consts, adam_settings)
+        critic_losses = critic_pair_update_(*critics, obs, targets, schedule[2:], critic_shapes,
+                                            critic_l2, max_grad_norm, adam_settings[2], adam_settings[3])
+        return torch.cat([actor_losses, critic_losses])
+    actor_grad, actor_losses = ppo_actor_gradient(mb, actor[0], ewc_weight, ewc_anchor, ewc_const,
+                                                  dims, actor_shapes, consts)
+    critic_grads, critic_losses = critic_pair_gradients(critics[0], obs, targets, critic_shapes, critic_l2)
+    norm = (actor_grad.square().sum() + sum(g.square().sum() for g in critic_grads)).sqrt()
+    coef = torch.clamp(max_grad_norm / (norm + 1e-6), max=1.0)
+    adam_update_(actor[0], actor_grad * coef, actor[1], actor[2], schedule[0], schedule[1],
+                 *adam_settings[:2])
+    critic_grad = torch.cat([g.reshape(-1) for g in critic_grads]) * coef
+    adam_update_(critics[0], critic_grad, critics[1], critics[2], schedule[2], schedule[3],
+                 adam_settings[2], adam_settings[3])
     return torch.cat([actor_losses, critic_losses])
 
 

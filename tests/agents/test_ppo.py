@@ -38,3 +38,21 @@ def test_kl_early_stop_ends_the_passes():
     batch, _ = bandit_batch(agent)
     logs = agent.update(batch, UpdateProgress(0, 10))
     assert logs["Train/StopIter"] == 1 and logs["Train/KL"] > 1e-6
+
+
+@pytest.mark.parametrize("grad_clip", ["per-network", "joint"])
+def test_the_gradient_clip_per_network_or_over_all_three(grad_clip):
+    """Gradients of norms 3 (actor), 4 and 12 (critics) clipped at 5: per network, only the cost
+    critic's is scaled (to 5); jointly, all three by 5/13 (sqrt(9 + 16 + 144) = 13)."""
+    cfg = profile_config("smoke", algo="ppo", max_grad_norm=5.0, grad_clip=grad_clip)
+    agent = make_agent(cfg, obs_dim=2, act_dim=1)
+    nets = (agent.model.actor, agent.model.reward_critic, agent.model.cost_critic)
+    for net, norm in zip(nets, (3.0, 4.0, 12.0)):
+        params = list(net.parameters())
+        size = sum(p.numel() for p in params)
+        for p in params:
+            p.grad = torch.full_like(p, norm / size**0.5)
+    agent.step_all_networks()
+    norms = [torch.cat([p.grad.reshape(-1) for p in net.parameters()]).norm().item() for net in nets]
+    expected = [3.0, 4.0, 5.0] if grad_clip == "per-network" else [3 * 5 / 13, 4 * 5 / 13, 12 * 5 / 13]
+    assert norms == pytest.approx(expected, rel=1e-5)

@@ -228,6 +228,31 @@ def test_fast_ppo_update_matches_the_plain_update(algo, anchor):
         assert logs_fast["Loss/Loss_ewc"] > 0
 
 
+@pytest.mark.parametrize("algo, processes", [("ppo", None), ("safe-ewc", 2)])
+def test_joint_gradient_clip_on_the_fast_path_matches_the_plain_one(algo, processes):
+    """With a clip that binds (max norm 0.5), the fast path scales the actor's and both critics'
+    gradients by one factor as the plain one does; a second process is not used for the critics,
+    whose clip needs the actor's gradient."""
+    plain, fast = _agents(algo, update_iters=2, target_kl=1e9, max_grad_norm=0.5, grad_clip="joint",
+                          ewc_anchor="frozen")
+    per_network, _ = _agents(algo, update_iters=2, target_kl=1e9, max_grad_norm=0.5, ewc_anchor="frozen")
+    if processes:
+        fast = make_agent(fast.cfg.replace(processes=processes), OBS, ACT)
+        assert not fast.critic_pair.remote
+    if plain.ewc is not None:
+        _consolidate_twice(plain, fast, per_network)
+    batch = _batch(plain)
+    logs_plain = plain.update(batch, UpdateProgress(0, 10))
+    logs_fast = fast.update(batch, UpdateProgress(0, 10))
+    for key, value in logs_plain.items():
+        assert logs_fast[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
+    _assert_same_agents(plain, fast)
+    per_network.update(batch, UpdateProgress(0, 10))
+    moved = [(p - q).abs().max().item() for p, q in zip(plain.model.parameters(), per_network.model.parameters())]
+    assert max(moved) > 1e-4  # the two clips are different maths
+    fast.close()
+
+
 def test_fast_update_stops_on_kl_as_the_plain_one():
     plain, fast = _agents("ppo", update_iters=40, target_kl=1e-4, actor_lr=3e-3)
     batch = _batch(plain)
@@ -239,9 +264,10 @@ def test_fast_update_stops_on_kl_as_the_plain_one():
 
 
 @pytest.mark.slow
-def test_compiled_update_matches_the_plain_update():
+@pytest.mark.parametrize("grad_clip, max_norm", [("per-network", 40.0), ("joint", 0.5)])
+def test_compiled_update_matches_the_plain_update(grad_clip, max_norm):
     plain, fast = _agents("safe-ewc", backend="compiled", update_iters=2, target_kl=1e9,
-                          ewc_anchor="frozen")
+                          ewc_anchor="frozen", grad_clip=grad_clip, max_grad_norm=max_norm)
     _consolidate_twice(plain, fast)
     batch = _batch(plain)
     logs_plain = plain.update(batch, UpdateProgress(0, 10))
@@ -318,7 +344,7 @@ def test_the_new_config_fields_default_to_the_old_behaviour_and_hash():
     # A config written before these fields existed reads back with their defaults, and its hash is
     # the one it had then: the hash of the fields it had, in config_hash's serialisation.
     before = {k: v for k, v in cfg.to_dict().items()
-              if k not in ("compute_backend", "processes", "tensorboard", "extra_tasks")}
+              if k not in ("compute_backend", "processes", "tensorboard", "extra_tasks", "grad_clip")}
     assert TrainConfig.from_dict(before) == cfg
     text = json.dumps(before, sort_keys=True, separators=(",", ":"))
     assert config_hash(cfg) == hashlib.sha256(text.encode()).hexdigest()[:12]
