@@ -1,0 +1,7 @@
+"""``python -m safecl.cli``: the ``safecl`` command."""
+
+import sys
+
+from safecl.cli import main
+
+sys.exit(main())
