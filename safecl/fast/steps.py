@@ -175,6 +175,15 @@ one compile thread keeps inductor from starting a pool of compiler processes, ea
 this one, that would idle for the whole run."""
 
 
+RECOMPILE_LIMIT = 64
+"""Compiled graphs kept per function in one process (torch's default is 8). A graph is compiled
+for each input shape and each set of constants (clip ratio, max grad norm, EWC strengths), and
+dynamo's cache is per function, shared by every agent of the process: a process that builds
+several compiled agents one after another (``safecl bench`` over robots and algorithms, the test
+suite) would otherwise exhaust it and, with ``fullgraph=True``, fall back to eager for the rest.
+A training run needs a few (one per minibatch shape)."""
+
+
 class CompiledStep:
     """``fn`` through ``torch.compile`` (inductor) when ``enabled``, else ``fn`` itself.
 
@@ -191,6 +200,9 @@ class CompiledStep:
         self.fn = fn
         self.compiled: Callable[..., Any] | None = None
         if enabled:
+            import torch._dynamo.config as dynamo_config
+
+            dynamo_config.recompile_limit = max(dynamo_config.recompile_limit, RECOMPILE_LIMIT)
             self.compiled = torch.compile(fn, fullgraph=True, dynamic=False,
                                           options=dict(COMPILE_OPTIONS))
 

@@ -337,6 +337,22 @@ def test_compile_failure_falls_back_to_eager_with_one_warning():
         assert step(-torch.ones(3)).tolist() == [-2.0, -2.0, -2.0]
 
 
+@pytest.mark.slow
+def test_a_process_compiles_more_graphs_than_dynamos_default_without_falling_back():
+    """Twelve input shapes of one function, as a process building several compiled agents meets
+    them: each gets its own graph (torch's default would stop at 8 and, with fullgraph, fall
+    back to eager for the rest, which rounds differently)."""
+    def double(x):
+        return x * 2
+
+    steps = [CompiledStep(double, enabled=True) for _ in range(2)]  # agents share the cache
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        for n in range(1, 13):
+            assert steps[n % 2](torch.ones(n)).tolist() == [2.0] * n
+    assert all(step.compiled is not None for step in steps)
+
+
 def test_the_new_config_fields_default_to_the_old_behaviour_and_hash():
     cfg = profile_config("smoke")
     assert cfg.compute_backend == "plain" and cfg.processes is None and cfg.tensorboard is None
