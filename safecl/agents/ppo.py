@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from safecl import columns as C
-from safecl.agents.base import Agent, UpdateProgress, gaussian_kl
+from safecl.agents.base import Agent, UpdateProgress, clip_and_step, gaussian_kl
 from safecl.agents.buffer import RolloutBatch
 from safecl.agents.ewc import EWC
 from safecl.config import TrainConfig
@@ -105,12 +105,13 @@ class PPO(Agent):
         ``"joint"`` clips all three on the norm of their concatenated gradients, as the authors'
         code clips the gradient of one summed loss."""
         nets = (self.model.actor, self.model.reward_critic, self.model.cost_critic)
-        if self.cfg.grad_clip == "joint":
-            nn.utils.clip_grad_norm_([p for net in nets for p in net.parameters()], self.cfg.max_grad_norm)
-        else:
-            for net in nets:
-                nn.utils.clip_grad_norm_(net.parameters(), self.cfg.max_grad_norm)
-        for optimizer in (self.actor_opt, self.reward_critic_opt, self.cost_critic_opt):
+        optimizers = (self.actor_opt, self.reward_critic_opt, self.cost_critic_opt)
+        if self.cfg.grad_clip != "joint":
+            for net, optimizer in zip(nets, optimizers):
+                clip_and_step(net, optimizer, self.cfg.max_grad_norm)
+            return
+        nn.utils.clip_grad_norm_([p for net in nets for p in net.parameters()], self.cfg.max_grad_norm)
+        for optimizer in optimizers:
             optimizer.step()
 
     def state_dict(self) -> dict:
