@@ -3,7 +3,7 @@
 # fetches the authors' published logs when no copy is found (see `safecl reference --help`).
 # PROFILE: paper (default: the paper's scale, built from the committed runs of results/paper),
 # quick or smoke. TRAIN: auto (default: train the missing runs of quick and smoke, never the
-# ~8 hours of paper runs, which `safecl grid --profile paper` makes), yes or no.
+# ~9 hours of paper runs, which `safecl grid --profile paper` makes), yes or no.
 PROFILE ?= paper
 TRAIN ?= auto
 PY := .venv/bin/python
