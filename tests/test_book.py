@@ -203,10 +203,15 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
     browser.get(urljoin(server, "book/generated/watch.html"))
     videos = browser.find_elements(By.TAG_NAME, "video")
     assert len(videos) == 12, "one video per agent and robot"
-    time.sleep(1.5)
     for video in videos:
-        state = browser.execute_script(
-            "const v = arguments[0]; v.muted = true; v.play();"
-            "return [v.readyState, v.videoWidth, v.duration, v.error ? v.error.code : 0]", video)
+        # a loaded machine may need a few seconds to fetch and decode the first frames
+        deadline = time.monotonic() + 20
+        while True:
+            state = browser.execute_script(
+                "const v = arguments[0]; v.muted = true; v.play();"
+                "return [v.readyState, v.videoWidth, v.duration, v.error ? v.error.code : 0]", video)
+            if (state[0] >= 2 and state[1] > 0) or state[3] != 0 or time.monotonic() > deadline:
+                break
+            time.sleep(0.25)
         assert state[0] >= 2 and state[1] > 0 and state[2] > 0.5 and state[3] == 0, state
     assert "All 12 agents shown" in browser.page_source  # the output, not the (hidden) code
