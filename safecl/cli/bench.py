@@ -6,6 +6,7 @@ import argparse
 
 from safecl.cli.common import UsageError, comma_list
 
+
 def add_bench(sub: argparse._SubParsersAction) -> None:
     from safecl.config import ALGORITHMS, COMPUTE_BACKENDS, PROFILES
     from safecl.study import ROBOTS

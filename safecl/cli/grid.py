@@ -7,6 +7,7 @@ import os
 
 from safecl.cli.common import UsageError, comma_list
 
+
 def add_grid(sub: argparse._SubParsersAction) -> None:
     from safecl.config import PROFILES
     from safecl.study import ROBOTS

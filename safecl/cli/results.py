@@ -8,6 +8,7 @@ import sys
 
 from safecl.cli.common import UsageError
 
+
 def add_metrics(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "metrics",

@@ -8,6 +8,7 @@ import sys
 
 from safecl.cli.common import UsageError
 
+
 def add_train(sub: argparse._SubParsersAction) -> None:
     from safecl.config import ALGORITHMS, PROFILES
     from safecl.study import ROBOTS

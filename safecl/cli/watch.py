@@ -7,6 +7,7 @@ import argparse
 
 from safecl.cli.common import UsageError, comma_list
 
+
 def add_render(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "render",
