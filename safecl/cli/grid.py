@@ -27,6 +27,12 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
         ),
         epilog="Example: safecl grid --profile quick --robots halfcheetah --algos cpo,safe-ewc --seeds 0-1",
     )
+    p.add_argument("--study", choices=("paper", "working-ewc"), default="paper",
+                   help="paper (default): the paper's agents and its lambda study; working-ewc: the "
+                   "same protocol with an EWC that trains (frozen anchors): the lambda study again "
+                   "over seeds 0-2, then PPO+EWC and Safe EWC at the chosen lambda*, PPO, PPO-Lag "
+                   "and PPO-Lag+EWC, in results/<profile>/working-ewc (the paper study's runs are "
+                   "untouched)")
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: all)")
     p.add_argument("--algos", default=None,
@@ -66,9 +72,7 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
 def _run_grid(args: argparse.Namespace) -> None:
     from safecl.config import parse_override
     from safecl.experiments.backends import default_layout, grid_status, run_grid, summarize
-    from safecl.experiments.grid import (
-        lambda_specs, parse_seeds, parse_sweep, run_order, study_specs, swept,
-    )
+    from safecl.experiments.grid import parse_seeds, parse_sweep
 
     seeds = parse_seeds(args.seeds) if args.seeds else None
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -85,6 +89,40 @@ def _run_grid(args: argparse.Namespace) -> None:
     sweep_key, sweep = parse_sweep(args.sweep) if args.sweep else (None, ((None, None),))
     if sweep_key is not None and sweep_key in overrides:
         raise UsageError(f"--sweep {sweep_key} and --set {sweep_key}: give the field one way")
+    if args.study == "working-ewc":
+        if sweep_key is not None:
+            raise UsageError("--sweep applies to the paper study; the working-ewc study is fixed")
+        specs = _working_ewc_specs(args, algos, seeds, overrides)
+    else:
+        specs = _paper_specs(args, algos, seeds, overrides, sweep_key, sweep)
+    results = args.results or f"results/{args.profile}"
+    if not results.strip():
+        raise UsageError("--results is empty; give the results folder a name")
+    if args.status:
+        import pandas as pd
+
+        table, summary = grid_status(specs, results, max_parallel)
+        with pd.option_context("display.max_rows", None, "display.width", 160):
+            print(table.drop(columns=["robot", "algo"]).to_string(index=False, float_format="{:.1f}".format))
+        print(summary)
+        if args.study == "working-ewc":
+            print(_lambda_note(algos))
+        return
+    print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend, "
+          f"{max_parallel} at once, {processes} process{'es' if processes > 1 else ''} each)")
+    if args.study == "working-ewc":
+        print(_lambda_note(algos))
+    outcomes = run_grid(specs, results, backend=args.backend, max_parallel=max_parallel,
+                        address=args.address, report_every=args.report_every)
+    print(summarize(outcomes))
+    if any(o.state in ("failed", "busy") for o in outcomes):
+        raise SystemExit(1)
+
+
+def _paper_specs(args, algos, seeds, overrides, sweep_key, sweep) -> list:
+    """The paper study's runs (and its lambda study's), once per value of a sweep."""
+    from safecl.experiments.grid import lambda_specs, run_order, study_specs, swept
+
     specs = []
     for text, value in sweep:
         values = overrides if sweep_key is None else {**overrides, sweep_key: value}
@@ -98,22 +136,33 @@ def _run_grid(args: argparse.Namespace) -> None:
                 raise UsageError(f"{how} {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
             some += lambda_specs(args.profile, **values)
         specs += some if sweep_key is None else swept(some, sweep_key, text)
-    specs = run_order(specs)
-    results = args.results or f"results/{args.profile}"
-    if not results.strip():
-        raise UsageError("--results is empty; give the results folder a name")
-    if args.status:
-        import pandas as pd
+    return run_order(specs)
 
-        table, summary = grid_status(specs, results, max_parallel)
-        with pd.option_context("display.max_rows", None, "display.width", 160):
-            print(table.drop(columns=["robot", "algo"]).to_string(index=False, float_format="{:.1f}".format))
-        print(summary)
-        return
-    print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend, "
-          f"{max_parallel} at once, {processes} process{'es' if processes > 1 else ''} each)")
-    outcomes = run_grid(specs, results, backend=args.backend, max_parallel=max_parallel,
-                        address=args.address, report_every=args.report_every)
-    print(summarize(outcomes))
-    if any(o.state in ("failed", "busy") for o in outcomes):
-        raise SystemExit(1)
+
+def _working_ewc_specs(args, algos, seeds, overrides) -> list:
+    """The working-ewc study's runs in its order: the lambda study, then the agents' stages."""
+    from safecl.experiments import working_ewc as W
+
+    for field in ("ewc_anchor", "ewc_lambda", "algo", "seed", "tasks", "eval_every"):
+        if field in overrides:
+            raise UsageError(f"--set {field}: fixed by the working-ewc study")
+    specs = []
+    if args.lambda_study != "no":
+        specs += W.lambda_runs(args.profile, **overrides)
+    if args.lambda_study != "only":
+        try:
+            specs += W.agent_runs(args.profile, comma_list(args.robots), algos or W.AGENTS,
+                                  seeds or W.DEFAULT_SEEDS, **overrides)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+    return specs
+
+
+def _lambda_note(algos) -> str:
+    from safecl.experiments import working_ewc as W
+
+    waiting = W.waiting_for_lambda(algos or W.AGENTS)
+    if not waiting:
+        return f"lambda* = {W.LAMBDA_STAR:g} (safecl.experiments.working_ewc.LAMBDA_STAR)"
+    return (f"lambda* is not chosen yet: {', '.join(waiting)} wait for the lambda study's runs "
+            "(safecl.experiments.working_ewc.LAMBDA_STAR)")
