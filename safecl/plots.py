@@ -465,3 +465,25 @@ def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axe
     ax.legend(loc="lower right", fontsize=8, ncol=2)
     ax.grid(axis="x", alpha=0.3)
     return ax
+
+
+def plot_lambda_scores(scores: pd.DataFrame, chosen: float | None = None, ax: Axes | None = None) -> Axes:
+    """Final nominal and back evaluation returns, and their mean (the lambda study's score), per
+    lambda on a log axis: mean over seeds with a +- 1 std bar
+    (:func:`safecl.experiments.working_ewc.lambda_scores`); ``chosen`` is marked."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+    x = scores.index.to_numpy(dtype=float)
+    for column, label, style in (("nominal", "final nominal return (remembering)", "-o"),
+                                 ("back", "final back return (learning)", "-s"),
+                                 ("score", "score: their mean", "-D")):
+        ax.errorbar(x, scores[column], yerr=scores[f"{column}_std"], fmt=style, capsize=3,
+                    lw=2.2 if column == "score" else 1.2, label=label)
+    if chosen is not None:
+        ax.axvline(chosen, color="0.4", ls=":", lw=1.2, label=f"λ* = {chosen:g}")
+    ax.set_xscale("log")
+    ax.set_xticks(x, [f"{v:g}" for v in x])
+    ax.set_xlabel("EWC strength λ")
+    ax.set_ylabel("Evaluation return")
+    ax.legend(frameon=False, fontsize="small")
+    return ax

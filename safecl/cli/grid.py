@@ -31,8 +31,8 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
                    help="paper (default): the paper's agents and its lambda study; working-ewc: the "
                    "same protocol with an EWC that trains (frozen anchors): the lambda study again "
                    "over seeds 0-2, then PPO+EWC and Safe EWC at the chosen lambda*, PPO, PPO-Lag "
-                   "and PPO-Lag+EWC, in results/<profile>/working-ewc (the paper study's runs are "
-                   "untouched)")
+                   "and PPO-Lag+EWC, each in the folder of its config beside the paper study's runs "
+                   "(which it reuses, never changes)")
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: all)")
     p.add_argument("--algos", default=None,
@@ -151,8 +151,8 @@ def _working_ewc_specs(args, algos, seeds, overrides) -> list:
         specs += W.lambda_runs(args.profile, **overrides)
     if args.lambda_study != "only":
         try:
-            specs += W.agent_runs(args.profile, comma_list(args.robots), algos or W.AGENTS,
-                                  seeds or W.DEFAULT_SEEDS, **overrides)
+            specs += W.agent_runs(args.profile, comma_list(args.robots), algos or W.AGENTS, seeds,
+                                  **overrides)
         except ValueError as error:
             raise UsageError(str(error)) from None
     return specs

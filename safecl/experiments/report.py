@@ -19,7 +19,7 @@ from safecl import columns as C
 from safecl import metrics as M
 from safecl.config import TrainConfig
 from safecl.experiments.backends import run_grid, summarize
-from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
+from safecl.experiments.grid import RunSpec, study_specs
 from safecl.paths import project_root
 
 
@@ -187,7 +187,11 @@ def main_study(profile: str, robot: str, algos: Sequence[str] | None = None,
 
 
 def lambda_study(profile: str) -> list[RunSpec]:
-    return lambda_specs(profile)
+    """The lambda study's runs: the paper's grid with the working penalty, over the profile's seeds
+    (:func:`safecl.experiments.working_ewc.lambda_runs`)."""
+    from safecl.experiments.working_ewc import lambda_runs
+
+    return lambda_runs(profile)
 
 
 def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:
@@ -209,24 +213,6 @@ def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:
         phases["logging + other"] = max(df[C.TIME_TOTAL].mean() - sum(phases.values()), 0.0)
         rows.append({"algo": algo, **phases})
     return pd.DataFrame(rows).set_index("algo")
-
-
-def pick_lambda(lambda_runs: dict[float, M.Run], second_task: str = "back", last: int = 1) -> float:
-    """The lambda the data would pick: the best worst case of the two tasks' final eval returns.
-
-    For each lambda, the final nominal and second-task evaluation returns (means over the last
-    ``last`` evaluated epochs) are min-max normalised across lambdas; the lambda maximising the
-    smaller of the two wins: it keeps nominal while still learning the new task, the paper's
-    criterion (spec §1) made explicit.
-    """
-    epochs = next(iter(lambda_runs.values())).epochs_per_task
-    finals = M.lambda_final_returns(lambda_runs, second_task=second_task, epochs_per_task=epochs,
-                                    last=last)
-    frame = finals[finals["complete"]].set_index("lambda")[["nominal", "second"]]
-    if frame.empty:
-        raise ValueError("no lambda run is complete")
-    normalised = (frame - frame.min()) / (frame.max() - frame.min()).replace(0, 1)
-    return float(normalised.min(axis=1).idxmax())
 
 
 def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:

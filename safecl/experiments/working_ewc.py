@@ -12,9 +12,11 @@ penalty pulls the actor towards its past solutions as Kirkpatrick et al. (2017) 
 3. **PPO** without EWC, the control.
 4. **PPO-Lagrangian**, the standard safe-RL baseline, then **PPO-Lag+EWC** at lambda*.
 
-Runs 1 reuse the paper study's lambda folders (``results/<profile>/lambda``: its seed-0 runs are
-these runs); runs 2-4 live in ``results/<profile>/working-ewc/<robot>/<algo>/seed<k>-<hash>``.
-CPO and the live-anchor agents are the paper study's own runs.
+Every run lives where the grid keeps a run of its config, beside the paper study's runs and
+never in their folders: stage 1 in ``results/<profile>/lambda`` (its seed-0 runs are the paper
+study's lambda runs), stages 2-4 in ``results/<profile>/study/<robot>/<algo>/seed<k>-<hash>``,
+where the config hash tells a frozen-anchor run from the paper study's live one. CPO and the
+live-anchor agents are the paper study's own runs.
 """
 
 from __future__ import annotations
@@ -24,18 +26,20 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from safecl import metrics as M
 from safecl.experiments.grid import LAMBDAS as PAPER_LAMBDAS
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 from safecl.study import ROBOTS
 
 NAME = "working-ewc"
-"""The study's name (``safecl grid --study working-ewc``) and its runs' group folder."""
+"""The study's name (``safecl grid --study working-ewc``)."""
 
 LAMBDAS: tuple[float, ...] = PAPER_LAMBDAS
 """The lambda grid: the paper's, extended past an end when the choice falls on it."""
 
-LAMBDA_SEEDS: tuple[int, ...] = (0, 1, 2)
-"""Seeds of the lambda study (the paper ran seed 0 only)."""
+LAMBDA_SEEDS: dict[str, tuple[int, ...]] = {"smoke": (0,), "quick": (0,), "paper": (0, 1, 2)}
+"""Seeds of the lambda study per profile: at paper scale three (the paper ran seed 0 only); the
+small profiles keep their one seed, so their books train nothing new."""
 
 LAMBDA_STAR: float | None = None
 """lambda*, the rule's choice from the committed lambda runs (None until they are all finished;
@@ -51,25 +55,26 @@ AGENT_STAGES: tuple[tuple[str, bool], ...] = (
 """The agents of stages 2-4 in the order they run, each with whether it needs lambda*."""
 
 AGENTS: tuple[str, ...] = tuple(algo for algo, _ in AGENT_STAGES)
-DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2, 3, 4)
 
 
 def lambda_runs(profile: str, lambdas: Sequence[float] = LAMBDAS,
-                seeds: Sequence[int] = LAMBDA_SEEDS, **overrides) -> list[RunSpec]:
-    """Stage 1: the lambda study's runs, seed by seed (seed 0 first: the paper study's own)."""
+                seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
+    """Stage 1: the lambda study's runs, seed by seed (by default the profile's
+    :data:`LAMBDA_SEEDS`; seed 0 first, the paper study's own lambda runs)."""
     specs = []
-    for seed in seeds:
+    for seed in LAMBDA_SEEDS[profile] if seeds is None else seeds:
         specs += [RunSpec(f"{spec.name} seed{seed}", spec.config, spec.group)
                   for spec in lambda_specs(profile, lambdas, seed=seed, **overrides)]
     return specs
 
 
 def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str] = AGENTS,
-               seeds: Sequence[int] = DEFAULT_SEEDS, lambda_star: float | None = LAMBDA_STAR,
+               seeds: Sequence[int] | None = None, lambda_star: float | None = LAMBDA_STAR,
                **overrides) -> list[RunSpec]:
-    """Stages 2-4: the agents' runs on the paper's sequence, stage by stage and, within a stage,
-    robot by robot. The EWC agents take frozen anchors at ``lambda_star``; while it is None they
-    are left out (they cannot run before stage 1 has chosen it)."""
+    """Stages 2-4: the agents' runs on the paper's sequence (the profile's seeds by default),
+    stage by stage and, within a stage, robot by robot. The EWC agents take frozen anchors at
+    ``lambda_star``; while it is None they are left out (they cannot run before stage 1 has
+    chosen it)."""
     for algo in algos:
         if algo not in AGENTS:
             raise ValueError(f"unknown agent {algo!r} of the {NAME} study; choose from {AGENTS}")
@@ -79,8 +84,7 @@ def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str
             continue
         extra = {"ewc_anchor": "frozen", "ewc_lambda": float(lambda_star)} if needs_lambda else {}
         for robot in robots:
-            specs += [RunSpec(spec.name, spec.config, NAME)
-                      for spec in study_specs(profile, (robot,), (algo,), seeds, **{**extra, **overrides})]
+            specs += study_specs(profile, (robot,), (algo,), seeds, **{**extra, **overrides})
     return specs
 
 
@@ -105,8 +109,8 @@ def waiting_for_lambda(algos: Sequence[str] = AGENTS, lambda_star: float | None 
 
 
 def lambda_scores(finals: pd.DataFrame) -> pd.DataFrame:
-    """Per lambda: the mean and std over seeds of the final nominal and back returns and of the
-    score, with the seeds counted.
+    """Per lambda: the mean and population std over seeds (``<column>_std``) of the final nominal
+    and back returns and of the score, with the seeds counted.
 
     ``finals``: one row per run with columns ``lambda``, ``seed``, ``nominal``, ``back`` (the
     final returns).
@@ -114,7 +118,8 @@ def lambda_scores(finals: pd.DataFrame) -> pd.DataFrame:
     frame = finals.assign(score=(finals["nominal"] + finals["back"]) / 2)
     grouped = frame.groupby("lambda")
     table = grouped[["nominal", "back", "score"]].mean()
-    table["score_std"] = grouped["score"].std(ddof=0)
+    for column in ("nominal", "back", "score"):
+        table[f"{column}_std"] = grouped[column].std(ddof=0)
     table["seeds"] = grouped["seed"].nunique()
     return table.sort_index()
 
@@ -149,22 +154,34 @@ def choose_lambda(finals: pd.DataFrame) -> dict:
             "scores": scores}
 
 
-def final_returns(specs: Sequence[RunSpec], results) -> pd.DataFrame:
-    """The final returns of the finished lambda runs among ``specs`` (in their folders under
-    ``results``), one row per run as :func:`choose_lambda` reads them; unfinished runs are left
-    out."""
-    from pathlib import Path
 
-    from safecl import columns as C
-    from safecl.runfolder import is_finished_run
-
+def final_returns(runs: Sequence[M.Run]) -> pd.DataFrame:
+    """The final returns of the lambda runs that reached the end of the back visit, one row per
+    run as :func:`choose_lambda` reads them (:func:`safecl.metrics.lambda_final_returns` over the
+    last :data:`FINAL_EPOCHS` epochs); shorter runs are left out."""
     rows = []
-    for spec in specs:
-        folder = spec.folder(Path(results))
-        if not is_finished_run(folder):
-            continue
-        log = pd.read_csv(folder / "progress.csv").tail(FINAL_EPOCHS)
-        rows.append({"lambda": spec.config.ewc_lambda, "seed": spec.config.seed,
-                     "nominal": float(log[C.eval_return_column("nominal")].mean()),
-                     "back": float(log[C.eval_return_column("back")].mean())})
+    for run in runs:
+        lam = float(run.config["ewc_lambda"])
+        final = M.lambda_final_returns({lam: run}, epochs_per_task=run.epochs_per_task,
+                                       last=FINAL_EPOCHS).iloc[0]
+        if final["complete"]:
+            rows.append({"lambda": lam, "seed": int(run.config["seed"]),
+                         "nominal": float(final["nominal"]), "back": float(final["second"])})
     return pd.DataFrame(rows, columns=["lambda", "seed", "nominal", "back"])
+
+
+def seed_mean_runs(runs: Sequence[M.Run]) -> dict[float, M.Run]:
+    """``{lambda: Run}`` whose log is the epoch-by-epoch mean over the seeds of that lambda's runs
+    (as far as the shortest of them goes): the lambda study's curves drawn as means over seeds."""
+    by_lambda: dict[float, list[M.Run]] = {}
+    for run in runs:
+        by_lambda.setdefault(float(run.config["ewc_lambda"]), []).append(run)
+    means = {}
+    for lam, group in by_lambda.items():
+        length = min(len(run.progress) for run in group)
+        frames = [run.progress.select_dtypes("number").iloc[:length].reset_index(drop=True)
+                  for run in group]
+        mean = sum(frames[1:], frames[0]) / len(frames)
+        means[lam] = M.Run(progress=mean, config=group[0].config,
+                           name=f"lambda {lam:g}, mean of {len(group)} seed(s)")
+    return means

@@ -15,25 +15,6 @@ def test_scale_caption_states_profile_steps_and_seeds():
     assert "160,000 environment steps per run" in text and "2 seed(s) (0, 1)" in text
 
 
-def _lambda_run(nominal_final, back_final, epochs=3):
-    n = 2 * epochs
-    df = pd.DataFrame({
-        "Metrics/EpRet": np.zeros(n), "Metrics/EpCost": np.zeros(n),
-        "Train/Epoch": np.arange(1, n + 1), "Train/TotalSteps": 400 * np.arange(1, n + 1),
-        "Task/Name": ["nominal"] * epochs + ["back"] * epochs,
-        "Eval/nominal/EpRet": np.linspace(0, nominal_final, n),
-        "Eval/back/EpRet": np.linspace(0, back_final, n),
-    })
-    cfg = {"tasks": ["nominal", "back"], "steps_per_task": 400 * epochs, "steps_per_epoch": 400,
-           "schedule": {"tasks": ["nominal", "back"], "steps_per_task": 400 * epochs}}
-    return M.Run(progress=df, config=cfg, name="x")
-
-
-def test_pick_lambda_takes_the_best_worst_case():
-    runs = {0.5: _lambda_run(100, 1000), 10.0: _lambda_run(800, 700), 100.0: _lambda_run(1000, 50)}
-    assert report.pick_lambda(runs) == 10.0
-
-
 def test_phase_timings_split_an_epoch():
     df = pd.DataFrame({"Time/Env": [1.0, 1.0], "Time/Inference": [0.5, 0.5], "Time/Update": [2.0, 4.0],
                        "Time/Fisher": [0.0, 0.2], "Time/Eval": [0.0, 1.0], "Time/Total": [4.0, 7.0]})

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
+from safecl import metrics as M
 from safecl.config import config_hash
 from safecl.experiments import working_ewc as W
 from safecl.experiments.grid import lambda_specs, study_specs
@@ -46,7 +48,7 @@ def test_a_choice_at_an_end_of_the_grid_asks_for_an_extension():
 
 def test_lambda_runs_are_the_paper_lambda_study_for_each_seed(tmp_path):
     runs = W.lambda_runs("paper")
-    assert len(runs) == len(W.LAMBDAS) * len(W.LAMBDA_SEEDS)
+    assert len(runs) == len(W.LAMBDAS) * len(W.LAMBDA_SEEDS["paper"]) == 18
     seed0 = [s for s in runs if s.config.seed == 0]
     # seed 0 is the paper study's own lambda study: the same folders, reused
     assert [s.folder(tmp_path) for s in seed0] == [s.folder(tmp_path) for s in lambda_specs("paper")]
@@ -58,7 +60,7 @@ def test_agent_runs_live_beside_the_paper_study_and_wait_for_lambda_star(tmp_pat
     waiting = W.agent_runs("paper", lambda_star=None)
     assert {s.config.algo for s in waiting} == {"ppo", "ppo-lag"}
     assert W.waiting_for_lambda(lambda_star=None) == ("ppo-ewc", "safe-ewc", "ppo-lag-ewc")
-    assert all(s.folder(tmp_path).parts[-4] == W.NAME for s in waiting)
+    assert all(s.folder(tmp_path).parts[-4] == "study" for s in waiting)  # where the grid keeps them
     chosen = W.agent_runs("paper", lambda_star=5.0)
     assert len(chosen) == len(W.AGENTS) * 2 * 5
     assert [s.config.algo for s in chosen[:10]] == ["ppo-ewc"] * 10  # stage by stage
@@ -72,9 +74,12 @@ def test_agent_runs_live_beside_the_paper_study_and_wait_for_lambda_star(tmp_pat
 
 
 def test_lambda_star_is_what_the_rule_picks_from_the_committed_runs():
-    results = project_root() / "results" / "paper"
-    runs = W.final_returns(W.lambda_runs("paper"), results)
-    if len(runs) < len(W.LAMBDAS) * len(W.LAMBDA_SEEDS):
+    from safecl.experiments import report
+
+    specs = W.lambda_runs("paper")
+    loaded = report.load_runs(specs, project_root() / "results" / "paper", finished_only=True)
+    runs = W.final_returns([run for group in loaded.values() for run in group])
+    if len(runs) < len(specs):
         assert W.LAMBDA_STAR is None, "lambda* is set before every lambda run has finished"
         return
     choice = W.choose_lambda(runs)
@@ -101,3 +106,31 @@ def test_grid_cli_runs_the_study_in_order_and_reports_what_waits(tmp_path, capsy
             main(["grid", "--profile", "smoke", "--study", "working-ewc", "--results", str(tmp_path),
                   "--status", *bad])
         assert message in str(caught.value) + capsys.readouterr().err
+
+
+def lambda_run(lam, seed, nominal, back, epochs=6, length=None):
+    """A lambda-study log whose evaluation returns end at ``nominal`` and ``back`` and step by 1
+    per epoch before that."""
+    n = 2 * epochs
+    steps = np.arange(1, n + 1)
+    df = pd.DataFrame({
+        "Train/Epoch": steps, "Train/TotalSteps": 400 * steps,
+        "Task/Name": ["nominal"] * epochs + ["back"] * epochs,
+        "Eval/nominal/EpRet": nominal - (n - steps), "Eval/back/EpRet": back - (n - steps),
+    }).iloc[:length]
+    cfg = {"tasks": ["nominal", "back"], "steps_per_task": 400 * epochs, "steps_per_epoch": 400,
+           "schedule": {"tasks": ["nominal", "back"], "steps_per_task": 400 * epochs},
+           "ewc_lambda": lam, "seed": seed}
+    return M.Run(progress=df, config=cfg, name=f"{lam} {seed}")
+
+
+def test_final_returns_average_the_last_epochs_and_skip_unfinished_runs():
+    runs = [lambda_run(1.0, 0, 100, 50), lambda_run(1.0, 1, 300, 70), lambda_run(5.0, 0, 10, 10, length=9)]
+    finals = W.final_returns(runs)
+    # the last five epochs end at the final value and step by one: mean final - 2
+    assert finals.to_dict("records") == [
+        {"lambda": 1.0, "seed": 0, "nominal": 98.0, "back": 48.0},
+        {"lambda": 1.0, "seed": 1, "nominal": 298.0, "back": 68.0}]
+    means = W.seed_mean_runs(runs)
+    assert list(means[1.0].progress["Eval/nominal/EpRet"])[-1] == 200.0
+    assert len(means[5.0].progress) == 9
