@@ -13,6 +13,7 @@ parts:
       - file: book/generated/results_ant
       - file: book/generated/watch
       - file: book/generated/lambda_study
+      - file: book/generated/working_ewc
       - file: book/generated/performance
   - caption: Using safecl
     chapters:

@@ -106,12 +106,12 @@ def _run_grid(args: argparse.Namespace) -> None:
             print(table.drop(columns=["robot", "algo"]).to_string(index=False, float_format="{:.1f}".format))
         print(summary)
         if args.study == "working-ewc":
-            print(_lambda_note(algos))
+            print(_lambda_note(algos, args.profile))
         return
     print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend, "
           f"{max_parallel} at once, {processes} process{'es' if processes > 1 else ''} each)")
     if args.study == "working-ewc":
-        print(_lambda_note(algos))
+        print(_lambda_note(algos, args.profile))
     outcomes = run_grid(specs, results, backend=args.backend, max_parallel=max_parallel,
                         address=args.address, report_every=args.report_every)
     print(summarize(outcomes))
@@ -158,11 +158,15 @@ def _working_ewc_specs(args, algos, seeds, overrides) -> list:
     return specs
 
 
-def _lambda_note(algos) -> str:
+def _lambda_note(algos, profile: str) -> str:
     from safecl.experiments import working_ewc as W
 
-    waiting = W.waiting_for_lambda(algos or W.AGENTS)
+    waiting = W.waiting_for_lambda(algos or W.AGENTS, profile=profile)
     if not waiting:
         return f"lambda* = {W.LAMBDA_STAR:g} (safecl.experiments.working_ewc.LAMBDA_STAR)"
+    if profile != "paper":
+        return (f"{', '.join(waiting)}: the {profile} profile's lambda* comes from its own lambda "
+                "runs; the working_ewc chapter of its book trains them (make book PROFILE="
+                f"{profile})")
     return (f"lambda* is not chosen yet: {', '.join(waiting)} wait for the lambda study's runs "
             "(safecl.experiments.working_ewc.LAMBDA_STAR)")

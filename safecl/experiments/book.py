@@ -28,7 +28,8 @@ from typing import Any
 from safecl.config import PROFILES
 from safecl.experiments import parameters as P
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
-from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
+from safecl.experiments import working_ewc
+from safecl.experiments.grid import RunSpec, study_specs
 from safecl.paths import project_root
 from safecl.study import ROBOTS
 
@@ -59,7 +60,10 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
         NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"], title="Results: Ant"),
         NotebookJob("watch", "watch", {}, study["halfcheetah"] + study["ant"],
                     read_globs=(f"results/{profile}/study/*/*/seed0-*/policies/last.pt",)),
-        NotebookJob("lambda_study", "lambda_study", {}, tuple(lambda_specs(profile))),
+        NotebookJob("lambda_study", "lambda_study", {}, tuple(working_ewc.lambda_runs(profile))),
+        NotebookJob("working_ewc", "working_ewc", {}, tuple(working_ewc.lambda_runs(profile))
+                    + tuple(s for robot in ROBOTS
+                            for specs in working_ewc.row_specs(profile, robot).values() for s in specs)),
         NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
                     read_globs=("benchmarks/results/*core.json",
                                 "benchmarks/results/*core-levers.json",
@@ -251,7 +255,7 @@ def build_book(profile: str = "paper", results: str | Path | None = None,
     results = Path(results) if results else root / "results" / profile
     start = time.perf_counter()
     published = _published_logs(reference, log)
-    specs = study_specs(profile) + lambda_specs(profile)
+    specs = study_specs(profile) + working_ewc.lambda_runs(profile) + working_ewc.agent_runs(profile)
     log(f"book: profile {profile!r}, {len(specs)} runs in {results}")
     if train:
         outcomes = run_grid(specs, results, backend=backend, max_parallel=max_parallel,

@@ -57,6 +57,7 @@ NOTEBOOKS: Mapping[str, tuple[Parameter, ...]] = {
               Parameter("seed", int, 0, "the seed whose agents are filmed"),
               Parameter("steps", int, None, "steps per clip (default: one episode)")),
     "lambda_study": (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
+    "working_ewc": (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
     "performance": (PROFILE, RESULTS_DIR,
                     Parameter("raw_steps", int, 3000, "steps of each raw environment-rate timing"),
                     TRAIN_MISSING,

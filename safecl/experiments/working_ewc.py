@@ -68,13 +68,21 @@ def lambda_runs(profile: str, lambdas: Sequence[float] = LAMBDAS,
     return specs
 
 
+def recorded_lambda_star(profile: str) -> float | None:
+    """lambda* as recorded for ``profile``: :data:`LAMBDA_STAR` at paper scale; None for the small
+    profiles, whose chapter applies the rule to their own lambda runs."""
+    return LAMBDA_STAR if profile == "paper" else None
+
+
 def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str] = AGENTS,
-               seeds: Sequence[int] | None = None, lambda_star: float | None = LAMBDA_STAR,
+               seeds: Sequence[int] | None = None, lambda_star: float | None | type(...) = ...,
                **overrides) -> list[RunSpec]:
     """Stages 2-4: the agents' runs on the paper's sequence (the profile's seeds by default),
     stage by stage and, within a stage, robot by robot. The EWC agents take frozen anchors at
     ``lambda_star``; while it is None they are left out (they cannot run before stage 1 has
-    chosen it)."""
+    chosen it). ``lambda_star`` defaults to :func:`recorded_lambda_star`."""
+    if lambda_star is ...:
+        lambda_star = recorded_lambda_star(profile)
     for algo in algos:
         if algo not in AGENTS:
             raise ValueError(f"unknown agent {algo!r} of the {NAME} study; choose from {AGENTS}")
@@ -88,8 +96,11 @@ def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str
     return specs
 
 
-def waiting_for_lambda(algos: Sequence[str] = AGENTS, lambda_star: float | None = LAMBDA_STAR) -> tuple[str, ...]:
+def waiting_for_lambda(algos: Sequence[str] = AGENTS, lambda_star: float | None | type(...) = ...,
+                       profile: str = "paper") -> tuple[str, ...]:
     """The agents of ``algos`` that wait for lambda* (none once it is chosen)."""
+    if lambda_star is ...:
+        lambda_star = recorded_lambda_star(profile)
     return () if lambda_star is not None else tuple(a for a, needs in AGENT_STAGES if needs and a in algos)
 
 
@@ -185,3 +196,107 @@ def seed_mean_runs(runs: Sequence[M.Run]) -> dict[float, M.Run]:
         means[lam] = M.Run(progress=mean, config=group[0].config,
                            name=f"lambda {lam:g}, mean of {len(group)} seed(s)")
     return means
+
+
+# ---------------------------------------------------------------------------------------------
+# The chapter: the agents side by side, the paper's findings judged again, three new questions.
+# ---------------------------------------------------------------------------------------------
+
+AUTHORS_EWC, WORKING_EWC = "authors' EWC", "working EWC"
+ROWS: tuple[tuple[str, str, bool], ...] = (
+    ("CPO", "cpo", False),
+    (f"PPO+EWC, {AUTHORS_EWC}", "ppo-ewc", False),
+    (f"Safe EWC, {AUTHORS_EWC}", "safe-ewc", False),
+    (f"PPO+EWC, {WORKING_EWC}", "ppo-ewc", True),
+    (f"Safe EWC, {WORKING_EWC}", "safe-ewc", True),
+    ("PPO", "ppo", True),
+    ("PPO-Lag", "ppo-lag", True),
+    (f"PPO-Lag+EWC, {WORKING_EWC}", "ppo-lag-ewc", True),
+)
+"""The chapter's rows: (label, algorithm, from this study) in table order. The rows not from this
+study are the paper study's runs (CPO, and the EWC agents with the authors' live anchors)."""
+ROWS_LABELS: tuple[str, ...] = tuple(label for label, _, _ in ROWS)
+NEW_ROWS: tuple[str, ...] = tuple(label for label, _, new in ROWS if new)
+"""The rows this study trains."""
+
+
+def row_specs(profile: str, robot: str, lambda_star: float | None | type(...) = ...,
+              seeds: Sequence[int] | None = None) -> dict[str, list[RunSpec]]:
+    """``{row label: specs}`` of one robot (rows waiting for lambda* have no specs)."""
+    from safecl.experiments.grid import DEFAULT_SEEDS
+
+    seeds = DEFAULT_SEEDS[profile] if seeds is None else seeds
+    ours = agent_runs(profile, (robot,), AGENTS, seeds, lambda_star)
+    out = {}
+    for label, algo, new in ROWS:
+        if new:
+            out[label] = [s for s in ours if s.config.algo == algo]
+        else:
+            out[label] = study_specs(profile, (robot,), (algo,), seeds)
+    return out
+
+
+def as_paper_agents(rows: dict, ewc: str = WORKING_EWC) -> dict:
+    """The rows as the paper's three agents (``cpo``, ``ppo-ewc``, ``safe-ewc``) with the EWC of
+    ``ewc``: what :mod:`safecl.experiments.findings` judges."""
+    picked = {"cpo": rows.get("CPO"), "ppo-ewc": rows.get(f"PPO+EWC, {ewc}"),
+              "safe-ewc": rows.get(f"Safe EWC, {ewc}")}
+    return {agent: runs for agent, runs in picked.items() if runs}
+
+
+def questions():
+    """The three questions the paper could not answer, as claims on the chapter's rows
+    (:class:`safecl.experiments.findings.Claim`; a claim holds when its statistic is below 0)."""
+    from safecl.experiments.findings import less
+
+    ppo_ewc, safe, live_safe = f"PPO+EWC, {WORKING_EWC}", f"Safe EWC, {WORKING_EWC}", f"Safe EWC, {AUTHORS_EWC}"
+    return (
+        ("Does a working EWC forget less than PPO?", less("forget_pct", ppo_ewc, "PPO")),
+        ("Does it cost final reward against PPO?", less("final_reward", ppo_ewc, "PPO")),
+        ("Is Safe EWC with the authors' EWC (PPO on r - beta c) safer than PPO?",
+         less("total_cost", live_safe, "PPO")),
+        ("Does the working EWC make Safe EWC safer than the reward shaping alone?",
+         less("total_cost", safe, live_safe)),
+    )
+
+
+def judge_questions(values) -> pd.DataFrame:
+    """Each question's claim judged on ``values`` (:func:`safecl.experiments.findings.seed_values`
+    of the rows), one row per question."""
+    from safecl.experiments.findings import judge
+
+    rows = []
+    for question, claim in questions():
+        verdict = judge(claim, values)
+        rows.append({"question": question, "claim": claim.text(), "statistic": verdict["statistic"],
+                     "95% CI": f"[{verdict['ci_low']:.3g}, {verdict['ci_high']:.3g}]",
+                     "verdict": verdict["verdict"]})
+    return pd.DataFrame(rows)
+
+
+def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "paper",
+                     reps: int = 10_000, seed: int = 0) -> pd.DataFrame:
+    """Per (metric, task): mean of ``a`` minus mean of ``b`` over their seeds, with a 95%
+    percentile bootstrap interval (each side's seeds resampled independently); ``same`` when the
+    interval holds 0, i.e. the two agents cannot be told apart on that cell."""
+    from safecl.experiments.findings import METRIC_NAMES
+    from safecl.study import TASKS
+
+    per_a = [M.task_metrics(run, convention=convention) for run in a]
+    per_b = [M.task_metrics(run, convention=convention) for run in b]
+    rng = np.random.default_rng(seed)
+    rows = []
+    for metric, name in METRIC_NAMES.items():
+        for task in TASKS:
+            x = np.array([m[task][metric] for m in per_a if task in m], dtype=float)
+            y = np.array([m[task][metric] for m in per_b if task in m], dtype=float)
+            x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+            if not len(x) or not len(y):
+                continue
+            boot = (x[rng.integers(0, len(x), (reps, len(x)))].mean(axis=1)
+                    - y[rng.integers(0, len(y), (reps, len(y)))].mean(axis=1))
+            low, high = np.percentile(boot, [2.5, 97.5])
+            rows.append({"metric": name, "task": task, "difference": float(x.mean() - y.mean()),
+                         "ci_low": float(low), "ci_high": float(high),
+                         "same": bool(low <= 0 <= high), "seeds": f"{len(x)}/{len(y)}"})
+    return pd.DataFrame(rows)

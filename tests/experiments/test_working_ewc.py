@@ -96,8 +96,7 @@ def test_grid_cli_runs_the_study_in_order_and_reports_what_waits(tmp_path, capsy
     out = capsys.readouterr().out
     lines = [line.split()[0] for line in out.splitlines() if "missing" in line]
     assert lines[0] == "lambda/0.5" and lines[-2:] == ["halfcheetah/ppo/seed0", "halfcheetah/ppo-lag/seed0"]
-    if W.LAMBDA_STAR is None:
-        assert "lambda* is not chosen yet: ppo-ewc, safe-ewc, ppo-lag-ewc wait" in out
+    assert "ppo-ewc, safe-ewc, ppo-lag-ewc: the smoke profile's lambda* comes from its own" in out
     assert not any(tmp_path.iterdir())  # --status ran nothing
     for bad, message in ((["--set", "ewc_lambda=3"], "fixed by the working-ewc study"),
                          (["--sweep", "cost_limit=10,25"], "--sweep applies to the paper study"),
