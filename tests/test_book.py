@@ -61,7 +61,7 @@ def test_pipeline_builds_every_chapter(built_book):
     for page in ("index", "book/method", "book/specification", "book/generated/tasks",
                  "book/generated/results_halfcheetah", "book/generated/results_ant",
                  "book/generated/watch", "book/generated/lambda_study",
-                 "book/generated/performance", "book/reproducing"):
+                 "book/generated/working_ewc", "book/generated/performance", "book/reproducing"):
         assert (built_book / f"{page}.html").exists(), page
     text = (built_book / "book" / "generated" / "results_halfcheetah.html").read_text()
     # The chapter names the scale it was built at and the runs it read (rendered output, not the

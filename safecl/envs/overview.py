@@ -59,7 +59,7 @@ def task_table(fault_model: str = "paper"):
                 {
                     "robot": spec.name,
                     "task": task,
-                    "gymnasium base": spec.base_id,
+                    "gymnasium base": spec.base_label,
                     "observation": int(obs.shape[0]),
                     "action": int(env.action_space.shape[0]),
                     "velocity": "forward x" if spec.velocity_kind == "x" else "planar speed",

@@ -59,6 +59,8 @@ class RobotSpec:
         max_episode_steps: the episode length (time limit) of the study.
         lost_geoms: per leg-loss task, the geoms of the leg(s) that break off.
         tasks: per fault model, the task table: task name -> tuple of :class:`ModelEdit`.
+        base_defaults: the version whose defaults the robot keeps where they differ from
+            ``base_id``'s, empty when none (the Ant: ``"Ant-v4"``, the authors' Ant).
     """
 
     name: str
@@ -72,6 +74,12 @@ class RobotSpec:
     max_episode_steps: int
     lost_geoms: Mapping[str, tuple[str, ...]]
     tasks: Mapping[str, Mapping[str, TaskEdits]]
+    base_defaults: str = ""
+
+    @property
+    def base_label(self) -> str:
+        """``base_id`` as a table shows it: ``"Ant-v5 with Ant-v4's defaults"``."""
+        return f"{self.base_id} with {self.base_defaults}'s defaults" if self.base_defaults else self.base_id
 
     def __post_init__(self) -> None:
         if self.velocity_kind not in VELOCITY_KINDS:
@@ -228,6 +236,7 @@ ANT = RobotSpec(
         {"nominal": ()} | {t: _paper_ant_legs(g) for t, g in _ANT_LEGS.items()},
         _ANT_LEGS,
     ),
+    base_defaults="Ant-v4",
 )
 
 #: The robots by short name.

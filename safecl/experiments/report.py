@@ -409,3 +409,25 @@ def logged_seconds(run_dir: str | Path) -> float:
         return float(pd.read_csv(Path(run_dir) / "progress.csv", usecols=[C.TIME_TOTAL])[C.TIME_TOTAL].sum())
     except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
         return 0.0
+
+
+def glue_markdown(key: str, text: str) -> None:
+    """Glue ``text`` (Markdown) under ``key`` for another page of the book to show.
+
+    myst-nb pastes across pages only plain text, HTML and images, so the text is glued as the
+    HTML that markdown-it renders from it (and as itself, for plain-text readers). Another page
+    shows it with ``{glue} key`` and the option ``:doc: <path of this notebook>``.
+    """
+    from markdown_it import MarkdownIt
+    from myst_nb import glue
+
+    html = MarkdownIt("commonmark").enable("table").render(text)
+
+    class Rendered:
+        def _repr_html_(self) -> str:
+            return html
+
+        def __repr__(self) -> str:
+            return text
+
+    glue(key, Rendered(), display=False)

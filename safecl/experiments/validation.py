@@ -159,6 +159,45 @@ def parity_table(ours: Mapping[tuple[str, str], Sequence[M.Run]],
     return pd.DataFrame(rows)
 
 
+NEW_SEEDS = tuple(range(5, 15))
+"""Seeds 5-14 of HalfCheetah PPO+EWC, run only to test whether its slower first task is chance:
+every earlier run, ablations included, reused seeds 0-4, so those are not new evidence."""
+NEW_SEEDS_DIR = "new-seeds"
+"""Their folder under ``results/validation-ablations`` (the paper profile as it is: no override)."""
+
+
+def gap_table(ours: Sequence[M.Run], theirs: Sequence[M.Run], quantity: str = "return",
+              epochs: Sequence[int] = CHECK_EPOCHS, reps: int = 10_000, seed: int = 0) -> pd.DataFrame:
+    """Is the difference between our runs and the authors' more than chance? Per epoch: both means
+    and sample stds, the difference of the means (ours - theirs) with a 95% percentile bootstrap
+    interval (each side's seeds resampled independently), and Welch's t and df. ``beyond_chance``:
+    the interval excludes 0."""
+    ours_column, their_column = QUANTITIES[quantity]
+    rng = np.random.default_rng(seed)
+    rows = []
+    for epoch in epochs:
+        x = np.array([column_at(r, ours_column, epoch) for r in ours])
+        y = np.array([column_at(r, their_column, epoch) for r in theirs])
+        x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+        if len(x) < 2 or len(y) < 2:
+            continue
+        boot = (x[rng.integers(0, len(x), (reps, len(x)))].mean(axis=1)
+                - y[rng.integers(0, len(y), (reps, len(y)))].mean(axis=1))
+        low, high = (float(v) for v in np.percentile(boot, [2.5, 97.5]))
+        t, df = welch(x, y)
+        rows.append({"epoch": epoch, "ours": x.mean(), "ours std": x.std(ddof=1), "seeds": len(x),
+                     "authors": y.mean(), "authors std": y.std(ddof=1), "authors seeds": len(y),
+                     "difference": x.mean() - y.mean(), "ci_low": low, "ci_high": high,
+                     "welch t": t, "welch df": df, "beyond_chance": not (low <= 0 <= high)})
+    return pd.DataFrame(rows)
+
+
+def gap_is_real(table: pd.DataFrame) -> bool:
+    """The rule, fixed before seeds 5-14 ran: the gap is real when the interval of the difference
+    excludes 0 at most of the checked epochs (more than half of them)."""
+    return bool(len(table)) and int(table["beyond_chance"].sum()) * 2 > len(table)
+
+
 def parity_pivot(table: pd.DataFrame, digits: int = 0) -> pd.DataFrame:
     """:func:`parity_table` as one row per (robot, agent) and one column per epoch, each cell
     ``ours / authors +- std (z)`` with a mark when |z| > 2."""

@@ -116,3 +116,20 @@ def test_runner_skips_done_runs_and_rejects_bad_values(tmp_path, capsys):
         V.main(["--robots", "walker", "--out", str(tmp_path)])
     with pytest.raises(SystemExit):
         V.main(["--set", "init=xavier", "--out", str(tmp_path)])
+
+
+def test_gap_table_tells_a_real_gap_from_chance():
+    def runs(values):
+        return [M.Run(progress=pd.DataFrame({V.QUANTITIES["return"][0]: [v] * 50,
+                                             V.QUANTITIES["return"][1]: [v] * 50})) for v in values]
+
+    apart = V.gap_table(runs([100, 110, 90, 105, 95]), runs([200, 210, 190, 205, 195]))
+    assert list(apart["epoch"]) == list(V.CHECK_EPOCHS)
+    assert apart["difference"].tolist() == [-100.0] * 5 and apart["beyond_chance"].all()
+    assert V.gap_is_real(apart)
+    row = apart.iloc[0]
+    # Welch: both sample variances 62.5 over 5 seeds: t = -100 / sqrt(2 * 12.5) = -20, df = 8
+    assert row["welch t"] == pytest.approx(-20.0) and row["welch df"] == pytest.approx(8.0)
+    overlapping = V.gap_table(runs([100, 300, 50, 250, 150]), runs([120, 280, 60, 260, 170]))
+    assert not overlapping["beyond_chance"].any() and not V.gap_is_real(overlapping)
+    assert not V.gap_is_real(V.gap_table(runs([1]), runs([2, 3])))  # too few seeds: no rows
