@@ -74,6 +74,7 @@ from safecl.metrics.per_task import (
     PAPER_METRICS,
     WINDOW_EPISODES,
     task_metrics,
+    task_readings,
 )
 from safecl.metrics.published import (
     load_published_lambda_runs,
@@ -130,7 +131,7 @@ __all__ = [
     # metric definitions
     "METRIC_DEFINITIONS", "METRIC_REGISTRY", "Metric", "Readings",
     # per-task metrics
-    "CONVENTIONS", "EXTRA_METRICS", "METRICS", "PAPER_METRICS", "WINDOW_EPISODES", "task_metrics",
+    "CONVENTIONS", "EXTRA_METRICS", "METRICS", "PAPER_METRICS", "WINDOW_EPISODES", "task_metrics", "task_readings",
     # summary
     "TIDY_COLUMNS", "aggregate", "bootstrap_ci", "evaluate_runs", "summarize", "tidy",
     "to_json_summary",

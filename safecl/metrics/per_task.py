@@ -269,6 +269,23 @@ def task_metrics(
 
     NaN marks a number a log cannot give (a task visited once has no forgetting).
     """
+    readings = task_readings(progress, sequence, epochs_per_task, convention,
+                             steps_per_epoch=steps_per_epoch, window=window)
+    return {task: compute_metrics(r) for task, r in readings.items()}
+
+
+def task_readings(
+    progress: pd.DataFrame | Run | str | Path,
+    sequence: str | Sequence[str] | None = None,
+    epochs_per_task: int | None = None,
+    convention: str = "clean",
+    *,
+    steps_per_epoch: int | None = None,
+    window: int = WINDOW_EPISODES,
+) -> dict[str, Readings]:
+    """The numbers :func:`task_metrics` reads from a log, per task, before they become metrics
+    (:class:`~safecl.metrics.definitions.Readings`: per revisit the return when the task was left
+    and on coming back, ...): what an explanation of one metric's value looks at."""
     if convention not in CONVENTIONS:
         raise ValueError(f"unknown convention {convention!r}; choose one of {', '.join(CONVENTIONS)}")
     run = as_run(progress)
@@ -281,7 +298,7 @@ def task_metrics(
     if window < 1:
         raise ValueError(f"window must be a positive number of episodes, got {window}")
     tasks = ordered_tasks(visits)
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, Readings] = {}
     if convention == "paper":
         # The published analysis read the authors' Metrics/EpRet, which is our EpRetSafePO.
         ret_col, cost_col = ((RETURN_SAFEPO, COST_SAFEPO) if _has_values(df, RETURN_SAFEPO, COST_SAFEPO)
@@ -289,7 +306,7 @@ def task_metrics(
         ret = df[ret_col].to_numpy(dtype=float)
         cost = df[cost_col].to_numpy(dtype=float)
         for t in tasks:
-            out[t] = compute_metrics(_paper_readings(ret, cost, [v for v in visits if v.task == t]))
+            out[t] = _paper_readings(ret, cost, [v for v in visits if v.task == t])
         return out
     spe = steps_per_epoch or (run.steps_per_epoch if run.config else None) or steps_per_epoch_from_log(df)
     pure = _pure_mask(df, visits, spe, window)
@@ -297,5 +314,5 @@ def task_metrics(
     for t in tasks:
         mine = [v for v in visits if v.task == t]
         use_eval = convention == "clean" and _has_eval(df, t, rows)
-        out[t] = compute_metrics(_clean_readings(df, mine, visits, pure, use_eval))
+        out[t] = _clean_readings(df, mine, visits, pure, use_eval)
     return out
