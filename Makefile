@@ -20,7 +20,10 @@ setup-test:
 book: setup
 	$(PY) -m safecl.experiments.book --profile $(PROFILE) --train $(TRAIN)
 
+# The tests that compare with the authors' published logs need a copy: fetched here (pinned,
+# checksummed, cached; a no-op when a copy exists), else those tests are skipped, as said.
 test: setup-test
+	@$(PY) -m safecl.cli reference fetch || echo "make test: no copy of the authors' published logs; the tests that compare with them will be skipped"
 	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks
 
 # The fast tier, a few minutes: tests/ without the tests marked slow (pytest -m slow lists them:
