@@ -135,13 +135,20 @@ def study_progress(specs: Sequence[RunSpec], results: str | Path) -> str:
 
 
 def seeds_used(runs: dict[str, list[M.Run]]) -> str:
-    """``"CPO seeds 0, 1, 2; PPO+EWC seeds 0, 1"``: the seeds a table is made of, per agent."""
-    parts = []
-    for algo, rs in runs.items():
-        seeds = sorted(int(r.config["seed"]) for r in rs if "seed" in r.config)
-        parts.append(f"{M.agent_label(algo)} seed{'s' if len(seeds) != 1 else ''} "
-                     f"{', '.join(map(str, seeds)) or '?'}")
-    return "; ".join(parts) if parts else "no finished runs"
+    """The seeds a table is made of: ``"seeds 0, 1, 2 of every agent"`` when all agents share
+    them, else per agent, ``"CPO seeds 0, 1, 2; PPO+EWC seed 0"``."""
+    by_agent = {algo: sorted(int(r.config["seed"]) for r in rs if "seed" in r.config)
+                for algo, rs in runs.items()}
+
+    def seeds(values: list[int]) -> str:
+        return f"seed{'s' if len(values) != 1 else ''} {', '.join(map(str, values)) or '?'}"
+
+    if not by_agent:
+        return "no finished runs"
+    shared = {tuple(v) for v in by_agent.values()}
+    if len(by_agent) > 1 and len(shared) == 1:
+        return f"{seeds(list(shared.pop()))} of every agent"
+    return "; ".join(f"{M.agent_label(algo)} {seeds(v)}" for algo, v in by_agent.items())
 
 
 def load_lambda_runs(specs: Sequence[RunSpec], results: str | Path,

@@ -179,3 +179,11 @@ def test_shown_path_is_relative_to_the_repository_around_the_working_folder(tmp_
     assert report.shown_path("../results/smoke") == "results/smoke"
     assert report.shown_path(tmp_path / "elsewhere" / "runs") == "<outside the repository>/runs"
     assert report.shown_path(report.project_root() / "results" / "paper") == "results/paper"
+
+
+def test_seeds_used_says_shared_seeds_once_and_others_per_agent():
+    def runs(*seeds):
+        return [M.Run(progress=pd.DataFrame(), config={"seed": s}) for s in seeds]
+
+    assert report.seeds_used({"cpo": runs(0, 1), "ppo": runs(1, 0)}) == "seeds 0, 1 of every agent"
+    assert report.seeds_used({"cpo": runs(0, 1), "ppo": runs(0)}) == "CPO seeds 0, 1; PPO seed 0"
