@@ -39,8 +39,15 @@ sphinx:
   # MathJax is bundled into the built book (_static/mathjax/), so formulas render offline.
   extra_extensions:
     - sphinx-mathjax-offline
+  local_extensions:
+    no_thebe: book/_ext
   config:
     mathjax_path: mathjax/tex-chtml.js
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
     nb_merge_streams: true
+    # The watch chapter's videos, as files beside the pages (not base64 in them): the notebook
+    # writes them to book/generated/media/videos/, and the build copies them to _build/html/videos/.
+    html_extra_path: ["book/generated/media"]
+    html_static_path: ["book/_static"]
+    html_css_files: ["safecl.css"]

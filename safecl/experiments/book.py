@@ -199,6 +199,7 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
 
 def build_html(root: Path) -> Path:
     """``jupyter-book build`` with warnings as errors; returns the path of ``index.html``."""
+    (root / "book" / "generated" / "media").mkdir(parents=True, exist_ok=True)  # html_extra_path
     exe = Path(sys.executable).with_name("jupyter-book")
     cmd = [str(exe), "build", str(root), "-W", "-q"]
     result = subprocess.run(cmd, cwd=root, capture_output=True, text=True)

@@ -174,6 +174,14 @@ class Scale:
                 f"{c.steps_per_env:,} steps per epoch ({c.epochs_per_task} epochs per task), "
                 f"{len(self.seeds)} seed(s) ({seeds}), fault model {c.fault_model}")
 
+    @property
+    def short(self) -> str:
+        """The scale in a few words, for captions under a page that states it in full:
+        ``"8 tasks x 1M steps"``."""
+        steps = self.config.steps_per_task
+        size = f"{steps / 1e6:g}M" if steps >= 1_000_000 else f"{steps:,}"
+        return f"{len(self.config.tasks)} tasks x {size} steps"
+
 
 def study_scale(specs: Sequence[RunSpec], profile: str) -> Scale:
     seeds = tuple(sorted({s.config.seed for s in specs}))
