@@ -239,6 +239,9 @@ def load_policy(run_dir: str | Path, checkpoint: str = LAST, *, deterministic: b
         if not run_dir.is_dir():
             raise PolicyNotFoundError(f"run folder {run_dir} does not exist")
         names = list_policies(run_dir)
+        if not names and not (run_dir / "config.json").is_file():
+            raise PolicyNotFoundError(f"{run_dir} is not a run folder (it has no config.json): "
+                                      "give the folder that safecl train or safecl grid wrote")
         if not names:
             raise PolicyNotFoundError(
                 f"{run_dir} holds no policy snapshots ({POLICY_DIR}/ is missing): it was trained "

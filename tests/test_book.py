@@ -93,6 +93,7 @@ def _chrome(*extra_flags: str):
 
     options = webdriver.ChromeOptions()
     options.binary_location = chromium
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})  # the console, for its errors
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-quic", "--no-first-run", "--disable-component-update", "--disable-sync",
                  "--window-size=1280,1600", *extra_flags):
@@ -215,3 +216,55 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
             time.sleep(0.25)
         assert state[0] >= 2 and state[1] > 0 and state[2] > 0.5 and state[3] == 0, state
     assert "All 12 agents shown" in browser.page_source  # the output, not the (hidden) code
+
+
+# Run in the page: what a reader would see wrong. Each "Figure" caption needs an image or a video
+# in its cell or the cell before; nothing may reach past the right edge of the content column,
+# except inside an element that scrolls sideways on its own and itself fits.
+PAGE_CHECKS = """
+const article = document.querySelector('article.bd-article') || document.querySelector('main');
+const right = article.getBoundingClientRect().right + 1;
+const uncaptioned = [];
+for (const strong of article.querySelectorAll('strong')) {
+  if (!/^Figure\\b/.test(strong.textContent.trim())) continue;
+  const cell = strong.closest('.cell') || strong.parentElement;
+  const before = cell.previousElementSibling;
+  const has = n => n && n.querySelector && n.querySelector('img, video');
+  if (!has(cell) && !has(before)) uncaptioned.push(strong.textContent.trim().slice(0, 60));
+}
+const scrolls = el => { const s = getComputedStyle(el).overflowX; return s === 'auto' || s === 'scroll'; };
+const wide = [];
+for (const el of article.querySelectorAll('*')) {
+  const box = el.getBoundingClientRect();
+  if (box.width === 0 || box.right <= right) continue;
+  let p = el.parentElement, inside = false;
+  while (p && p !== article) { if (scrolls(p)) { inside = true; break; } p = p.parentElement; }
+  if (!inside) wide.push(el.tagName + '.' + el.className + ' ' + Math.round(box.right - right) + 'px');
+}
+return [uncaptioned, wide.slice(0, 5), article.innerText.slice(0, 1500)];
+"""
+
+
+def test_every_page_shows_what_it_captions_fits_its_column_and_logs_no_error(built_book, browser, server):
+    pages = sorted(p.relative_to(built_book).as_posix() for p in built_book.rglob("*.html")
+                   if not p.name.startswith(("genindex", "search")))
+    problems = []
+    for page in pages:
+        browser.get(urljoin(server, page))
+        uncaptioned, wide, _ = browser.execute_script(PAGE_CHECKS)
+        errors = [e["message"] for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+        problems += [f"{page}: caption without its figure: {c}" for c in uncaptioned]
+        problems += [f"{page}: wider than the column: {w}" for w in wide]
+        problems += [f"{page}: console error: {e[:160]}" for e in errors]
+    assert not problems, "\n".join(problems[:20])
+
+
+def test_the_first_screen_says_what_was_found(built_book, browser, server):
+    for page, must in (("book/intro.html", ("What this book found", "of the paper's table cells lie within 2",
+                                            "no gradient")),
+                       ("book/generated/results_halfcheetah.html", ("What this chapter found", "lie within 2")),
+                       ("book/generated/results_ant.html", ("What this chapter found", "lie within 2"))):
+        browser.get(urljoin(server, page))
+        first_screen = browser.execute_script(PAGE_CHECKS)[2]
+        for text in must:
+            assert text in first_screen, f"{page}: the first screen lacks {text!r}"

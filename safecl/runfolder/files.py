@@ -90,6 +90,14 @@ def check_out_path(out: str | Path) -> Path:
     return out
 
 
+def name_the_file(exc: OSError, path: Path) -> OSError:
+    """``exc`` with ``path`` as its file when it names none: a write to an open file that fails
+    (``No space left on device``) does not say which file it was."""
+    if exc.filename is None:
+        exc.filename = str(path)
+    return exc
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``path`` via a fsynced ``.tmp`` and a rename; the tmp file goes if anything fails."""
     tmp = path.with_name(path.name + ".tmp")
@@ -99,6 +107,9 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise name_the_file(exc, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

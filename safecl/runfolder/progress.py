@@ -12,7 +12,7 @@ import numpy as np
 
 from safecl.columns import EPOCH
 from safecl.runfolder.errors import CorruptFileError
-from safecl.runfolder.files import atomic_write_text
+from safecl.runfolder.files import atomic_write_text, name_the_file
 
 EPOCH_COLUMN = EPOCH
 
@@ -85,8 +85,11 @@ class ProgressLog:
         writer.writerow({k: repr(float(v)) if isinstance(v, (float, np.floating)) else v
                          for k, v in row.items()})
         text = buf.getvalue()
-        with open(self.path, "w" if new_file else "a", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        try:
+            with open(self.path, "w" if new_file else "a", newline="") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            raise name_the_file(exc, self.path)
         self.lines.extend(text.splitlines(keepends=True))
