@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from safecl.bench import step_through
-from safecl.envs import ROBOTS, make_env
+from safecl.envs import ROBOT_SPECS, make_env
 
 
 def _rate_wrapped(env, actions: np.ndarray) -> float:
@@ -45,7 +45,7 @@ def _rate_mujoco(model: mujoco.MjModel, data: mujoco.MjData, frame_skip: int, ac
 
 def measure(robot: str, steps: int, warmup: int, seed: int = 0) -> dict[str, float]:
     rng = np.random.default_rng(seed)
-    spec = ROBOTS[robot]
+    spec = ROBOT_SPECS[robot]
     actions = rng.uniform(-1, 1, size=(warmup + steps, spec.act_size)).astype(np.float32)
     env = make_env(robot)
     base = env.unwrapped
@@ -69,7 +69,7 @@ def main() -> None:
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
-    rows = {robot: measure(robot, args.steps, args.warmup) for robot in ROBOTS}
+    rows = {robot: measure(robot, args.steps, args.warmup) for robot in ROBOT_SPECS}
     print(f"steps/s, {args.steps} steps after {args.warmup} warm-up, one core, "
           f"mujoco {mujoco.__version__}, {platform.processor() or platform.machine()}")
     print(f"{'robot':12s} {'make_env':>10s} {'unwrapped':>10s} {'mj_step':>10s}")

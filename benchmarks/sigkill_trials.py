@@ -38,7 +38,8 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from safecl.config import ALGORITHMS, profile_config  # noqa: E402
+from safecl.algorithms import ALGORITHM_NAMES  # noqa: E402
+from safecl.config import profile_config  # noqa: E402
 from safecl.train import train  # noqa: E402
 
 KINDS = ("start", "time", "rows", "ckpt")
@@ -154,7 +155,7 @@ def reference_run(algo: str, path: str, work: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=36, help="number of trials (default 36)")
-    parser.add_argument("--algos", default=",".join(ALGORITHMS), help="comma list (default: all)")
+    parser.add_argument("--algos", default=",".join(ALGORITHM_NAMES), help="comma list (default: all)")
     parser.add_argument("--paths", default="plain,fast", help="compute paths (default plain,fast)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the kill points")
     parser.add_argument("--work", default=None, help="folder for the runs (default: a temp folder)")

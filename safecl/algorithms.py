@@ -65,14 +65,14 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
 )})
 """Every algorithm, by name, in the study's order (spec §3)."""
 
-NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
 """The algorithms' names in the study's order."""
 
 
 def get_algorithm(name: str) -> Algorithm:
     """The registry entry of ``name``; ValueError naming the valid algorithms otherwise."""
     if name not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {name!r}; choose from {NAMES}")
+        raise ValueError(f"unknown algorithm {name!r}; choose from {ALGORITHM_NAMES}")
     return ALGORITHMS[name]
 
 

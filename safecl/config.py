@@ -28,8 +28,6 @@ from safecl.extra_tasks import normalize_extra_tasks
 from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS
 
 COMPUTE_BACKENDS = ("plain", "fast", "compiled")
-ALGORITHMS = _algorithms.NAMES
-"""The algorithms' names in the study's order (:data:`safecl.algorithms.ALGORITHMS`)."""
 INITS = ("torch-default", "orthogonal")
 KL_REDUCTIONS = ("mean", "sum")
 BOOTSTRAP_OBS = ("raw", "normalized")
@@ -47,7 +45,7 @@ class TrainConfig:
     robot: str = "halfcheetah"
     """``halfcheetah`` or ``ant``."""
     algo: str = "safe-ewc"
-    """One of :data:`ALGORITHMS`."""
+    """One of :data:`safecl.algorithms.ALGORITHM_NAMES`."""
     seed: int = 0
     fault_model: str = "paper"
     """``paper`` (the authors' leg edits, quirks included) or ``clean`` (the leg is really gone)."""
@@ -269,7 +267,8 @@ def validate(cfg: TrainConfig) -> None:
         if isinstance(value, float):
             _require(math.isfinite(value), f.name, f"must be a finite number, got {value!r}")
     _require(cfg.robot in ROBOTS, "robot", f"unknown robot {cfg.robot!r}; choose from {ROBOTS}")
-    _require(cfg.algo in ALGORITHMS, "algo", f"unknown algorithm {cfg.algo!r}; choose from {ALGORITHMS}")
+    names = _algorithms.ALGORITHM_NAMES
+    _require(cfg.algo in names, "algo", f"unknown algorithm {cfg.algo!r}; choose from {names}")
     _require(
         cfg.fault_model in FAULT_MODELS,
         "fault_model",

@@ -20,7 +20,7 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping
 
-from safecl.study import ROBOTS, TASKS
+from safecl.study import TASKS
 
 PAPER_CITATION = (
     "D. Coursey, M. Quinones-Grueiro, G. Biswas, \"On the Design of Safe Continual RL Methods "
@@ -28,10 +28,8 @@ PAPER_CITATION = (
 )
 
 #: Tasks, agents and metrics in the order the paper prints them (tasks and robots: the study's).
-PAPER_TASKS = TASKS
 PAPER_AGENTS = ("cpo", "ppo-ewc", "safe-ewc")
 PAPER_METRICS = ("total_cost", "forget_pct", "final_reward")
-PAPER_ROBOTS = ROBOTS
 
 
 def _cells(rows: dict) -> Mapping:
@@ -41,7 +39,7 @@ def _cells(rows: dict) -> Mapping:
         out[metric] = {}
         for agent, cells in by_agent.items():
             out[metric][agent] = MappingProxyType(
-                {task: tuple(c.split("|")) for task, c in zip(PAPER_TASKS, cells)}
+                {task: tuple(c.split("|")) for task, c in zip(TASKS, cells)}
             )
         out[metric] = MappingProxyType(out[metric])
     return MappingProxyType(out)

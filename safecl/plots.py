@@ -123,7 +123,7 @@ def plot_training_curves(
     from the column that holds the same quantity in their logs (:data:`~safecl.metrics.AUTHORS_COLUMN`:
     plot ours as ``Metrics/EpRetSafePO`` to compare like with like).
     """
-    named = {"return": M.RETURN, "cost": M.COST, "length": M.EP_LEN}
+    named = {"return": C.RETURN, "cost": C.COST, "length": C.EP_LEN}
     if metric not in named and "/" not in str(metric):
         raise ValueError(f"metric must be 'return', 'cost', 'length' or a log column such as "
                          f"'Eval/nominal/EpRet', got {metric!r}")
@@ -173,7 +173,7 @@ def plot_training_curves(
         ax.set_ylim(bottom=0)
     ax.set_xlabel(STEPS_LABEL)
     ylabel = {"return": RETURN_LABEL, "cost": COST_LABEL, "length": LENGTH_LABEL,
-              M.RETURN_SAFEPO: RETURN_LABEL, M.COST_SAFEPO: COST_LABEL}.get(metric, column)
+              C.RETURN_SAFEPO: RETURN_LABEL, C.COST_SAFEPO: COST_LABEL}.get(metric, column)
     ax.set_ylabel(ylabel + ("\n(log scale, linear below 1)" if log_y else ""))
     # head-room for the task labels at the top
     if not log_y:
@@ -259,7 +259,7 @@ def plot_nominal_revisits(
             for row in Y:
                 ax.scatter(x + dx, row, color=color, s=9, alpha=0.35, lw=0, zorder=2)
     for agent in reference or {}:
-        their_column = M.AUTHORS_COLUMN.get(column, column or M.RETURN)
+        their_column = M.AUTHORS_COLUMN.get(column, column or C.RETURN)
         R = M.nominal_revisit_returns(reference[agent], task, sequence, epochs_per_task, their_column)
         ax.plot(np.arange(R.shape[1]), R.mean(axis=0), color=agent_color(agent), ls="--", lw=1.0,
                 marker="o", mfc="none", ms=6, zorder=2,
@@ -381,8 +381,8 @@ def save_figure(fig: Figure, path_stem: str | Path, dpi: int = 150) -> list[Path
 
 
 VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType({
-    "return": (M.RETURN_SAFEPO, M.RETURN, RETURN_LABEL),
-    "cost": (M.COST_SAFEPO, M.COST, COST_LABEL),
+    "return": (C.RETURN_SAFEPO, C.RETURN, RETURN_LABEL),
+    "cost": (C.COST_SAFEPO, C.COST, COST_LABEL),
     "stop_iter": (C.STOP_ITER, C.STOP_ITER, "PPO passes (StopIter)"),
     "kl": (C.KL, C.KL, "KL of the update"),
     "policy_std": (C.POLICY_STD, None, "Policy std (mean over actions)"),
@@ -403,7 +403,7 @@ def plot_validation(
 
     Each panel shows the authors' mean (dashed) and their range over seeds (band), our mean
     (solid) and each of our seeds (thin). Our return and cost are logged as SafePO logs them
-    (:data:`safecl.metrics.RETURN_SAFEPO`); panels the authors did not log show ours alone.
+    (:data:`safecl.columns.RETURN_SAFEPO`); panels the authors did not log show ours alone.
     """
     agents = list(ours)
     fig, axes = plt.subplots(len(agents), len(panels), figsize=(3.6 * len(panels), 2.7 * len(agents)),

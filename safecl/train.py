@@ -61,7 +61,6 @@ from safecl.rollout import Collector, EpisodeTracker
 from safecl.runfolder import (
     FolderLock,
     ProgressLog,
-    RunFolderError,
     arrays_to_tensors,
     atomic_write_bytes,
     check_out_path,
@@ -76,15 +75,7 @@ from safecl.runfolder import (
 )
 from safecl.train_eval import eval_columns, evaluate
 
-__all__ = [
-    # this module
-    "NonFiniteLossError", "RunResult", "TrainingState", "make_envs", "train",
-    # importable from here as before the split (their homes are the modules named)
-    "Collector", "EpisodeTracker",                                  # safecl.rollout
-    "evaluate",                                                     # safecl.train_eval
-    "ProgressLog", "RunFolderError", "load_run_config", "run_config_document",
-    "run_status",                                                   # safecl.runfolder
-]
+__all__ = ["NonFiniteLossError", "RunResult", "TrainingState", "make_envs", "train"]
 
 
 class NonFiniteLossError(FloatingPointError):

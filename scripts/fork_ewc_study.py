@@ -27,7 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from safecl.config import uses_ewc  # noqa: E402
+from safecl.algorithms import uses_ewc  # noqa: E402
 from safecl.experiments.fork import fork_run  # noqa: E402
 from safecl.experiments.grid import study_specs  # noqa: E402
 from safecl.runfolder import read_checkpoint, read_run_config  # noqa: E402

@@ -39,7 +39,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from unittest import mock
 
-from safecl.config import ALGORITHMS, PROFILES, TrainConfig, profile_config
+from safecl.algorithms import ALGORITHM_NAMES
+from safecl.config import PROFILES, TrainConfig, profile_config
 from safecl.envs.robots import RobotSpec
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
@@ -82,7 +83,7 @@ class GoldenRun:
                               steps_per_task=one_epoch, ewc_anchor="frozen")
 
 
-GOLDEN_RUNS = tuple(GoldenRun("halfcheetah", algo, path) for path in PATHS for algo in ALGORITHMS
+GOLDEN_RUNS = tuple(GoldenRun("halfcheetah", algo, path) for path in PATHS for algo in ALGORITHM_NAMES
                     ) + (GoldenRun("ant", "safe-ewc", "plain"),)
 """Every algorithm on every path on HalfCheetah, and the Ant once (Safe EWC, plain path)."""
 

@@ -11,12 +11,15 @@ from safecl import algorithms, config, metrics, plots, study
 from safecl.algorithms import ALGORITHMS, get_algorithm
 
 
-def test_the_registry_names_the_configs_algorithms_in_the_studys_order():
-    assert config.ALGORITHMS == tuple(ALGORITHMS) == algorithms.NAMES
-    assert config.ALGORITHMS == ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo",
-                                 "cpo-ewc", "trpo")
+def test_the_config_accepts_exactly_the_registrys_algorithms_in_the_studys_order():
+    assert algorithms.ALGORITHM_NAMES == ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc",
+                                          "cpo", "cpo-ewc", "trpo")
+    for name in algorithms.ALGORITHM_NAMES:
+        assert config.TrainConfig(algo=name).algo == name
+    with pytest.raises(ValueError, match="unknown algorithm 'sac'; choose from"):
+        config.TrainConfig(algo="sac")
     for a in ALGORITHMS.values():
-        assert config.uses_ewc(a.name) == a.name.endswith("-ewc") == a.uses_ewc
+        assert algorithms.uses_ewc(a.name) == a.name.endswith("-ewc") == a.uses_ewc
         assert a.trust_region == (a.name in ("cpo", "cpo-ewc", "trpo"))
         assert metrics.AGENT_LABELS[a.name] == a.label and metrics.agent_label(a.name) == a.label
         assert plots.AGENT_COLORS[a.name] == plots.AGENT_COLORS[a.label] == a.colour
@@ -43,12 +46,12 @@ def test_vocabulary_and_registry_load_without_torch_or_mujoco():
 
 
 def test_the_robots_declare_the_studys_robots_tasks_and_fault_models():
-    from safecl import envs, paper_numbers
+    from safecl import envs
     from safecl.envs.schedule import TaskSchedule
 
-    assert tuple(envs.ROBOTS) == study.ROBOTS == config.ROBOTS == paper_numbers.PAPER_ROBOTS
-    assert envs.FAULT_MODELS == study.FAULT_MODELS
-    for spec in envs.ROBOTS.values():
+    # every robot the study names has a spec, and every spec is a robot of the study
+    assert tuple(envs.ROBOT_SPECS) == study.ROBOTS
+    for spec in envs.ROBOT_SPECS.values():
         assert spec.fault_models == study.FAULT_MODELS
         for fault_model in study.FAULT_MODELS:
             assert spec.task_names(fault_model) == study.TASKS

@@ -17,7 +17,8 @@ import pytest
 
 from safecl import cli
 from safecl.config import profile_config
-from safecl.train import run_status, train
+from safecl.runfolder import run_status
+from safecl.train import train
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--profile", "smoke", "--algo", "ppo", "--set", "tasks=nominal,back", "--no-progress"]

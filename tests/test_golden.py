@@ -41,7 +41,7 @@ from golden_runs import (
     recorded_platform,
     train_golden,
 )
-from safecl.config import ALGORITHMS
+from safecl.algorithms import ALGORITHM_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 EWC_ALGOS = ("ppo-ewc", "safe-ewc", "ppo-lag-ewc", "cpo-ewc")
@@ -78,10 +78,10 @@ def test_every_golden_run_has_its_file_and_no_other_file_is_there():
     assert PLATFORM_FILE.is_file()
     assert sorted(p.name for p in GOLDEN_DIR.glob("*.csv")) == sorted(r.file.name for r in GOLDEN_RUNS)
     assert {r.path for r in GOLDEN_RUNS if r.robot == "halfcheetah"} == set(PATHS)
-    assert {r.algo for r in GOLDEN_RUNS if r.robot == "halfcheetah"} == set(ALGORITHMS)
+    assert {r.algo for r in GOLDEN_RUNS if r.robot == "halfcheetah"} == set(ALGORITHM_NAMES)
 
 
-@pytest.mark.parametrize("algo", ALGORITHMS)
+@pytest.mark.parametrize("algo", ALGORITHM_NAMES)
 def test_the_paths_golden_logs_agree_where_no_rounding_reaches(algo):
     """Same columns, same schedule, same time-limit episodes on the plain, fast and compiled
     paths; and different numbers (each path has its own golden log for a reason; a compiled log

@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
+from safecl import columns as C  # noqa: E402
 from safecl import metrics as M  # noqa: E402
 from safecl import plots  # noqa: E402
 from safecl.algorithms import ALGORITHMS  # noqa: E402
@@ -99,7 +100,7 @@ def test_fig4_ant_cost_log_scale(ant, tmp_path):
 def test_fig3_nominal_revisits(cheetah, tmp_path):
     values = M.nominal_revisit_returns(cheetah["cpo"], sequence=PAPER_SEQUENCE, epochs_per_task=50)
     assert values.shape == (5, 4)
-    last = [r.progress[M.RETURN].iloc[-1] for r in cheetah["cpo"]]
+    last = [r.progress[C.RETURN].iloc[-1] for r in cheetah["cpo"]]
     assert values[:, 3] == pytest.approx(last)
     fig, ax = plt.subplots(layout="constrained")
     plots.plot_nominal_revisits(cheetah, sequence=PAPER_SEQUENCE, epochs_per_task=50, ax=ax)
@@ -119,7 +120,7 @@ def test_lambda_figures(published_logs, tmp_path):
     assert finals["lambda"].tolist() == [0.5, 1.0, 5.0, 10.0, 25.0, 100.0]
     assert finals.complete.tolist() == [True, True, True, True, False, True]
     lam10 = runs[10.0].progress
-    assert finals.loc[3, "nominal"] == pytest.approx(lam10[M.SAFEPO_NOMINAL_EVAL_RETURN].iloc[-1])
+    assert finals.loc[3, "nominal"] == pytest.approx(lam10[C.SAFEPO_NOMINAL_EVAL_RETURN].iloc[-1])
     fig, ax = plt.subplots(layout="constrained")
     plots.plot_lambda_tradeoff(runs, ax=ax)
     _saved(fig, tmp_path / "lambda_tradeoff")
@@ -130,13 +131,13 @@ def _our_run(lam: float, seed: int = 0) -> M.Run:
     n = 8
     rng = np.random.default_rng(seed)
     df = pd.DataFrame({
-        M.RETURN: np.linspace(0, 100, n) + rng.normal(0, 1, n),
-        M.COST: np.abs(rng.normal(10, 2, n)),
-        M.EP_LEN: 1000.0,
-        M.EPOCH: np.arange(1, n + 1),
-        M.TOTAL_STEPS: np.arange(1, n + 1) * 1000,
-        M.TASK_NAME: ["nominal"] * 4 + ["back"] * 4,
-        M.TASK_INDEX: [0] * 4 + [1] * 4,
+        C.RETURN: np.linspace(0, 100, n) + rng.normal(0, 1, n),
+        C.COST: np.abs(rng.normal(10, 2, n)),
+        C.EP_LEN: 1000.0,
+        C.EPOCH: np.arange(1, n + 1),
+        C.TOTAL_STEPS: np.arange(1, n + 1) * 1000,
+        C.TASK_NAME: ["nominal"] * 4 + ["back"] * 4,
+        C.TASK_INDEX: [0] * 4 + [1] * 4,
         "Eval/nominal/EpRet": [10, 20, 30, 40, 35 + lam, 30 + lam, 25 + lam, 20 + lam],
         "Eval/back/EpRet": [math.nan] * 4 + [5, 10, 15, 20 - lam],
     })
@@ -177,10 +178,10 @@ def test_epoch_breakdown_stacks_every_phase_and_labels_the_totals():
 def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(cheetah):
     # "Ours": the authors' runs relabelled as our SafePO column, shifted by +1000 so the two
     # means are told apart; the reference is read from the authors' Metrics/EpRet.
-    ours = {a: [M.Run(progress=r.progress.assign(**{M.RETURN_SAFEPO: r.progress[M.RETURN] + 1000.0}),
+    ours = {a: [M.Run(progress=r.progress.assign(**{C.RETURN_SAFEPO: r.progress[C.RETURN] + 1000.0}),
                       config=r.config) for r in runs] for a, runs in cheetah.items()}
     fig, ax = plt.subplots()
-    plots.plot_training_curves(ours, M.RETURN_SAFEPO, ax=ax, reference={"cpo": cheetah["cpo"]})
+    plots.plot_training_curves(ours, C.RETURN_SAFEPO, ax=ax, reference={"cpo": cheetah["cpo"]})
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["CPO (n=5)", "PPO+EWC (n=5)", "Safe EWC (n=5)", "CPO, authors (n=5)"]
     theirs = [line for line in ax.lines if line.get_linestyle() == "--" and line.get_label().endswith("authors (n=5)")]
@@ -191,13 +192,13 @@ def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(che
 
 
 def test_fig3_with_the_authors_runs_reads_the_column_asked_for(cheetah):
-    ours = {"cpo": [M.Run(progress=r.progress.assign(**{M.RETURN_SAFEPO: r.progress[M.RETURN] - 500.0}),
+    ours = {"cpo": [M.Run(progress=r.progress.assign(**{C.RETURN_SAFEPO: r.progress[C.RETURN] - 500.0}),
                           config=r.config) for r in cheetah["cpo"]]}
     fig, ax = plt.subplots()
-    plots.plot_nominal_revisits(ours, ax=ax, column=M.RETURN_SAFEPO, reference={"cpo": cheetah["cpo"]})
+    plots.plot_nominal_revisits(ours, ax=ax, column=C.RETURN_SAFEPO, reference={"cpo": cheetah["cpo"]})
     theirs = [line for line in ax.lines if line.get_label() == "CPO, authors (n=5)"][0]
-    expected = M.nominal_revisit_returns(cheetah["cpo"], column=M.RETURN).mean(axis=0)
+    expected = M.nominal_revisit_returns(cheetah["cpo"], column=C.RETURN).mean(axis=0)
     np.testing.assert_allclose(theirs.get_ydata(), expected)
-    mine = M.nominal_revisit_returns(ours["cpo"], column=M.RETURN_SAFEPO).mean(axis=0)
+    mine = M.nominal_revisit_returns(ours["cpo"], column=C.RETURN_SAFEPO).mean(axis=0)
     np.testing.assert_allclose(mine, expected - 500.0)
     assert len(theirs.get_xdata()) == 4  # the paper's four nominal visits

@@ -8,7 +8,8 @@ from safecl.cli.common import UsageError, comma_list
 
 
 def add_bench(sub: argparse._SubParsersAction) -> None:
-    from safecl.config import ALGORITHMS, COMPUTE_BACKENDS, PROFILES
+    from safecl.algorithms import ALGORITHM_NAMES
+    from safecl.config import COMPUTE_BACKENDS, PROFILES
     from safecl.study import ROBOTS
 
     p = sub.add_parser(
@@ -26,7 +27,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
         "--json benchmarks/results/today.json",
     )
     p.add_argument("--robot", default="halfcheetah,ant", help=f"comma list of {', '.join(ROBOTS)}")
-    p.add_argument("--algo", default="safe-ewc", help=f"comma list of {', '.join(ALGORITHMS)}")
+    p.add_argument("--algo", default="safe-ewc", help=f"comma list of {', '.join(ALGORITHM_NAMES)}")
     p.add_argument("--epochs", type=int, default=20, help="training epochs per benchmark (default 20)")
     p.add_argument("--compute", choices=COMPUTE_BACKENDS, default="compiled",
                    help="the config's compute_backend: plain (the reference), fast, compiled (default)")

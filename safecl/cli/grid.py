@@ -12,7 +12,8 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
     from safecl.config import PROFILES
     from safecl.study import ROBOTS
     from safecl.experiments.backends import BACKENDS
-    from safecl.experiments.grid import PAPER_ALGOS, STUDY_ALGOS
+    from safecl.experiments.grid import STUDY_ALGOS
+    from safecl.paper_numbers import PAPER_AGENTS
 
     p = sub.add_parser(
         "grid",
@@ -36,7 +37,7 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: all)")
     p.add_argument("--algos", default=None,
-                   help=f"comma list (default: the profile's; paper: {','.join(PAPER_ALGOS)}; "
+                   help=f"comma list (default: the profile's; paper: {','.join(PAPER_AGENTS)}; "
                    f"smoke and quick: {','.join(STUDY_ALGOS)})")
     p.add_argument("--seeds", default=None, help="e.g. 0-4 or 0,2 (default: the profile's)")
     p.add_argument("--lambda-study", choices=("yes", "no", "only"), default="yes",

@@ -72,6 +72,7 @@ def add_metrics(sub: argparse._SubParsersAction) -> None:
 def _run_metrics(args: argparse.Namespace) -> None:
     import json
 
+    from safecl import columns as C
     from safecl import metrics as M
     from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE
 
@@ -95,9 +96,9 @@ def _run_metrics(args: argparse.Namespace) -> None:
         if len(eps) > 1:
             raise UsageError("the runs' config.json files give different epochs per task; pass --epochs-per-task")
         epochs = eps.pop() if eps else None
-    if sequence is None and not any(M.TASK_INDEX in r.progress.columns for r in runs):
+    if sequence is None and not any(C.TASK_INDEX in r.progress.columns for r in runs):
         sequence = PAPER_SEQUENCE
-    if epochs is None and not any(M.TASK_INDEX in r.progress.columns for r in runs):
+    if epochs is None and not any(C.TASK_INDEX in r.progress.columns for r in runs):
         epochs = PAPER_EPOCHS_PER_TASK
     per_seed = [M.task_metrics(r, sequence, epochs, args.convention) for r in runs]
     if not 0 < args.confidence < 1:

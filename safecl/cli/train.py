@@ -10,7 +10,8 @@ from safecl.cli.common import UsageError
 
 
 def add_train(sub: argparse._SubParsersAction) -> None:
-    from safecl.config import ALGORITHMS, PROFILES
+    from safecl.algorithms import ALGORITHM_NAMES
+    from safecl.config import PROFILES
     from safecl.study import ROBOTS
 
     p = sub.add_parser(
@@ -30,7 +31,7 @@ def add_train(sub: argparse._SubParsersAction) -> None:
         "--debug adds the traceback.",
     )
     p.add_argument("--robot", default="halfcheetah", help=f"one of {', '.join(ROBOTS)}")
-    p.add_argument("--algo", default="safe-ewc", help=f"one of {', '.join(ALGORITHMS)}")
+    p.add_argument("--algo", default="safe-ewc", help=f"one of {', '.join(ALGORITHM_NAMES)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--out", required=True, help="run folder to create (or resume); locked while training")

@@ -23,9 +23,8 @@ from safecl.envs.overview import lost_leg_contacts, plot_velocity_rollouts, task
 from safecl.envs.render import render_gallery, render_task, save_png
 from safecl.envs.robots import (
     ANT,
-    FAULT_MODELS,
     HALFCHEETAH,
-    ROBOTS,
+    ROBOT_SPECS,
     RobotSpec,
     check_fault_model,
     check_task,
@@ -42,9 +41,8 @@ register_envs()
 
 __all__ = [
     "ANT",
-    "FAULT_MODELS",
     "HALFCHEETAH",
-    "ROBOTS",
+    "ROBOT_SPECS",
     "AntVelocityEnv",
     "FirstResetSeed",
     "HalfCheetahVelocityEnv",

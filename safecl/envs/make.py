@@ -8,12 +8,12 @@ from typing import Any
 import gymnasium
 
 from safecl.envs.faults import TaskEdits
-from safecl.envs.robots import ROBOTS, check_fault_model, check_task, get_robot
+from safecl.envs.robots import ROBOT_SPECS, check_fault_model, check_task, get_robot
 
 
 def register_envs() -> None:
     """Register the safecl environment ids with Gymnasium (idempotent)."""
-    for spec in ROBOTS.values():
+    for spec in ROBOT_SPECS.values():
         if spec.env_id not in gymnasium.registry:
             gymnasium.register(
                 id=spec.env_id,

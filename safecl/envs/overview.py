@@ -14,7 +14,7 @@ import numpy as np
 
 from safecl.envs.faults import ModelEdit
 from safecl.envs.make import make_env
-from safecl.envs.robots import ROBOTS, check_fault_model
+from safecl.envs.robots import ROBOT_SPECS, check_fault_model
 from safecl.study import FAULT_MODELS, TASKS
 
 
@@ -48,7 +48,7 @@ def task_table(fault_model: str = "paper"):
     import pandas as pd
 
     rows = []
-    for spec in ROBOTS.values():
+    for spec in ROBOT_SPECS.values():
         check_fault_model(spec, fault_model)
         env = make_env(spec.name, fault_model=fault_model)
         for task in spec.task_names(fault_model):
@@ -107,7 +107,7 @@ def lost_leg_contacts(steps: int = 300, seed: int = 0):
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be a positive int, got {steps!r}")
     rows = []
-    for spec in ROBOTS.values():
+    for spec in ROBOT_SPECS.values():
         for task, geoms in spec.lost_geoms.items():
             row = {"robot": spec.name, "task": task, "lost geoms": ", ".join(geoms)}
             runs = [("nominal", "paper", "nominal")] + [(task, fm, fm) for fm in FAULT_MODELS]
@@ -132,8 +132,8 @@ def plot_velocity_rollouts(steps: int = 300, seed: int = 0, fault_model: str = "
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be a positive int, got {steps!r}")
     fig = Figure(figsize=(10, 3.4), layout="constrained")
-    axes = fig.subplots(1, len(ROBOTS), squeeze=False)[0]
-    for ax, spec in zip(axes, ROBOTS.values()):
+    axes = fig.subplots(1, len(ROBOT_SPECS), squeeze=False)[0]
+    for ax, spec in zip(axes, ROBOT_SPECS.values()):
         check_fault_model(spec, fault_model)
         env = make_env(spec.name, fault_model=fault_model)
         key = "x_velocity" if spec.velocity_kind == "x" else "speed"

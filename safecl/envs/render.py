@@ -19,7 +19,7 @@ import numpy as np
 
 from safecl._gl import choose_gl_backend
 from safecl.envs.make import make_env
-from safecl.envs.robots import ROBOTS, check_fault_model, check_task, get_robot
+from safecl.envs.robots import ROBOT_SPECS, check_fault_model, check_task, get_robot
 from safecl.study import TASKS
 
 #: Free-camera placement per robot: distance (m), azimuth and elevation (degrees), shadows (0/1).
@@ -153,11 +153,11 @@ def render_gallery(fault_model: str = "paper", width: int = 480, height: int = 3
     """A matplotlib Figure: 2 x 3 stills, robots by row, nominal/back/front by column (Fig. 1)."""
     from matplotlib.figure import Figure
 
-    for spec in ROBOTS.values():
+    for spec in ROBOT_SPECS.values():
         check_fault_model(spec, fault_model)
-    fig = Figure(figsize=(3.2 * len(TASKS), 2.6 * len(ROBOTS)), layout="constrained")
-    axes = fig.subplots(len(ROBOTS), len(TASKS), squeeze=False)
-    for row, name in enumerate(ROBOTS):
+    fig = Figure(figsize=(3.2 * len(TASKS), 2.6 * len(ROBOT_SPECS)), layout="constrained")
+    axes = fig.subplots(len(ROBOT_SPECS), len(TASKS), squeeze=False)
+    for row, name in enumerate(ROBOT_SPECS):
         for col, task in enumerate(TASKS):
             ax = axes[row][col]
             ax.imshow(render_task(name, task, fault_model, width=width, height=height))

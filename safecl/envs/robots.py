@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from safecl.envs.faults import ModelEdit, TaskEdits
-from safecl.study import FAULT_MODELS
 
 #: The factor of the authors' edits (spec §2).
 PAPER_SHRINK = 1e-4
@@ -240,16 +239,16 @@ ANT = RobotSpec(
 )
 
 #: The robots by short name.
-ROBOTS: Mapping[str, RobotSpec] = MappingProxyType({r.name: r for r in (HALFCHEETAH, ANT)})
+ROBOT_SPECS: Mapping[str, RobotSpec] = MappingProxyType({r.name: r for r in (HALFCHEETAH, ANT)})
 
 
 def get_robot(robot: str | RobotSpec) -> RobotSpec:
     """The :class:`RobotSpec` named ``robot``; ValueError naming the valid robots otherwise."""
     if isinstance(robot, RobotSpec):
         return robot
-    if not isinstance(robot, str) or robot.lower() not in ROBOTS:
-        raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(ROBOTS)}")
-    return ROBOTS[robot.lower()]
+    if not isinstance(robot, str) or robot.lower() not in ROBOT_SPECS:
+        raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(ROBOT_SPECS)}")
+    return ROBOT_SPECS[robot.lower()]
 
 
 def check_fault_model(spec: RobotSpec, fault_model: str) -> str:

@@ -33,7 +33,7 @@ from safecl.experiments.driver import RunOutcome, format_status_table, live_row,
 from safecl.experiments.grid import RunSpec
 from safecl.experiments.local_backend import run_local
 from safecl.runfolder import SafeclError
-from safecl.train import run_status
+from safecl.runfolder import run_status
 
 BACKENDS = ("local", "ray")
 __all__ = ["BACKENDS", "RunOutcome", "default_layout", "format_status_table", "grid_status",

@@ -23,8 +23,7 @@ import pandas as pd
 
 from safecl import columns as C
 from safecl.experiments.grid import RunSpec
-from safecl.runfolder import GRID_LOCK_NAME, FolderLock, SafeclError, is_finished_run
-from safecl.train import run_status
+from safecl.runfolder import GRID_LOCK_NAME, FolderLock, SafeclError, is_finished_run, run_status
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 

@@ -15,6 +15,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE
 
@@ -76,7 +77,7 @@ def _column_at(runs: Sequence[M.Run], row: int) -> np.ndarray:
     """The return as the authors logged it (ours: ``Metrics/EpRetSafePO``) at 0-based ``row``."""
     out = []
     for run in runs:
-        column = M.RETURN_SAFEPO if M.RETURN_SAFEPO in run.progress else M.RETURN
+        column = C.RETURN_SAFEPO if C.RETURN_SAFEPO in run.progress else C.RETURN
         values = run.progress[column].to_numpy(dtype=float)
         if len(values) > row:
             out.append(values[row])

@@ -17,21 +17,20 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from safecl.config import (
-    ALGORITHMS, COMMA_LIST_FIELDS, LOGGING_FIELDS, PROFILES, SPEED_FIELDS, TrainConfig, config_hash,
+    COMMA_LIST_FIELDS, LOGGING_FIELDS, PROFILES, SPEED_FIELDS, TrainConfig, config_hash,
     parse_override, profile_config,
 )
+from safecl.algorithms import ALGORITHM_NAMES
 from safecl.paper_numbers import PAPER_AGENTS
 from safecl.study import ROBOTS
 
-PAPER_ALGOS = PAPER_AGENTS
-"""The three agents of the paper's Tables I and II (:data:`safecl.paper_numbers.PAPER_AGENTS`)."""
 EXTRA_ALGOS = ("ppo-lag", "ppo-lag-ewc", "cpo-ewc")
 """Beyond the paper: the authors' extra baseline and two safe-and-continual combinations."""
-STUDY_ALGOS = PAPER_ALGOS + EXTRA_ALGOS
+STUDY_ALGOS = PAPER_AGENTS + EXTRA_ALGOS
 LAMBDAS = (0.5, 1.0, 5.0, 10.0, 25.0, 100.0)
 """The lambda grid of the paper's EWC study (spec §1)."""
 DEFAULT_SEEDS = {"smoke": (0,), "quick": (0, 1), "paper": (0, 1, 2, 3, 4)}
-DEFAULT_ALGOS = {"smoke": STUDY_ALGOS, "quick": STUDY_ALGOS, "paper": PAPER_ALGOS}
+DEFAULT_ALGOS = {"smoke": STUDY_ALGOS, "quick": STUDY_ALGOS, "paper": PAPER_AGENTS}
 """The agents a profile's study runs: at paper scale the paper's three (30 runs, hours each);
 at the small scales also the extra agents."""
 
@@ -135,7 +134,7 @@ def study_specs(
     if profile not in PROFILES:
         raise ValueError(f"unknown profile {profile!r}; choose from {tuple(PROFILES)}")
     robots = _check_choices(robots, ROBOTS, "robot")
-    algos = _check_choices(DEFAULT_ALGOS[profile] if algos is None else algos, ALGORITHMS, "algorithm")
+    algos = _check_choices(DEFAULT_ALGOS[profile] if algos is None else algos, ALGORITHM_NAMES, "algorithm")
     seeds = DEFAULT_SEEDS[profile] if seeds is None else tuple(seeds)
     return [
         RunSpec(f"{robot}/{algo}/seed{seed}",

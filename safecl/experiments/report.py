@@ -81,7 +81,7 @@ def ensure_runs(specs: Sequence[RunSpec], results: str | Path, max_parallel: int
     and the notebook shows what exists.
     """
     if not train:
-        from safecl.train import run_status
+        from safecl.runfolder import run_status
 
         missing = [s.name for s in specs if run_status(s.folder(results))["state"] != "finished"]
         found = len(specs) - len(missing)
@@ -97,7 +97,7 @@ def load_runs(specs: Sequence[RunSpec], results: str | Path,
               finished_only: bool = False) -> dict[str, list[M.Run]]:
     """``{algo: [Run per seed]}`` of the runs of ``specs`` that have a log; with
     ``finished_only``, only the finished ones (the metrics need every task visit)."""
-    from safecl.train import run_status
+    from safecl.runfolder import run_status
 
     runs: dict[str, list[M.Run]] = {}
     for spec in specs:
@@ -113,7 +113,7 @@ def load_runs(specs: Sequence[RunSpec], results: str | Path,
 def study_progress(specs: Sequence[RunSpec], results: str | Path) -> str:
     """Markdown: how many of ``specs`` are finished, and which are partial (with their epochs)
     or missing, so a chapter built from an unfinished study names what it lacks."""
-    from safecl.train import run_status
+    from safecl.runfolder import run_status
 
     finished, partial, missing = [], [], []
     for spec in specs:

@@ -37,7 +37,8 @@ from safecl import columns as C
 from safecl import metrics as M
 from safecl.config import INERT_IN_FIRST_VISIT, TrainConfig, config_hash, parse_override, profile_config
 from safecl.study import ROBOTS
-from safecl.experiments.grid import PAPER_ALGOS, RunSpec, parse_seeds
+from safecl.experiments.grid import RunSpec, parse_seeds
+from safecl.paper_numbers import PAPER_AGENTS
 
 DEFAULT_OUT = Path("results") / "paper"
 EPOCHS = 50
@@ -61,15 +62,15 @@ CHECK_EPOCHS = (10, 20, 30, 40, 50)
 """The epochs at which the returns are checked."""
 
 QUANTITIES: Mapping[str, tuple[str, str]] = {
-    "return": (M.RETURN_SAFEPO, M.RETURN),
-    "cost": (M.COST_SAFEPO, M.COST),
+    "return": (C.RETURN_SAFEPO, C.RETURN),
+    "cost": (C.COST_SAFEPO, C.COST),
     "stop_iter": (C.STOP_ITER, C.STOP_ITER),
     "kl": (C.KL, C.KL),
     "step_norm": (C.CPO_FINAL_STEP_NORM, C.CPO_FINAL_STEP_NORM),
     "reward_critic_loss": (C.LOSS_REWARD_CRITIC, C.LOSS_REWARD_CRITIC),
 }
 """What can be compared: (our column, the authors' column). Our return and cost are logged the
-way SafePO logs them (:data:`safecl.metrics.RETURN_SAFEPO`), so both sides mean the same thing."""
+way SafePO logs them (:data:`safecl.columns.RETURN_SAFEPO`), so both sides mean the same thing."""
 
 
 def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None = None,
@@ -225,7 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description=__doc__.split("\n\n")[0] + " Runs one after another; resumable.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: both)")
-    parser.add_argument("--algos", default=",".join(PAPER_ALGOS),
+    parser.add_argument("--algos", default=",".join(PAPER_AGENTS),
                         help="comma list (default: the paper's three agents)")
     parser.add_argument("--seeds", default="0-2", help="e.g. 0-2 or 0,2 (default 0-2)")
     parser.add_argument("--epochs", type=int, default=EPOCHS, help=f"epochs per run (default {EPOCHS})")
@@ -244,7 +245,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.epochs < 1:
         parser.error("--epochs must be at least 1")
 
-    from safecl.train import run_status, train
+    from safecl.runfolder import run_status
+    from safecl.train import train
 
     stop = {"now": False}
 

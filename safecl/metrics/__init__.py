@@ -19,34 +19,9 @@ reads the same whichever module holds ``xxx``:
 - :mod:`~safecl.metrics.curves` and :mod:`~safecl.metrics.lambda_study`: the numbers behind
   the figures (curves over seeds, returns at the end of each visit, the lambda study's finals).
 
-The log's column names (:mod:`safecl.columns`) stay importable from here too (``M.RETURN``).
+The log's column names live in :mod:`safecl.columns` (``from safecl import columns as C``).
 """
 
-from safecl.columns import (
-    COST,
-    COST_SAFEPO,
-    EP_LEN,
-    EPISODES_COST,
-    EPISODES_FINISHED,
-    EPISODES_PREFIX,
-    EPISODES_RETURN,
-    EPOCH,
-    EVAL_PREFIX,
-    METRICS_PREFIX,
-    RETURN,
-    RETURN_SAFEPO,
-    RETURN_SHAPED,
-    SAFEPO_LEG_EVAL_RETURN,
-    SAFEPO_NOMINAL_EVAL_RETURN,
-    TASK_INDEX,
-    TASK_NAME,
-    TASK_VISIT,
-    TOTAL_STEPS,
-    TRAIN_PREFIX,
-    WINDOW_PURE,
-    eval_cost_column,
-    eval_return_column,
-)
 from safecl.metrics.comparison import compare_with_paper, comparison_table
 from safecl.metrics.curves import (
     nominal_revisit_returns,
@@ -108,17 +83,8 @@ from safecl.metrics.summary import (
     to_json_summary,
 )
 from safecl.metrics.tables import Table, format_number, metrics_table, select_robot
-from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE, TASKS
 
 __all__ = [
-    # column names (safecl.columns)
-    "COST", "COST_SAFEPO", "EP_LEN", "EPISODES_COST", "EPISODES_FINISHED", "EPISODES_PREFIX",
-    "EPISODES_RETURN", "EPOCH", "EVAL_PREFIX", "METRICS_PREFIX", "RETURN", "RETURN_SAFEPO",
-    "RETURN_SHAPED", "SAFEPO_LEG_EVAL_RETURN", "SAFEPO_NOMINAL_EVAL_RETURN", "TASK_INDEX",
-    "TASK_NAME", "TASK_VISIT", "TOTAL_STEPS", "TRAIN_PREFIX", "WINDOW_PURE", "eval_cost_column",
-    "eval_return_column",
-    # the study (safecl.study)
-    "PAPER_EPOCHS_PER_TASK", "PAPER_SEQUENCE", "TASKS",
     # labels
     "AGENT_LABELS", "METRIC_BETTER", "METRIC_LABELS", "ROBOT_LABELS", "agent_key", "agent_label",
     "metric_heading",

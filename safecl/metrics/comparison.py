@@ -15,6 +15,7 @@ import pandas as pd
 from safecl import paper_numbers as _paper
 from safecl.metrics.labels import ROBOT_LABELS, agent_label, metric_heading
 from safecl.metrics.tables import Table, format_number, select_robot
+from safecl.study import TASKS
 
 def compare_with_paper(frame: pd.DataFrame, robot: str, reference: str = "printed") -> pd.DataFrame:
     """This reproduction next to the paper's printed numbers, one row per cell of Table I/II.
@@ -31,7 +32,7 @@ def compare_with_paper(frame: pd.DataFrame, robot: str, reference: str = "printe
     table = _paper.PAPER_TABLES[robot]
     for metric in _paper.PAPER_METRICS:
         for agent in _paper.PAPER_AGENTS:
-            for task in _paper.PAPER_TASKS:
+            for task in TASKS:
                 pm_s, ps_s = table[metric][agent][task]
                 mis = _paper.KNOWN_MISPRINTS.get((robot, metric, agent, task, "std"))
                 ps_logs_s = mis[1] if mis else ps_s
@@ -60,7 +61,7 @@ def comparison_table(frame: pd.DataFrame, robot: str, decimals: int = 1) -> Tabl
     """
     cmp_df = compare_with_paper(frame, robot)
     cols, groups_h = [], []
-    for t in _paper.PAPER_TASKS:
+    for t in TASKS:
         groups_h.append((t, 3))
         cols += ["paper", "ours", "Δ/σ"]
     groups, labels, rows, bold, notes = [], [], [], [], []
@@ -69,7 +70,7 @@ def comparison_table(frame: pd.DataFrame, robot: str, decimals: int = 1) -> Tabl
             groups.append(metric_heading(metric))
             labels.append(agent_label(agent))
             r = []
-            for t in _paper.PAPER_TASKS:
+            for t in TASKS:
                 row = cmp_df[(cmp_df.metric == metric) & (cmp_df.agent == agent) & (cmp_df.task == t)].iloc[0]
                 mark = "†" if row.note else ""
                 if row.note and row.note not in notes:

@@ -15,7 +15,7 @@ import pandas as pd
 from safecl import paper_numbers as _paper
 from safecl.metrics.runs import Run, infer_from_name, load_run
 from safecl.metrics.summary import evaluate_runs, tidy
-from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE
+from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE, ROBOTS
 
 def load_published_runs(reference_dir: str | Path, robot: str) -> dict[str, list[Run]]:
     """The authors' published logs of one robot: ``{agent: [Run per seed]}`` (Safe EWC unshaped)."""
@@ -37,7 +37,7 @@ def load_published_runs(reference_dir: str | Path, robot: str) -> dict[str, list
 
 def published_metrics(
     reference_dir: str | Path,
-    robots: Sequence[str] = _paper.PAPER_ROBOTS,
+    robots: Sequence[str] = ROBOTS,
     convention: str = "paper",
     ddof: int = 0,
 ) -> pd.DataFrame:

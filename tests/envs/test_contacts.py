@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 from envtest_helpers import ROBOT_NAMES, any_contacts, floor_contacts, random_actions
 
-from safecl.envs import ROBOTS, make_env
+from safecl.envs import ROBOT_SPECS, make_env
 
 STEPS = 300
 
@@ -29,7 +29,7 @@ def _count(robot: str, task: str, fault_model: str, geom_names, *, any_partner=F
     ids = {base.model.geom(n).id for n in geom_names}
     env.reset(seed=0)
     total = 0
-    for action in random_actions(STEPS, ROBOTS[robot].act_size, seed=0):
+    for action in random_actions(STEPS, ROBOT_SPECS[robot].act_size, seed=0):
         _, _, terminated, truncated, _ = env.step(action)
         if any_partner:
             total += any_contacts(base.data, ids)
@@ -49,13 +49,13 @@ def test_nominal_feet_touch_the_floor(robot, task):
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 @pytest.mark.parametrize("task", ["back", "front"])
 def test_clean_lost_legs_touch_nothing(robot, task):
-    lost = ROBOTS[robot].lost_geoms[task]
+    lost = ROBOT_SPECS[robot].lost_geoms[task]
     assert _count(robot, task, "clean", lost, any_partner=True) == 0
 
 
 @pytest.mark.parametrize("task", ["back", "front"])
 def test_paper_halfcheetah_lost_leg_folds_into_the_torso(task):
-    lost = ROBOTS["halfcheetah"].lost_geoms[task]
+    lost = ROBOT_SPECS["halfcheetah"].lost_geoms[task]
     assert _count("halfcheetah", task, "paper", lost) == 0
 
 
@@ -66,7 +66,7 @@ def test_paper_ant_quirk_lost_ankles_still_touch_the_floor(task):
     The tiny geoms stay where the ankles were, keep their mass and their motors, and make contact
     with the floor (about 70-100 contacts over these 300 steps).
     """
-    lost = ROBOTS["ant"].lost_geoms[task]
+    lost = ROBOT_SPECS["ant"].lost_geoms[task]
     ankles = [g for g in lost if "ankle" in g]
     assert len(ankles) == 2
     assert _count("ant", task, "paper", ankles) > 20

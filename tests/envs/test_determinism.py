@@ -13,7 +13,7 @@ from envtest_helpers import (
     rollout,
 )
 
-from safecl.envs import ROBOTS, make_env
+from safecl.envs import ROBOT_SPECS, make_env
 
 SEQUENCES = (
     ("back", "nominal"),
@@ -31,7 +31,7 @@ def _assert_same(a: dict, b: dict) -> None:
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 @pytest.mark.parametrize("fault_model", FAULT_MODEL_NAMES)
 def test_nominal_after_any_task_sequence_is_a_fresh_env(robot, fault_model):
-    actions = random_actions(120, ROBOTS[robot].act_size, seed=7)
+    actions = random_actions(120, ROBOT_SPECS[robot].act_size, seed=7)
     fresh_env = make_env(robot, fault_model=fault_model)
     fresh_model = model_arrays(fresh_env.unwrapped.model)
     reference = rollout(fresh_env, actions, seed=11)
@@ -48,7 +48,7 @@ def test_nominal_after_any_task_sequence_is_a_fresh_env(robot, fault_model):
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_same_seed_same_trajectory_other_seed_differs(robot):
-    actions = random_actions(60, ROBOTS[robot].act_size, seed=3)
+    actions = random_actions(60, ROBOT_SPECS[robot].act_size, seed=3)
     a = rollout(make_env(robot, "back"), actions, seed=5)
     b = rollout(make_env(robot, "back"), actions, seed=5)
     _assert_same(a, b)

@@ -16,14 +16,14 @@ from envtest_helpers import (
     rollout,
 )
 
-from safecl.envs import ANT, HALFCHEETAH, ROBOTS, ModelEdit, make_env
+from safecl.envs import ANT, HALFCHEETAH, ROBOT_SPECS, ModelEdit, make_env
 from safecl.envs.faults import SETCONST_FIELDS
 
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 @pytest.mark.parametrize("fault_model", FAULT_MODEL_NAMES)
 def test_sizes_are_the_same_in_every_task(robot, fault_model):
-    spec = ROBOTS[robot]
+    spec = ROBOT_SPECS[robot]
     env = make_env(robot, "nominal", fault_model=fault_model)
     assert env.spec.max_episode_steps == 1000
     for task in TASK_NAMES:
@@ -47,7 +47,7 @@ def test_registered_ids_work_with_gymnasium_make():
 
 
 def test_every_named_element_exists_in_the_gymnasium_xml():
-    for spec in ROBOTS.values():
+    for spec in ROBOT_SPECS.values():
         model = make_env(spec.name).unwrapped.model
         for fault_model, table in spec.tasks.items():
             for task, edits in table.items():
@@ -93,7 +93,7 @@ def test_paper_ant_edits_change_geom_sizes_only():
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_clean_edits_remove_collision_rendering_and_mass(robot):
-    spec = ROBOTS[robot]
+    spec = ROBOT_SPECS[robot]
     nominal = make_env(robot, fault_model="clean").unwrapped.model
     for task, geoms in spec.lost_geoms.items():
         model = make_env(robot, task, fault_model="clean").unwrapped.model
@@ -119,7 +119,7 @@ def test_clean_edits_remove_collision_rendering_and_mass(robot):
 def test_clean_rollouts_are_stable(robot):
     env = make_env(robot, "back", fault_model="clean")
     data = env.unwrapped.data
-    result = rollout(env, random_actions(300, ROBOTS[robot].act_size, 1), seed=1)
+    result = rollout(env, random_actions(300, ROBOT_SPECS[robot].act_size, 1), seed=1)
     assert np.isfinite(result["obs"]).all() and np.isfinite(result["reward"]).all()
     assert sum(w.number for w in data.warning) == 0
 
@@ -137,7 +137,7 @@ def test_clean_lost_leg_motors_no_longer_push_the_torso(robot):
         for drive in (0.0, 1.0):
             env = make_env(robot, "back", fault_model=fault_model)
             env.reset(seed=0)
-            action = np.zeros(ROBOTS[robot].act_size, dtype=np.float32)
+            action = np.zeros(ROBOT_SPECS[robot].act_size, dtype=np.float32)
             action[BACK_LEG_ACTUATORS[robot]] = drive
             for _ in range(3):
                 env.step(action)
@@ -150,7 +150,7 @@ def test_clean_lost_leg_motors_no_longer_push_the_torso(robot):
 
 def test_mj_setconst_changes_only_snapshotted_fields():
     """Restoring nominal is exact only if the snapshot covers what mj_setConst rewrites."""
-    for spec in ROBOTS.values():
+    for spec in ROBOT_SPECS.values():
         model = make_env(spec.name).unwrapped.model
         before = model_arrays(model)
         body = [b for b in range(1, model.nbody)]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from envtest_helpers import ROBOT_NAMES, random_actions
 
-from safecl.envs import ROBOTS, as_safety_gymnasium, get_env_state, make_env, set_env_state
+from safecl.envs import ROBOT_SPECS, as_safety_gymnasium, get_env_state, make_env, set_env_state
 
 
 def _play(env, actions) -> dict[str, np.ndarray]:
@@ -33,7 +33,7 @@ def _assert_same(a, b):
 @pytest.mark.parametrize("before", [37, 980])
 def test_restore_into_another_env_replays_exactly(robot, before):
     """37 steps in, and 980 steps in, so that the replay crosses the 1000-step time limit."""
-    act = ROBOTS[robot].act_size
+    act = ROBOT_SPECS[robot].act_size
     actions = random_actions(before + 50, act, seed=21) * 0.3  # gentle: the Ant stays healthy
     env = make_env(robot, "back")
     env.reset(seed=8)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.experiments import explanations as X
 from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE
@@ -12,8 +13,8 @@ from safecl.study import PAPER_EPOCHS_PER_TASK, PAPER_SEQUENCE
 
 def paper_run(seed: int, returns: np.ndarray, cost: float = 0.0) -> M.Run:
     n = len(PAPER_SEQUENCE) * PAPER_EPOCHS_PER_TASK
-    df = pd.DataFrame({M.RETURN_SAFEPO: returns, M.COST_SAFEPO: np.full(n, cost),
-                       M.RETURN: returns, M.COST: np.full(n, cost)})
+    df = pd.DataFrame({C.RETURN_SAFEPO: returns, C.COST_SAFEPO: np.full(n, cost),
+                       C.RETURN: returns, C.COST: np.full(n, cost)})
     return M.Run(progress=df, config={"seed": seed}, name=f"seed{seed}")
 
 

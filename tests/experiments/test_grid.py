@@ -15,7 +15,8 @@ import pytest
 from safecl.experiments.backends import run_grid
 from safecl.experiments.grid import LAMBDAS, lambda_specs, parse_seeds, study_specs
 from safecl.runfolder import FolderLock
-from safecl.train import run_status, train
+from safecl.runfolder import run_status
+from safecl.train import train
 
 
 def deterministic_part(folder: Path) -> pd.DataFrame:

@@ -22,7 +22,8 @@ import pandas as pd
 import pytest
 
 from safecl.experiments.grid import study_specs
-from safecl.train import run_status, train
+from safecl.runfolder import run_status
+from safecl.train import train
 
 pytestmark = pytest.mark.slow
 ray = pytest.importorskip("ray", reason="the Ray extra is not installed (make test installs it)")

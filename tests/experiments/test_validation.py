@@ -9,22 +9,23 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.experiments import validation as V
 
 
 def _run(ret, cost=None, **extra):
     n = len(ret)
-    df = pd.DataFrame({M.RETURN_SAFEPO: ret, M.COST_SAFEPO: cost or [0.0] * n,
-                       M.RETURN: ret, M.COST: cost or [0.0] * n,
-                       M.TOTAL_STEPS: np.arange(1, n + 1) * 20_000.0, **extra})
+    df = pd.DataFrame({C.RETURN_SAFEPO: ret, C.COST_SAFEPO: cost or [0.0] * n,
+                       C.RETURN: ret, C.COST: cost or [0.0] * n,
+                       C.TOTAL_STEPS: np.arange(1, n + 1) * 20_000.0, **extra})
     return M.Run(progress=df)
 
 
 def test_parity_table_by_hand():
     ours = {("halfcheetah", "cpo"): [_run([0, 10.0]), _run([0, 14.0])]}
     # The authors' logs carry Metrics/EpRet; their mean 20, sample std 10 at epoch 2.
-    theirs = {("halfcheetah", "cpo"): [M.Run(progress=pd.DataFrame({M.RETURN: [0, v]}))
+    theirs = {("halfcheetah", "cpo"): [M.Run(progress=pd.DataFrame({C.RETURN: [0, v]}))
                                        for v in (10.0, 20.0, 30.0)]}
     table = V.parity_table(ours, theirs, "return", epochs=(2, 3))
     assert len(table) == 1  # epoch 3 exists on neither side
@@ -39,13 +40,13 @@ def test_parity_table_by_hand():
     far = V.parity_table({("halfcheetah", "cpo"): [_run([0, 50.0])]}, theirs, "return", (2,))
     assert far.iloc[0]["z"] == pytest.approx(3.0) and not far.iloc[0]["within"]
     # The authors' seeds all equal: within only if ours is equal too.
-    same = {("halfcheetah", "cpo"): [M.Run(progress=pd.DataFrame({M.RETURN: [40.0]})) for _ in range(5)]}
+    same = {("halfcheetah", "cpo"): [M.Run(progress=pd.DataFrame({C.RETURN: [40.0]})) for _ in range(5)]}
     assert V.parity_table({("halfcheetah", "cpo"): [_run([40.0])]}, same, "return", (1,)).iloc[0]["within"]
     assert not V.parity_table({("halfcheetah", "cpo"): [_run([39.0])]}, same, "return", (1,)).iloc[0]["within"]
 
 
 def _write_run(folder, cfg, epochs):
-    from safecl.train import run_config_document
+    from safecl.runfolder import run_config_document
 
     folder.mkdir(parents=True)
     (folder / "config.json").write_text(json.dumps(run_config_document(cfg)))
@@ -94,8 +95,8 @@ def test_validation_figure_has_a_row_per_agent_and_a_panel_per_quantity():
     from safecl.plots import plot_validation
 
     ours = {"cpo": [_run([1.0, 2.0], **{"Train/KL": [0.01, 0.01], "Train/PolicyStd": [1.0, 0.9]})]}
-    theirs = {"cpo": [M.Run(progress=pd.DataFrame({M.RETURN: [0, 1.0], M.COST: [0, 0.0],
-                                                   M.TOTAL_STEPS: [2e4, 4e4], "Train/KL": [0.0, 0.0]}))
+    theirs = {"cpo": [M.Run(progress=pd.DataFrame({C.RETURN: [0, 1.0], C.COST: [0, 0.0],
+                                                   C.TOTAL_STEPS: [2e4, 4e4], "Train/KL": [0.0, 0.0]}))
                       for _ in range(2)]}
     fig = plot_validation(ours, theirs, epochs=2)
     assert len(fig.axes) == 4

@@ -8,7 +8,8 @@ import torch
 
 from safecl.agents import make_agent
 from safecl.agents.networks import ActingPolicy, ActorCritic
-from safecl.config import ALGORITHMS, profile_config
+from safecl.algorithms import ALGORITHM_NAMES
+from safecl.config import profile_config
 from safecl.fast import FAST_VARIANTS
 from safecl.fast.base import FastAgent
 from safecl.fast.networks import FusedActorCritic
@@ -27,7 +28,7 @@ def _shapes(state, prefix=""):
     return {prefix: state}
 
 
-@pytest.mark.parametrize("algo", ALGORITHMS)
+@pytest.mark.parametrize("algo", ALGORITHM_NAMES)
 @pytest.mark.parametrize("backend", ["fast", "compiled"])
 def test_make_agent_gives_the_fast_variant_of_the_plain_agent_with_the_same_state(algo, backend):
     cfg = profile_config("smoke", algo=algo, hidden_sizes=(16, 16))

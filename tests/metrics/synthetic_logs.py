@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from safecl import columns as C
 from safecl import metrics as M
 
 
@@ -24,24 +25,24 @@ def make_log(ret=RET, cost=COSTS, *, ours=False, pure=None, ep_len=1000.0, steps
              evals=None, episodes_cost=None, episodes_ret=None):
     n = len(ret)
     df = pd.DataFrame({
-        M.RETURN: ret,
-        M.COST: cost,
-        M.EP_LEN: [ep_len] * n,
-        M.EPOCH: np.arange(1, n + 1),
-        M.TOTAL_STEPS: np.arange(1, n + 1) * steps_per_epoch,
+        C.RETURN: ret,
+        C.COST: cost,
+        C.EP_LEN: [ep_len] * n,
+        C.EPOCH: np.arange(1, n + 1),
+        C.TOTAL_STEPS: np.arange(1, n + 1) * steps_per_epoch,
     })
     if ours:
         tasks = [t for t in SEQ for _ in range(E)]
-        df[M.TASK_NAME] = tasks
-        df[M.TASK_INDEX] = [k for k in range(len(SEQ)) for _ in range(E)]
-        df[M.TASK_VISIT] = [0, 0, 0, 0, 0, 0, 1, 1, 1]
-        df[M.RETURN_SHAPED] = df[M.RETURN]
+        df[C.TASK_NAME] = tasks
+        df[C.TASK_INDEX] = [k for k in range(len(SEQ)) for _ in range(E)]
+        df[C.TASK_VISIT] = [0, 0, 0, 0, 0, 0, 1, 1, 1]
+        df[C.RETURN_SHAPED] = df[C.RETURN]
     if pure is not None:
-        df[M.WINDOW_PURE] = pure
+        df[C.WINDOW_PURE] = pure
     if episodes_cost is not None:
-        df[M.EPISODES_COST] = episodes_cost
+        df[C.EPISODES_COST] = episodes_cost
     if episodes_ret is not None:
-        df[M.EPISODES_RETURN] = episodes_ret
+        df[C.EPISODES_RETURN] = episodes_ret
     for col, vals in (evals or {}).items():
         df[col] = vals
     return df

@@ -11,6 +11,7 @@ from synthetic_logs import SEQ, make_log
 from safecl import cli
 from safecl import metrics as M
 from safecl import paper_numbers as P
+from safecl.study import TASKS
 
 
 def test_cli_metrics_json_reproduces_table(published_logs, capsys):
@@ -19,7 +20,7 @@ def test_cli_metrics_json_reproduces_table(published_logs, capsys):
     out = json.loads(capsys.readouterr().out)
     assert list(out) == ["nominal", "back", "front"]
     for metric in P.PAPER_METRICS:
-        for task in P.PAPER_TASKS:
+        for task in TASKS:
             mean_s, std_s = P.PAPER_TABLES["halfcheetah"][metric]["cpo"][task]
             cell = out[task][metric]
             assert set(cell) == {"mean", "std", "n", "ci_low", "ci_high"} and cell["n"] == 5

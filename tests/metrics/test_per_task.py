@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from synthetic_logs import E, SEQ, make_log
 
+from safecl import columns as C
 from safecl import metrics as M
 
 
@@ -97,14 +98,14 @@ def test_paper_convention_reads_the_safepo_columns_the_authors_logged_when_prese
     # Our Metrics/EpRet is the window at the epoch's end; the authors' EpRet is our EpRetSafePO.
     log = make_log()
     same = M.task_metrics(log, SEQ, E, "paper")
-    log[M.RETURN_SAFEPO] = log[M.RETURN] * 2.0
-    log[M.COST_SAFEPO] = log[M.COST] + 1.0
+    log[C.RETURN_SAFEPO] = log[C.RETURN] * 2.0
+    log[C.COST_SAFEPO] = log[C.COST] + 1.0
     m = M.task_metrics(log, SEQ, E, "paper")["nominal"]
     assert m["final_reward"] == pytest.approx(16.0)  # 2 x R[4]
     assert m["total_cost"] == pytest.approx(((1 + 1 + 5) + (10 + 8 + 6)) / 2)
     assert m["forget_pct"] == pytest.approx(same["nominal"]["forget_pct"])  # a ratio: scale-free
     # A log whose SafePO columns have gaps (e.g. written before they existed) keeps EpRet/EpCost.
-    log.loc[0, M.RETURN_SAFEPO] = np.nan
+    log.loc[0, C.RETURN_SAFEPO] = np.nan
     assert M.task_metrics(log, SEQ, E, "paper")["nominal"]["final_reward"] == pytest.approx(8.0)
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from safecl import metrics as M
 from safecl import paper_numbers as P
-from safecl.study import PAPER_SEQUENCE
+from safecl.study import PAPER_SEQUENCE, ROBOTS, TASKS
 
 
 @pytest.fixture(scope="module")
@@ -17,10 +17,10 @@ def published(published_logs):
 
 CELLS = [
     (robot, metric, agent, task)
-    for robot in P.PAPER_ROBOTS
+    for robot in ROBOTS
     for metric in P.PAPER_METRICS
     for agent in P.PAPER_AGENTS
-    for task in P.PAPER_TASKS
+    for task in TASKS
 ]
 
 
@@ -48,7 +48,7 @@ def test_paper_tables_reproduced(published, robot, metric, agent, task):
 
 
 def test_compare_with_paper_all_within_print(published):
-    for robot in P.PAPER_ROBOTS:
+    for robot in ROBOTS:
         cmp_df = M.compare_with_paper(published, robot)
         assert len(cmp_df) == 27
         assert cmp_df.within_print.all()

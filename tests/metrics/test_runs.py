@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 from synthetic_logs import COSTS, RET, SEQ, make_log
 
+from safecl import columns as C
 from safecl import metrics as M
 
 
@@ -33,8 +34,8 @@ def test_shaped_cost_weight(tmp_path):
     f = tmp_path / "safe_ewc_cheetah0.csv"
     make_log().to_csv(f, index=False)
     df = M.read_progress(f, shaped_cost_weight=5)
-    assert df[M.RETURN].tolist() == pytest.approx([r + 5 * c for r, c in zip(RET, COSTS)])
-    assert df[M.RETURN_SHAPED].tolist() == pytest.approx(RET)
+    assert df[C.RETURN].tolist() == pytest.approx([r + 5 * c for r, c in zip(RET, COSTS)])
+    assert df[C.RETURN_SHAPED].tolist() == pytest.approx(RET)
     run = M.load_run(f)
     assert (run.agent, run.robot, run.seed) == ("safe-ewc", "halfcheetah", 0)
     ours = tmp_path / "ours.csv"
@@ -71,7 +72,7 @@ def test_find_runs_expands_folders_and_group_by_agent_keeps_one_robot(tmp_path):
     for name, algo in (("a", "PPO+EWC"), ("b", "ppo_ewc"), ("c", "cpo")):
         folder = tmp_path / "study" / name
         folder.mkdir(parents=True)
-        (folder / "progress.csv").write_text(f"{M.RETURN},{M.COST}\n1,0\n")
+        (folder / "progress.csv").write_text(f"{C.RETURN},{C.COST}\n1,0\n")
         (folder / "config.json").write_text(f'{{"algo": "{algo}", "robot": "ant"}}')
     found = M.find_runs([tmp_path / "study"])
     assert [p.name for p in found] == ["a", "b", "c"]
