@@ -51,3 +51,6 @@ sphinx:
     html_extra_path: ["book/generated/media"]
     html_static_path: ["book/_static"]
     html_css_files: ["safecl.css"]
+    # the theme's light/dark mode when the reader has chosen none (left empty, the theme logs a
+    # console error on a reader's first visit)
+    html_context: {default_mode: light}

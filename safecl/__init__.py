@@ -3,13 +3,19 @@
 The library behind the reproducible book of Coursey, Quinones-Grueiro and Biswas (ECC 2025),
 "On the Design of Safe Continual RL Methods for Control of Nonlinear Systems":
 
+- the study's vocabulary: :mod:`safecl.study` (robots, tasks, fault models, the paper's
+  sequence), :mod:`safecl.algorithms` (the algorithm registry), :mod:`safecl.columns` (the
+  log's column names), :mod:`safecl.paper_numbers`, :mod:`safecl.config` (``TrainConfig``);
 - :mod:`safecl.envs`: HalfCheetah and Ant with a velocity cost, leg-loss faults, task schedules;
-- :mod:`safecl.agents`: PPO, PPO+EWC, Safe EWC, PPO-Lagrangian, CPO on shared pieces;
+- :mod:`safecl.agents`: PPO, PPO+EWC, Safe EWC, PPO-Lagrangian, CPO on shared pieces, and
+  :mod:`safecl.fast`, their fast and compiled variants;
 - :mod:`safecl.train`: the one on-policy training loop, resumable and deterministic, over
   :mod:`safecl.rollout` (collecting an epoch), :mod:`safecl.train_eval` and
-  :mod:`safecl.runfolder`; :mod:`safecl.columns` names every column of its log;
-- :mod:`safecl.metrics` and :mod:`safecl.plots`: the paper's metrics, tables and figures;
-- :mod:`safecl.experiments`: grids of runs, a run cache, local and Ray backends;
+  :mod:`safecl.runfolder`;
+- :mod:`safecl.metrics`, :mod:`safecl.plots` and :mod:`safecl.stats`: the paper's metrics,
+  tables, figures and robust comparisons;
+- :mod:`safecl.experiments`: grids of runs, a run cache, local and Ray backends, the book's
+  pipeline; :mod:`safecl.cli`: the ``safecl`` command;
 - :func:`load_policy` (:mod:`safecl.policy`), :mod:`safecl.evaluate`, :mod:`safecl.video`: use a
   trained run: act, evaluate per task, record captioned videos.
 """

@@ -223,6 +223,7 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
 # except inside an element that scrolls sideways on its own and itself fits.
 PAGE_CHECKS = """
 const article = document.querySelector('article.bd-article') || document.querySelector('main');
+if (!article) return [[], [], ''];  // a redirect page (index.html)
 const right = article.getBoundingClientRect().right + 1;
 const uncaptioned = [];
 for (const strong of article.querySelectorAll('strong')) {
@@ -236,7 +237,7 @@ const scrolls = el => { const s = getComputedStyle(el).overflowX; return s === '
 const wide = [];
 for (const el of article.querySelectorAll('*')) {
   const box = el.getBoundingClientRect();
-  if (box.width === 0 || box.right <= right) continue;
+  if (box.width === 0 || box.right <= right || el.closest('mjx-assistive-mml')) continue;  // MathJax's hidden copy for screen readers
   let p = el.parentElement, inside = false;
   while (p && p !== article) { if (scrolls(p)) { inside = true; break; } p = p.parentElement; }
   if (!inside) wide.push(el.tagName + '.' + el.className + ' ' + Math.round(box.right - right) + 'px');
@@ -247,7 +248,8 @@ return [uncaptioned, wide.slice(0, 5), article.innerText.slice(0, 1500)];
 
 def test_every_page_shows_what_it_captions_fits_its_column_and_logs_no_error(built_book, browser, server):
     pages = sorted(p.relative_to(built_book).as_posix() for p in built_book.rglob("*.html")
-                   if not p.name.startswith(("genindex", "search")))
+                   if not p.name.startswith(("genindex", "search"))
+                   and p.relative_to(built_book).parts[0] not in ("_static", "_sources"))
     problems = []
     for page in pages:
         browser.get(urljoin(server, page))
