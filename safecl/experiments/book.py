@@ -71,7 +71,9 @@ def notebook_jobs(profile: str) -> list[NotebookJob]:
                                 "results/paper/*/*/*/*/progress.csv")),
         NotebookJob("validation", "validation",
                     read_globs=("results/paper/study/*/*/*/progress.csv",
-                                "results/validation-ablations/*/*/*/*/progress.csv")),
+                                "results/validation-ablations/*/*/*/*/progress.csv",
+                                "results/ablations/ewc_anchor-frozen/paper/*/*/*/*/progress.csv",
+                                "benchmarks/results/*-simulator-parity.json")),
     ]
 
 
