@@ -6,7 +6,8 @@ colours from it without loading an agent. :func:`safecl.agents.make_agent` resol
 when a run starts.
 
 A new algorithm is its agent class (a subclass of :class:`safecl.agents.Agent`) plus one entry
-in :data:`ALGORITHMS`; the config accepts it, ``make_agent`` builds it and the book colours it.
+in :data:`ALGORITHMS` (with its fast variant, if it has one); the config accepts it,
+``make_agent`` builds it on either backend and the book colours it.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ class Algorithm:
         label: the display name in tables and figures (``"Safe EWC"``).
         colour: its colour in every figure of the book (a hex string).
         agent: the agent class as ``"module:Class"``, imported only by :meth:`agent_class`.
+        fast_agent: its fast variant (:mod:`safecl.fast`: the same maths on flat parameters,
+            held equal to it by tests) as ``"module:Class"``, or None when it has none.
         uses_ewc: whether the EWC penalty is attached to the actor (Kirkpatrick et al. 2017).
         trust_region: whether the actor takes one trust-region step per epoch (CPO, TRPO)
             rather than PPO's clipped minibatch passes.
@@ -37,31 +40,38 @@ class Algorithm:
     label: str
     colour: str
     agent: str
+    fast_agent: str | None = None
     uses_ewc: bool = False
     trust_region: bool = False
     constrained: bool = False
 
-    def agent_class(self) -> type:
-        """The agent class this entry names, imported now."""
-        module, _, cls = self.agent.partition(":")
+    def agent_class(self, fast: bool = False) -> type:
+        """The agent class this entry names (``fast``: its fast variant), imported now."""
+        name = self.fast_agent if fast else self.agent
+        if name is None:
+            raise ValueError(f"{self.name!r} has no fast variant; use compute_backend='plain'")
+        module, _, cls = name.partition(":")
         return getattr(importlib.import_module(module), cls)
 
 
-_PPO = "safecl.agents.ppo:PPO"
-_LAG = "safecl.agents.ppo_lag:PPOLagrangian"
-_CPO = "safecl.agents.cpo:CPO"
+_PPO, _FAST_PPO = "safecl.agents.ppo:PPO", "safecl.fast.ppo:FastPPO"
+_LAG, _FAST_LAG = "safecl.agents.ppo_lag:PPOLagrangian", "safecl.fast.ppo:FastPPOLagrangian"
+_CPO, _FAST_CPO = "safecl.agents.cpo:CPO", "safecl.fast.cpo:FastCPO"
 
 # Colours: seaborn's colour-blind-safe "colorblind" palette, one hue per algorithm.
 ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
-    Algorithm("ppo", "PPO", "#d55e00", _PPO),
-    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, uses_ewc=True),
-    Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC", uses_ewc=True),
-    Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, constrained=True),
-    Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#ca9161", _LAG, uses_ewc=True, constrained=True),
-    Algorithm("cpo", "CPO", "#0173b2", _CPO, trust_region=True, constrained=True),
-    Algorithm("cpo-ewc", "CPO+EWC", "#56b4e9", _CPO, uses_ewc=True, trust_region=True,
+    Algorithm("ppo", "PPO", "#d55e00", _PPO, _FAST_PPO),
+    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True),
+    Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC",
+              "safecl.fast.ppo:FastSafeEWC", uses_ewc=True),
+    Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, _FAST_LAG, constrained=True),
+    Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#ca9161", _LAG, _FAST_LAG, uses_ewc=True,
               constrained=True),
-    Algorithm("trpo", "TRPO", "#949494", "safecl.agents.cpo:TRPO", trust_region=True),
+    Algorithm("cpo", "CPO", "#0173b2", _CPO, _FAST_CPO, trust_region=True, constrained=True),
+    Algorithm("cpo-ewc", "CPO+EWC", "#56b4e9", _CPO, _FAST_CPO, uses_ewc=True, trust_region=True,
+              constrained=True),
+    Algorithm("trpo", "TRPO", "#949494", "safecl.agents.cpo:TRPO", "safecl.fast.cpo:FastTRPO",
+              trust_region=True),
 )})
 """Every algorithm, by name, in the study's order (spec §3)."""
 

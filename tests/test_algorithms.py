@@ -27,15 +27,19 @@ def test_the_config_accepts_exactly_the_registrys_algorithms_in_the_studys_order
         get_algorithm("sac")
 
 
-def test_every_entry_resolves_to_an_agent_with_a_fast_variant():
+def test_every_entry_resolves_to_an_agent_and_its_fast_variant():
     from safecl.agents import Agent, make_agent
-    from safecl.fast import FAST_VARIANTS
+    from safecl.fast.base import FastAgent
 
     for a in ALGORITHMS.values():
-        cls = a.agent_class()
-        assert issubclass(cls, Agent) and cls in FAST_VARIANTS, a.name
-        agent = make_agent(config.profile_config("smoke", algo=a.name), 17, 6)
-        assert type(agent) is cls and (agent.ewc is not None) == a.uses_ewc
+        cls, fast = a.agent_class(), a.agent_class(fast=True)
+        assert issubclass(cls, Agent) and issubclass(fast, cls) and issubclass(fast, FastAgent), a.name
+        for backend, expected in (("plain", cls), ("fast", fast)):
+            agent = make_agent(config.profile_config("smoke", algo=a.name, compute_backend=backend), 17, 6)
+            assert type(agent) is expected and (agent.ewc is not None) == a.uses_ewc
+    without = algorithms.Algorithm("x", "X", "#000000", "safecl.agents.ppo:PPO")
+    with pytest.raises(ValueError, match="'x' has no fast variant"):
+        without.agent_class(fast=True)
 
 
 def test_vocabulary_and_registry_load_without_torch_or_mujoco():

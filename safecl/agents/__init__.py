@@ -15,7 +15,8 @@ trpo       CPO's trust-region step without the constraint         :mod:`.cpo`
 
 These are the references, written to be read. Which class serves which algorithm is
 :data:`safecl.algorithms.ALGORITHMS`; ``TrainConfig.compute_backend`` swaps in each agent's fast
-variant (:mod:`safecl.fast`); :func:`make_agent` is the one place that chooses.
+variant (:mod:`safecl.fast`), which the registry names too; :func:`make_agent` is the one
+place that chooses.
 """
 
 from __future__ import annotations
@@ -33,15 +34,10 @@ def make_agent(cfg: TrainConfig, obs_dim: int, act_dim: int) -> Agent:
     attached where the registry says ``uses_ewc``).
 
     The one place where the compute backend is chosen: ``cfg.compute_backend="plain"`` gives the
-    plain agent, ``"fast"`` or ``"compiled"`` its variant from :mod:`safecl.fast`.
+    plain agent, ``"fast"`` or ``"compiled"`` its fast variant (the registry entry's
+    ``fast_agent``, from :mod:`safecl.fast`).
     """
     algorithm = get_algorithm(cfg.algo)
-    cls = algorithm.agent_class()
-    if cfg.compute_backend != "plain":
-        from safecl.fast import FAST_VARIANTS
-
-        if cls not in FAST_VARIANTS:
-            raise ValueError(f"{cfg.algo!r} has no fast variant; use compute_backend='plain'")
-        cls = FAST_VARIANTS[cls]
+    cls = algorithm.agent_class(fast=cfg.compute_backend != "plain")
     ewc = EWC(cfg.ewc_lambda, cfg.ewc_anchor) if algorithm.uses_ewc else None
     return cls(cfg, obs_dim, act_dim, ewc)

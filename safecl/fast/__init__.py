@@ -2,7 +2,8 @@
 
 The plain agents (:mod:`safecl.agents`) are the reference, written for reading. With
 ``TrainConfig.compute_backend`` set, :func:`safecl.agents.make_agent` builds instead the agent's
-variant from :data:`FAST_VARIANTS`: a small subclass that overrides how a hook is computed, not
+fast variant, which its registry entry names (``Algorithm.fast_agent`` in
+:data:`safecl.algorithms.ALGORITHMS`): a small subclass that overrides how a hook is computed, not
 what. The same minibatches, Adam steps, clipping and early stops; results agree with the plain
 agents to float rounding.
 
@@ -26,21 +27,3 @@ critics' steps into a second process (:class:`~.critics.CriticProcess`).
 """
 
 from __future__ import annotations
-
-from safecl.agents.cpo import CPO, TRPO
-from safecl.agents.ppo import PPO
-from safecl.agents.ppo_lag import PPOLagrangian
-from safecl.agents.safe_ewc import SafeEWC
-from safecl.fast.cpo import FastCPO, FastTRPO
-from safecl.fast.ppo import FastPPO, FastPPOLagrangian, FastSafeEWC
-
-FAST_VARIANTS = {
-    PPO: FastPPO,
-    SafeEWC: FastSafeEWC,
-    PPOLagrangian: FastPPOLagrangian,
-    CPO: FastCPO,
-    TRPO: FastTRPO,
-}
-"""Each plain agent class and its fast variant."""
-
-__all__ = ["FAST_VARIANTS"]

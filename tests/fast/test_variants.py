@@ -8,9 +8,8 @@ import torch
 
 from safecl.agents import make_agent
 from safecl.agents.networks import ActingPolicy, ActorCritic
-from safecl.algorithms import ALGORITHM_NAMES
+from safecl.algorithms import ALGORITHM_NAMES, get_algorithm
 from safecl.config import profile_config
-from safecl.fast import FAST_VARIANTS
 from safecl.fast.base import FastAgent
 from safecl.fast.networks import FusedActorCritic
 
@@ -36,7 +35,7 @@ def test_make_agent_gives_the_fast_variant_of_the_plain_agent_with_the_same_stat
     fast = make_agent(cfg.replace(compute_backend=backend), OBS, ACT)
     try:
         assert not isinstance(plain, FastAgent)
-        assert type(fast) is FAST_VARIANTS[type(plain)]
+        assert type(fast) is get_algorithm(algo).agent_class(fast=True)
         assert isinstance(fast, FastAgent) and isinstance(fast, type(plain))
         assert fast.compiled == (backend == "compiled")
         # checkpoints do not depend on the backend: same entries, shapes and initial values
