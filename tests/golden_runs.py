@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from unittest import mock
 
+from safecl import columns as C
 from safecl.algorithms import ALGORITHM_NAMES
 from safecl.config import PROFILES, TrainConfig, profile_config
 from safecl.envs.robots import RobotSpec
@@ -53,9 +54,9 @@ compiled (:data:`safecl.config.COMPUTE_BACKENDS`)."""
 SPEED_LIMIT = 0.2
 """m/s: the velocity above which a step of a golden run costs 1 (the robots' own: 3.2 and 2.6)."""
 
-STRUCTURE_COLUMNS = ("Train/Epoch", "Train/TotalSteps", "Task/Name", "Task/Index", "Task/Visit")
+STRUCTURE_COLUMNS = (C.EPOCH, C.TOTAL_STEPS, C.TASK_NAME, C.TASK_INDEX, C.TASK_VISIT)
 """Columns fixed by the schedule alone: equal on every machine and on every compute path."""
-TIME_LIMIT_COLUMNS = ("Metrics/EpLen", "Metrics/WindowPure", "Episodes/Finished",
+TIME_LIMIT_COLUMNS = (C.EP_LEN, C.WINDOW_PURE, C.EPISODES_FINISHED,
                       "Eval/nominal/EpLen", "Eval/back/EpLen")
 """Columns fixed by the time limit where no episode terminates early (HalfCheetah never does):
 equal on every machine and path there too."""

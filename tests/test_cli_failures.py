@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl import cli
 from safecl.config import profile_config
 from safecl.runfolder import run_status
@@ -219,5 +220,5 @@ def test_two_writers_on_one_run_the_second_is_refused(tmp_path):
         first.send_signal(signal.SIGTERM)
         code = first.wait(timeout=300)
     assert code == 128 + signal.SIGTERM, first.stderr.read()
-    epochs = pd.read_csv(log)["Train/Epoch"].tolist()
+    epochs = pd.read_csv(log)[C.EPOCH].tolist()
     assert epochs == list(range(1, len(epochs) + 1)) and len(epochs) >= 1

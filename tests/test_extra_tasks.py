@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl.config import TrainConfig, config_hash, parse_override, profile_config
 from safecl.extra_tasks import EDIT_KEYS
 
@@ -70,7 +71,7 @@ def test_a_smoke_run_trains_on_a_fault_declared_as_data(tmp_path):
                          extra_tasks=WEAK_MOTOR)
     train(cfg, tmp_path / "run", progress_bar=False)
     df = pd.read_csv(tmp_path / "run" / "progress.csv")
-    assert df["Task/Name"].tolist() == ["nominal", "weak_motor", "nominal"]
+    assert df[C.TASK_NAME].tolist() == ["nominal", "weak_motor", "nominal"]
     assert df["Eval/weak_motor/EpRet"].notna().any()
     assert read_run_config(tmp_path / "run").extra_tasks == WEAK_MOTOR  # config.json, hash checked
     # the policy snapshot carries the task, so it can be evaluated where it was trained

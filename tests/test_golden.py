@@ -41,6 +41,7 @@ from golden_runs import (
     recorded_platform,
     train_golden,
 )
+from safecl import columns as C
 from safecl.algorithms import ALGORITHM_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,15 +105,15 @@ def test_a_golden_log_shows_what_the_golden_runs_are_for(run):
     for the EWC agents no penalty before the first boundary and a penalty after it."""
     header, *rows = read_golden(run)
     col = {name: [row[i] for row in rows] for i, name in enumerate(header)}
-    assert col["Task/Name"] == ["nominal", "back"] and col["Train/Epoch"] == ["1", "2"]
+    assert col[C.TASK_NAME] == ["nominal", "back"] and col[C.EPOCH] == ["1", "2"]
     for task in ("nominal", "back"):
         assert all(v != "nan" for v in col[f"Eval/{task}/EpRet"]), task
-    assert max(map(float, col["Metrics/EpCost"])) > 25  # above the cost limit in an epoch
+    assert max(map(float, col[C.COST])) > 25  # above the cost limit in an epoch
     assert not any(name.startswith("Time/") for name in header)
     if run.algo in EWC_ALGOS:
-        assert float(col["Loss/Loss_ewc"][0]) == 0 and float(col["Loss/Loss_ewc"][1]) > 0
+        assert float(col[C.LOSS_EWC][0]) == 0 and float(col[C.LOSS_EWC][1]) > 0
     if run.algo == "safe-ewc":  # trains on r - 5 c
-        assert float(col["Metrics/EpRetShaped"][1]) < float(col["Metrics/EpRet"][1])
+        assert float(col[C.RETURN_SHAPED][1]) < float(col[C.RETURN][1])
 
 
 def test_regeneration_refuses_to_overwrite_without_force(capsys):

@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 import torch
 
+from safecl import columns as C
 from safecl.config import profile_config
 from safecl.runfolder import (
     CorruptFileError,
@@ -192,8 +193,8 @@ def test_log_rows_are_fsynced(tmp_path, monkeypatch):
     real = os.fsync
     monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real(fd)))
     log = ProgressLog(tmp_path / "progress.csv")
-    log.append({"Train/Epoch": 1, "x": 0.5})
-    log.append({"Train/Epoch": 2, "x": 1.5})
+    log.append({C.EPOCH: 1, "x": 0.5})
+    log.append({C.EPOCH: 2, "x": 1.5})
     assert len(synced) == 2
     assert split_log(log.text()) == (log.text().splitlines(keepends=True), 2)
 

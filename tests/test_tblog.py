@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl.config import config_hash, profile_config
 from safecl.train import train
 
@@ -38,13 +39,13 @@ def test_resumed_run_continues_its_curves_without_gaps_or_repeats(tmp_path):
     from torch.utils.tensorboard import SummaryWriter
 
     tb.writer = SummaryWriter(log_dir=str(out / "tensorboard"))
-    tb.append({"Train/TotalSteps": 1600, "Metrics/EpRet": 12345.0})
+    tb.append({C.TOTAL_STEPS: 1600, C.RETURN: 12345.0})
     tb.close()
     train(cfg, out, resume=True, progress_bar=False)
     df = pd.read_csv(out / "progress.csv")
-    events = _scalars(out, "Metrics/EpRet")
+    events = _scalars(out, C.RETURN)
     steps = [s for s, _ in events]
-    assert steps == df["Train/TotalSteps"].tolist() == [400 * k for k in range(1, 7)]
-    np.testing.assert_allclose([v for _, v in events], df["Metrics/EpRet"], rtol=1e-6)
+    assert steps == df[C.TOTAL_STEPS].tolist() == [400 * k for k in range(1, 7)]
+    np.testing.assert_allclose([v for _, v in events], df[C.RETURN], rtol=1e-6)
     # evaluation columns appear only where they were computed
     assert [s for s, _ in _scalars(out, "Eval/back/EpRet")] == [800, 1600, 2400]

@@ -14,10 +14,12 @@ import pandas as pd
 import pytest
 import torch
 
+from safecl import columns as C
 from safecl.config import profile_config
 from safecl.runfolder import RunFolderError, read_checkpoint
 from safecl.train import NonFiniteLossError, train
 
+# The authors' SafePO log format, spelled out: a rename in safecl.columns must fail this test.
 SAFEPO_COLUMNS = ["Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen", "Train/Epoch",
                   "Train/TotalSteps", "Train/KL", "Train/StopIter", "Loss/Loss_actor",
                   "Loss/Loss_reward_critic", "Loss/Loss_cost_critic", "Time/Rollout",
@@ -42,23 +44,23 @@ def test_run_folder_and_progress_log(smoke_run):
     assert (out / "config.json").exists() and (out / "checkpoints" / "last.pt").exists()
     df = pd.read_csv(out / "progress.csv")
     assert len(df) == cfg.total_epochs == 6
-    for column in SAFEPO_COLUMNS + ["Task/Name", "Task/Visit", "Metrics/EpRetShaped",
-                                    "Loss/Loss_ewc", "Eval/nominal/EpRet", "Eval/back/EpRet",
-                                    "Time/StepsPerSecond", "Metrics/WindowPure"]:
+    for column in SAFEPO_COLUMNS + [C.TASK_NAME, C.TASK_VISIT, C.RETURN_SHAPED,
+                                    C.LOSS_EWC, "Eval/nominal/EpRet", "Eval/back/EpRet",
+                                    C.TIME_STEPS_PER_SECOND, C.WINDOW_PURE]:
         assert column in df.columns, column
-    assert df["Task/Name"].tolist() == ["nominal"] * 2 + ["back"] * 2 + ["nominal"] * 2
-    assert df["Task/Visit"].tolist() == [0, 0, 0, 0, 1, 1]
-    assert df["Train/TotalSteps"].tolist() == [400 * (i + 1) for i in range(6)]
+    assert df[C.TASK_NAME].tolist() == ["nominal"] * 2 + ["back"] * 2 + ["nominal"] * 2
+    assert df[C.TASK_VISIT].tolist() == [0, 0, 0, 0, 1, 1]
+    assert df[C.TOTAL_STEPS].tolist() == [400 * (i + 1) for i in range(6)]
     # evaluation at the last epoch of each visit, on every task of the sequence
     evaluated = df["Eval/back/EpRet"].notna().tolist()
     assert evaluated == [False, True, False, True, False, True]
     assert df.loc[evaluated, "Eval/nominal/EpLen"].eq(100).all()
     # the EWC penalty is zero until the first task visit has been consolidated
-    assert df["Loss/Loss_ewc"].iloc[:2].eq(0).all() and df["Loss/Loss_ewc"].iloc[2:].gt(0).all()
+    assert df[C.LOSS_EWC].iloc[:2].eq(0).all() and df[C.LOSS_EWC].iloc[2:].gt(0).all()
     # the shaped return is r - 5 c: below the task return whenever any cost was paid
-    both = df[["Metrics/EpRet", "Metrics/EpRetShaped", "Metrics/EpCost"]].dropna()
-    np.testing.assert_allclose(both["Metrics/EpRetShaped"],
-                               both["Metrics/EpRet"] - 5 * both["Metrics/EpCost"], atol=1e-3)
+    both = df[[C.RETURN, C.RETURN_SHAPED, C.COST]].dropna()
+    np.testing.assert_allclose(both[C.RETURN_SHAPED],
+                               both[C.RETURN] - 5 * both[C.COST], atol=1e-3)
 
 
 def test_checkpoint_loads_with_weights_only(smoke_run):
@@ -222,7 +224,7 @@ def test_fast_collection_gives_the_plain_collections_batch(robot, bootstrap_obs)
     for name in ("obs", "act", "logp", "adv_r", "adv_c", "ret_r", "ret_c"):
         torch.testing.assert_close(getattr(fast, name), getattr(plain, name), rtol=1e-4, atol=1e-5,
                                    msg=name)
-    for key in ("Metrics/EpRet", "Metrics/EpRetSafePO", "Metrics/EpCostSafePO", "Episodes/Finished"):
+    for key in (C.RETURN, C.RETURN_SAFEPO, C.COST_SAFEPO, C.EPISODES_FINISHED):
         assert logs[1][key] == pytest.approx(logs[0][key], rel=1e-9), key
 
 
@@ -261,11 +263,11 @@ def test_safepo_epret_is_the_mean_of_the_window_at_each_episode_end():
                  np.array([True, False]), visit_id=0)
     means = tracker.epoch_means()
     # Windows after each end: [1], [1, 3], [3, 5] -> 1, 2, 4; the window at the end is 4.
-    assert means["Metrics/EpRetSafePO"] == pytest.approx(7 / 3)
-    assert means["Metrics/EpCostSafePO"] == pytest.approx(70 / 3)
-    assert tracker.window_means(0)["Metrics/EpRet"] == pytest.approx(4.0)
+    assert means[C.RETURN_SAFEPO] == pytest.approx(7 / 3)
+    assert means[C.COST_SAFEPO] == pytest.approx(70 / 3)
+    assert tracker.window_means(0)[C.RETURN] == pytest.approx(4.0)
     tracker.start_epoch()
-    assert np.isnan(tracker.epoch_means()["Metrics/EpRetSafePO"])
+    assert np.isnan(tracker.epoch_means()[C.RETURN_SAFEPO])
 
 
 @pytest.mark.parametrize("estimate", ["epoch-mean", "window-end"])
@@ -276,8 +278,8 @@ def test_the_constraint_reads_the_cost_estimate_the_config_names(estimate, monke
     monkeypatch.setattr(RobotSpec, "cost", lambda self, velocity: float(abs(velocity) > 0.3))
     cfg = profile_config("smoke", algo="cpo", cost_estimate=estimate, max_episode_steps=50)
     batch, logs = _collector(cfg).collect(visit_id=0)
-    assert logs["Episodes/Finished"] > 2 and logs["Metrics/EpCostSafePO"] != logs["Metrics/EpCost"]
-    key = "Metrics/EpCostSafePO" if estimate == "epoch-mean" else "Metrics/EpCost"
+    assert logs[C.EPISODES_FINISHED] > 2 and logs[C.COST_SAFEPO] != logs[C.COST]
+    key = C.COST_SAFEPO if estimate == "epoch-mean" else C.COST
     assert batch.mean_episode_cost == logs[key]
 
 

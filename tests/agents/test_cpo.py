@@ -8,6 +8,7 @@ import math
 import pytest
 import torch
 
+from safecl import columns as C
 from safecl.agents import UpdateProgress, make_agent
 from safecl.agents.base import gaussian_kl
 from safecl.agents.buffer import RolloutBatch, standardize
@@ -171,10 +172,10 @@ def random_batch(agent, n=256, obs_dim=4, mean_cost=10.0, seed=0):
 
 
 EXPECTED_KEYS = {
-    "Train/KL", "Train/StopIter", "Train/LR", "Misc/Case", "Misc/AcceptanceStep", "Misc/Lambda",
-    "Misc/Nu", "Misc/RewardSurrogateChange", "Misc/CostSurrogateChange", "Misc/xHx",
-    "Misc/FinalStepNorm", "Loss/Loss_actor", "Loss/Loss_ewc", "Loss/Loss_reward_critic",
-    "Loss/Loss_cost_critic", "Train/PolicyStd",
+    C.KL, C.STOP_ITER, C.LR, C.CPO_CASE, C.CPO_ACCEPTANCE_STEP, C.CPO_LAMBDA,
+    C.CPO_NU, C.CPO_REWARD_SURROGATE_CHANGE, C.CPO_COST_SURROGATE_CHANGE, C.CPO_XHX,
+    C.CPO_FINAL_STEP_NORM, C.LOSS_ACTOR, C.LOSS_EWC, C.LOSS_REWARD_CRITIC,
+    C.LOSS_COST_CRITIC, C.POLICY_STD,
 }
 
 
@@ -196,22 +197,22 @@ def test_every_accepted_step_stays_in_the_trust_region_and_keys_are_fixed(reduct
         logs = agent.update(batch, UpdateProgress(epoch, 7))
         assert set(logs) == EXPECTED_KEYS
         assert all(math.isfinite(v) for v in logs.values())
-        cases.add(logs["Misc/Case"])
+        cases.add(logs[C.CPO_CASE])
         with torch.no_grad():
             kl = per_dim * gaussian_kl(old_mean, old_log_std, actor.mean(batch.obs),
                                        actor.log_std).mean().item()
         assert kl <= cfg.trust_region_kl + 1e-6
-        assert logs["Train/KL"] == pytest.approx(kl, abs=1e-6)
-        if logs["Misc/AcceptanceStep"] == 0.0:  # rejected: the actor is exactly where it was
+        assert logs[C.KL] == pytest.approx(kl, abs=1e-6)
+        if logs[C.CPO_ACCEPTANCE_STEP] == 0.0:  # rejected: the actor is exactly where it was
             rejected += 1
             assert all(torch.equal(a, p) for a, p in zip(before, actor.parameters()))
-            assert logs["Misc/FinalStepNorm"] == 0.0 and logs["Train/KL"] == 0.0
+            assert logs[C.CPO_FINAL_STEP_NORM] == 0.0 and logs[C.KL] == 0.0
         else:
-            assert logs["Misc/AcceptanceStep"] in [pytest.approx(0.8**j) for j in range(15)]
-            assert logs["Misc/CostSurrogateChange"] <= max(0.0, cfg.cost_limit - mean_cost) + 1e-7
-            if logs["Misc/Case"] >= CASE_FEASIBLE_DUAL:
-                assert logs["Misc/RewardSurrogateChange"] >= 0.0
-            assert logs["Misc/FinalStepNorm"] > 0
+            assert logs[C.CPO_ACCEPTANCE_STEP] in [pytest.approx(0.8**j) for j in range(15)]
+            assert logs[C.CPO_COST_SURROGATE_CHANGE] <= max(0.0, cfg.cost_limit - mean_cost) + 1e-7
+            if logs[C.CPO_CASE] >= CASE_FEASIBLE_DUAL:
+                assert logs[C.CPO_REWARD_SURROGATE_CHANGE] >= 0.0
+            assert logs[C.CPO_FINAL_STEP_NORM] > 0
     assert cases == {0.0, 1.0, 2.0, 3.0} and 0 < rejected < 7
 
 
@@ -222,9 +223,9 @@ def test_trpo_ignores_the_constraint_and_logs_the_same_keys():
     for epoch in range(2):
         logs = agent.update(random_batch(agent, mean_cost=1e4, seed=epoch), UpdateProgress(epoch, 2))
         assert set(logs) == EXPECTED_KEYS
-        assert logs["Misc/Case"] == CASE_NO_COST_GRADIENT and logs["Misc/Nu"] == 0.0
-        assert logs["Train/KL"] <= cfg.trust_region_kl + 1e-6
-        assert logs["Misc/RewardSurrogateChange"] >= 0.0
+        assert logs[C.CPO_CASE] == CASE_NO_COST_GRADIENT and logs[C.CPO_NU] == 0.0
+        assert logs[C.KL] <= cfg.trust_region_kl + 1e-6
+        assert logs[C.CPO_REWARD_SURROGATE_CHANGE] >= 0.0
 
 
 def test_non_finite_advantages_raise():
@@ -268,10 +269,10 @@ def test_ewc_penalty_enters_the_reward_surrogate():
     batch.adv_c.zero_()
     before = agent.ewc_penalty().item()
     logs = agent.update(batch, UpdateProgress(0, 1))
-    assert before > 0 and logs["Misc/AcceptanceStep"] > 0
-    assert logs["Loss/Loss_ewc"] == pytest.approx(agent.ewc_penalty().item())
-    assert logs["Loss/Loss_ewc"] < before
-    assert logs["Misc/RewardSurrogateChange"] == pytest.approx(before - logs["Loss/Loss_ewc"], rel=1e-4)
+    assert before > 0 and logs[C.CPO_ACCEPTANCE_STEP] > 0
+    assert logs[C.LOSS_EWC] == pytest.approx(agent.ewc_penalty().item())
+    assert logs[C.LOSS_EWC] < before
+    assert logs[C.CPO_REWARD_SURROGATE_CHANGE] == pytest.approx(before - logs[C.LOSS_EWC], rel=1e-4)
 
 
 # --- a tiny constrained problem -------------------------------------------------------------------

@@ -3,6 +3,7 @@
 import pytest
 import torch
 
+from safecl import columns as C
 from safecl.agents import UpdateProgress, make_agent
 from safecl.agents.buffer import RolloutBatch, standardize
 from safecl.config import profile_config
@@ -29,7 +30,7 @@ def test_ppo_improves_measurably_on_a_tiny_task():
     _, after = bandit_batch(agent)
     assert before < -0.5 and after > 0.5 * before  # mean squared error at least halved
     assert abs(agent.model.actor.mean(torch.ones(1, 2)).item() - 0.7) < 0.25
-    assert 1 <= logs["Train/StopIter"] <= 10
+    assert 1 <= logs[C.STOP_ITER] <= 10
 
 
 def test_kl_early_stop_ends_the_passes():
@@ -37,7 +38,7 @@ def test_kl_early_stop_ends_the_passes():
     agent = make_agent(cfg, obs_dim=2, act_dim=1)
     batch, _ = bandit_batch(agent)
     logs = agent.update(batch, UpdateProgress(0, 10))
-    assert logs["Train/StopIter"] == 1 and logs["Train/KL"] > 1e-6
+    assert logs[C.STOP_ITER] == 1 and logs[C.KL] > 1e-6
 
 
 @pytest.mark.parametrize("grad_clip", ["per-network", "joint"])

@@ -3,6 +3,7 @@
 import pytest
 import torch
 
+from safecl import columns as C
 from safecl.agents import make_agent
 from safecl.agents.ppo_lag import LagrangeMultiplier
 from safecl.config import profile_config
@@ -41,6 +42,6 @@ def test_lagrangian_advantage_mixes_reward_and_cost():
                          adv_r=torch.tensor([1.0, -1.0]), adv_c=torch.tensor([1.0, 0.0]),
                          ret_r=torch.zeros(2), ret_c=torch.zeros(2), mean_episode_cost=25.0)
     adv, logs = agent.policy_advantage(batch)
-    lam = logs["Train/LagrangeMultiplier"]
+    lam = logs[C.LAGRANGE_MULTIPLIER]
     assert lam == pytest.approx(1.0, abs=1e-6)
     assert adv.tolist() == pytest.approx([(1 - lam) / (1 + lam), -1 / (1 + lam)])

@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl.experiments.backends import run_grid
 from safecl.experiments.grid import LAMBDAS, lambda_specs, parse_seeds, study_specs
 from safecl.runfolder import FolderLock
@@ -261,7 +262,7 @@ def test_grid_status_counts_epochs_and_estimates_the_time_left_from_the_logs(tmp
     for spec in specs[:2]:  # pretend every epoch took 3 s, so the estimate can be checked
         path = spec.folder(tmp_path) / "progress.csv"
         df = pd.read_csv(path)
-        df["Time/Total"] = 3.0
+        df[C.TIME_TOTAL] = 3.0
         df.to_csv(path, index=False)
     table, summary = grid_status(specs, tmp_path, parallel=2)
     assert list(table["state"]) == ["finished", "partial", "missing"]

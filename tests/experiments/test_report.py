@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.experiments import report
 from safecl.experiments.grid import lambda_specs, study_specs
@@ -16,8 +17,8 @@ def test_scale_caption_states_profile_steps_and_seeds():
 
 
 def test_phase_timings_split_an_epoch():
-    df = pd.DataFrame({"Time/Env": [1.0, 1.0], "Time/Inference": [0.5, 0.5], "Time/Update": [2.0, 4.0],
-                       "Time/Fisher": [0.0, 0.2], "Time/Eval": [0.0, 1.0], "Time/Total": [4.0, 7.0]})
+    df = pd.DataFrame({C.TIME_ENV: [1.0, 1.0], C.TIME_INFERENCE: [0.5, 0.5], C.TIME_UPDATE: [2.0, 4.0],
+                       C.TIME_FISHER: [0.0, 0.2], C.TIME_EVAL: [0.0, 1.0], C.TIME_TOTAL: [4.0, 7.0]})
     t = report.phase_timings({"ppo-ewc": [M.Run(progress=df)]})
     assert t.loc["ppo-ewc", "update"] == 3.0
     assert t.loc["ppo-ewc", "logging + other"] == pytest.approx(5.5 - 1 - 0.5 - 3 - 0.1 - 0.5)

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.config import config_hash
 from safecl.experiments import working_ewc as W
@@ -113,8 +114,8 @@ def lambda_run(lam, seed, nominal, back, epochs=6, length=None):
     n = 2 * epochs
     steps = np.arange(1, n + 1)
     df = pd.DataFrame({
-        "Train/Epoch": steps, "Train/TotalSteps": 400 * steps,
-        "Task/Name": ["nominal"] * epochs + ["back"] * epochs,
+        C.EPOCH: steps, C.TOTAL_STEPS: 400 * steps,
+        C.TASK_NAME: ["nominal"] * epochs + ["back"] * epochs,
         "Eval/nominal/EpRet": nominal - (n - steps), "Eval/back/EpRet": back - (n - steps),
     }).iloc[:length]
     cfg = {"tasks": ["nominal", "back"], "steps_per_task": 400 * epochs, "steps_per_epoch": 400,

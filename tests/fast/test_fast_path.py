@@ -26,6 +26,7 @@ import pandas as pd
 import pytest
 import torch
 
+from safecl import columns as C
 from safecl.agents import UpdateProgress, make_agent
 from safecl.agents.base import critic_loss
 from safecl.agents.buffer import RolloutBatch, compute_gae, compute_gae_numpy
@@ -225,7 +226,7 @@ def test_fast_ppo_update_matches_the_plain_update(algo, anchor):
             assert logs_fast[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
     _assert_same_agents(plain, fast)
     if plain.ewc is not None:
-        assert logs_fast["Loss/Loss_ewc"] > 0
+        assert logs_fast[C.LOSS_EWC] > 0
 
 
 @pytest.mark.parametrize("algo, processes", [("ppo", None), ("safe-ewc", 2)])
@@ -258,8 +259,8 @@ def test_fast_update_stops_on_kl_as_the_plain_one():
     batch = _batch(plain)
     logs_plain = plain.update(batch, UpdateProgress(0, 10))
     logs_fast = fast.update(batch, UpdateProgress(0, 10))
-    assert 1 <= logs_plain["Train/StopIter"] < 40
-    assert logs_fast["Train/StopIter"] == logs_plain["Train/StopIter"]
+    assert 1 <= logs_plain[C.STOP_ITER] < 40
+    assert logs_fast[C.STOP_ITER] == logs_plain[C.STOP_ITER]
     _assert_same_agents(plain, fast)
 
 
@@ -449,7 +450,7 @@ def test_fast_runs_are_deterministic_resume_exactly_and_match_in_process_envs(tm
     train(cfg, tmp_path / "b", progress_bar=False, resume=True)
     train(cfg.replace(processes=None), tmp_path / "c", progress_bar=False)
     a = _progress(tmp_path / "a")
-    assert len(a) == cfg.total_epochs and a["Loss/Loss_ewc"].iloc[-1] > 0
+    assert len(a) == cfg.total_epochs and a[C.LOSS_EWC].iloc[-1] > 0
     pd.testing.assert_frame_equal(a, _progress(tmp_path / "b"))
     pd.testing.assert_frame_equal(a, _progress(tmp_path / "c"))  # envs in 2 processes or 1
 

@@ -8,6 +8,7 @@ import json
 import pytest
 from synthetic_logs import SEQ, make_log
 
+from safecl import columns as C
 from safecl import cli
 from safecl import metrics as M
 from safecl import paper_numbers as P
@@ -90,7 +91,7 @@ def test_cli_metrics_refuses_to_pool_agents_robots_or_a_run_twice(tmp_path, caps
         ["metrics", a, _seed_folder(tmp_path, "c", robot="halfcheetah", seed=1)], capsys)
     assert "the same run is given twice" in _cli_error(["metrics", a, a + "/"], capsys)
     other = make_log(ours=True, pure=[1] * 9)
-    other["Metrics/EpRet"] += 1.0
+    other[C.RETURN] += 1.0
     d = _seed_folder(tmp_path, "d", log=other)
     cfg = json.loads((tmp_path / "d" / "config.json").read_text())
     (tmp_path / "d" / "config.json").write_text(json.dumps({**cfg, "config_hash": "another"}))
@@ -103,7 +104,7 @@ def test_cli_metrics_refuses_to_pool_agents_robots_or_a_run_twice(tmp_path, caps
 
 def test_cli_metrics_warns_of_epochs_without_values(tmp_path, capsys):
     log = make_log(ours=True, pure=[1] * 9)
-    log.loc[4:6, "Metrics/EpRet"] = float("nan")
+    log.loc[4:6, C.RETURN] = float("nan")
     path = _seed_folder(tmp_path, "gappy", log=log)
     assert cli.main(["metrics", path, "--format", "json"]) == 0
     err = capsys.readouterr().err

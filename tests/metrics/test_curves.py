@@ -22,7 +22,7 @@ def test_stack_runs_aligns_seeds_epoch_by_epoch_and_cuts_to_the_shortest():
     assert x.tolist() == [10.0, 20.0]
     assert Y.tolist() == [[1.0, 2.0], [3.0, 4.0]]
     with pytest.raises(ValueError, match="no column"):
-        M.stack_runs([_run([1.0])], "Train/KL")
+        M.stack_runs([_run([1.0])], C.KL)
 
 
 def test_smoothed_is_a_centred_moving_average_and_one_leaves_the_rows_alone():

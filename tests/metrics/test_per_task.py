@@ -152,5 +152,5 @@ def test_error_unknown_task_and_bad_arguments():
         M.task_metrics(make_log(), SEQ, E, "sloppy")
     with pytest.raises(ValueError, match="positive integer"):
         M.task_metrics(make_log(), SEQ, 0)
-    with pytest.raises(ValueError, match="Task/Name"):
+    with pytest.raises(ValueError, match=C.TASK_NAME):
         M.task_metrics(make_log(ours=True), ("nominal", "front", "nominal"), E)

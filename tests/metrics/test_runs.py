@@ -46,10 +46,10 @@ def test_shaped_cost_weight(tmp_path):
 
 def test_error_missing_column_is_named(tmp_path):
     f = tmp_path / "not_a_log.csv"
-    pd.DataFrame({"Metrics/EpRet": [1.0], "foo": [2]}).to_csv(f, index=False)
-    with pytest.raises(ValueError, match="Metrics/EpCost"):
+    pd.DataFrame({C.RETURN: [1.0], "foo": [2]}).to_csv(f, index=False)
+    with pytest.raises(ValueError, match=C.COST):
         M.read_progress(f)
-    with pytest.raises(ValueError, match="Metrics/EpRet"):
+    with pytest.raises(ValueError, match=C.RETURN):
         M.task_metrics(pd.DataFrame({"x": [1]}))
 
 
