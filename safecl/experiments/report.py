@@ -446,3 +446,21 @@ def glue_markdown(key: str, text: str) -> None:
             return text
 
     glue(key, Rendered(), display=False)
+
+
+def glue_text(key: str, text: str) -> None:
+    """Glue a short text (a number, a phrase) under ``key`` for another page's running prose:
+    ``{glue}`<path of this notebook>::key```. Glued as an HTML span (and as itself), which
+    myst-nb pastes inline across pages as plain text rather than as code."""
+    from html import escape
+
+    from myst_nb import glue
+
+    class Rendered:
+        def _repr_html_(self) -> str:
+            return f"<span>{escape(text)}</span>"
+
+        def __repr__(self) -> str:
+            return text
+
+    glue(key, Rendered(), display=False)
