@@ -5,8 +5,7 @@ to the gradient, so after the first task PPO keeps stopping early on its KL limi
 logged penalty ``Loss/Loss_ewc`` grows as the policy walks away from its anchors. With frozen
 anchors (the penalty of the paper's equation) the penalty holds the policy near them: the logged
 penalty stays small and PPO runs all its passes. These tables set the authors' runs beside ours
-of both kinds; the Method chapter shows them (:func:`safecl.experiments.report.glue_markdown`
-is not needed: they are glued as tables).
+of both kinds; the Validation chapter computes them and glues them into the Method chapter.
 """
 
 from __future__ import annotations
