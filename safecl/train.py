@@ -14,6 +14,9 @@ Per epoch (spec §3; paper Sec. III):
 6. append one row to ``progress.csv`` (column names: :mod:`safecl.columns`) and checkpoint when
    due.
 
+Steps 1-5 are :meth:`_Run.epoch`, which returns the row; :func:`_train_locked` builds the run
+once and, per epoch, records the row and writes the snapshots and checkpoints that are due.
+
 The speed settings of the config change how, not what: ``compute_backend`` makes
 :func:`~safecl.agents.make_agent` build the agent's fast variant (:mod:`safecl.fast`: its own
 acting policy, updates and Fisher), the same maths up to float rounding; ``processes`` steps the
@@ -231,6 +234,127 @@ def train(
         lock.release()
 
 
+class _Run:
+    """One run being trained, built once: its envs, agent and collector, its log, and what it
+    writes (policy snapshots, checkpoints). :meth:`epoch` trains one epoch and returns its log
+    row; the loop in :func:`_train_locked` decides when to snapshot, checkpoint and stop."""
+
+    def __init__(self, cfg: TrainConfig, out: Path, opened: Any) -> None:
+        self.cfg, self.out = cfg, out
+        self.key = config_hash(cfg)  # the run's identity, stamped on what it writes
+        torch.set_num_threads(cfg.torch_threads)
+        self.schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
+        self.envs, self.eval_env = make_envs(cfg)
+        obs_dim = self.envs.single_observation_space.shape[0]
+        act_dim = self.envs.single_action_space.shape[0]
+        self.agent = make_agent(cfg, obs_dim, act_dim)
+        self.normalizer = RunningMeanStd((obs_dim,))
+        tracker = EpisodeTracker(cfg.num_envs, cfg.episode_window)
+        action_generator = torch.Generator().manual_seed(cfg.seed)
+        obs, _ = self.envs.reset(seed=cfg.seed)
+        self.collector = Collector(cfg, self.envs, self.agent, self.normalizer, tracker,
+                                   action_generator, obs)
+        self.state = TrainingState(self.collector, epoch=0, task=cfg.tasks[0])
+        if opened.state is not None:
+            self.state.restore(opened.state)
+        self.log = ProgressLog(out / "progress.csv", opened.log_lines)
+        self.log.rewrite()
+        self.ckpt_path = out / "checkpoints" / "last.pt"
+        self.tb_log = None
+        if cfg.tensorboard:
+            from safecl.tblog import TensorBoardLog
+
+            self.tb_log = TensorBoardLog(out, self.log.path)  # rebuilt from the (truncated) progress.csv
+        self.visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(self.schedule.segments())}
+
+    def epoch(self, epoch: int) -> dict[str, Any]:
+        """Train epoch ``epoch`` (0-based) and return its log row (not yet written)."""
+        cfg, agent = self.cfg, self.agent
+        # 1. the schedule: a new task visit switches and resets every env.
+        t_start = time.perf_counter()
+        step = epoch * cfg.steps_per_epoch
+        task, visit = self.schedule.visit_at(step)
+        index = self.schedule.index_at(step)
+        first_of_visit = epoch % cfg.epochs_per_task == 0
+        last_of_visit = (epoch + 1) % cfg.epochs_per_task == 0
+        if first_of_visit and epoch > 0:
+            set_vec_task(self.envs, task)
+            self.collector.reset()
+
+        with _NonFiniteGuard(agent, self.ckpt_path, epoch + 1):
+            # 2.-3. collect the epoch, then update.
+            batch, row_stats = self.collector.collect(self.visit_ids[(task, visit)])
+            t_rollout = time.perf_counter() - t_start
+            update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
+            t_update = time.perf_counter() - t_start - t_rollout
+            # 4. a visit's end: EWC's Fisher and anchors.
+            t_fisher = 0.0
+            if last_of_visit:
+                t0 = time.perf_counter()
+                agent.on_task_end(task, batch)
+                t_fisher = time.perf_counter() - t0
+            # 5. evaluation on every task, when due.
+            evals = eval_columns(cfg)
+            t_eval = 0.0
+            due = (epoch + 1) % cfg.eval_every == 0 if cfg.eval_every else last_of_visit
+            if due:
+                t0 = time.perf_counter()
+                evals.update(evaluate(cfg, self.eval_env, agent, self.normalizer, epoch))
+                t_eval = time.perf_counter() - t0
+        t_total = time.perf_counter() - t_start
+
+        # 6. the log row.
+        return {
+            C.EPOCH: epoch + 1,
+            C.TOTAL_STEPS: (epoch + 1) * cfg.steps_per_epoch,
+            C.TASK_NAME: task,
+            C.TASK_INDEX: index,
+            C.TASK_VISIT: visit,
+            **{k: v for k, v in row_stats.items() if not C.is_timing(k)},
+            **update_logs,
+            **evals,
+            C.TIME_ROLLOUT: t_rollout,
+            C.TIME_ENV: row_stats[C.TIME_ENV],
+            C.TIME_INFERENCE: row_stats[C.TIME_INFERENCE],
+            C.TIME_UPDATE: t_update,
+            C.TIME_FISHER: t_fisher,
+            C.TIME_EVAL: t_eval,
+            C.TIME_TOTAL: t_total,
+            C.TIME_STEPS_PER_SECOND: (cfg.steps_per_epoch / t_rollout if t_rollout > 0
+                                      else float("nan")),
+        }
+
+    def record(self, row: dict[str, Any]) -> None:
+        """Append ``row`` to the log (and TensorBoard) and move the state past its epoch."""
+        self.log.append(row)
+        if self.tb_log is not None:
+            self.tb_log.append(row)
+        self.state.epoch, self.state.task = row[C.EPOCH], row[C.TASK_NAME]
+
+    def snapshot(self, name: str) -> None:
+        """The actor and normaliser alone, small enough to commit (see :mod:`safecl.policy`)."""
+        cfg, state, space = self.cfg, self.state, self.envs.single_action_space
+        save_policy(policy_state(self.agent.model, self.normalizer, cfg, space.low, space.high,
+                                 task=state.task, epoch=state.epoch,
+                                 total_steps=state.epoch * cfg.steps_per_epoch, config_hash=self.key),
+                    self.out / POLICY_DIR / f"{name}.pt")
+
+    def checkpoint(self) -> None:
+        """Everything a resume needs, then the ``last`` snapshot and the status."""
+        cfg = self.cfg
+        atomic_write_bytes(self.ckpt_path, encode_checkpoint(self.state.to_checkpoint(self.key, self.log.text())))
+        self.snapshot("last")
+        write_status(self.out, "finished" if self.state.epoch == cfg.total_epochs else "running",
+                     self.state.epoch, cfg.total_epochs)
+
+    def close(self) -> None:
+        self.envs.close()
+        self.eval_env.close()
+        self.agent.close()
+        if self.tb_log is not None:
+            self.tb_log.close()
+
+
 def _train_locked(
     cfg: TrainConfig,
     out: Path,
@@ -242,139 +366,42 @@ def _train_locked(
     should_stop: Callable[[], bool] | None,
     on_epoch: Callable[[dict[str, Any]], None] | None,
 ) -> RunResult:
-    """:func:`train` once the folder's lock is held."""
+    """:func:`train` once the folder's lock is held: open the folder, build the run, then train
+    epoch by epoch, snapshotting each visit's end and checkpointing as due."""
     opened = open_run(cfg, out, resume, overwrite, run_config_document)
     if opened.finished:
         return RunResult(out, cfg.total_epochs, True)
     if should_stop is not None and should_stop():  # e.g. Ctrl-C during start-up: nothing to save
         return RunResult(out, opened.start_epoch, False)
-
-    # Build the run: envs, agent, normaliser, tracker, action RNG; then the checkpoint's state.
-    torch.set_num_threads(cfg.torch_threads)
-    schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
-    envs, eval_env = make_envs(cfg)
-    obs_dim = envs.single_observation_space.shape[0]
-    act_dim = envs.single_action_space.shape[0]
-    agent = make_agent(cfg, obs_dim, act_dim)
-    normalizer = RunningMeanStd((obs_dim,))
-    tracker = EpisodeTracker(cfg.num_envs, cfg.episode_window)
-    action_generator = torch.Generator().manual_seed(cfg.seed)
-    obs, _ = envs.reset(seed=cfg.seed)
-    collector = Collector(cfg, envs, agent, normalizer, tracker, action_generator, obs)
-    state = TrainingState(collector, epoch=0, task=cfg.tasks[0])
-    if opened.state is not None:
-        state.restore(opened.state)
-    start_epoch = state.epoch
-
-    log = ProgressLog(out / "progress.csv", opened.log_lines)
-    log.rewrite()
-    ckpt_path = out / "checkpoints" / "last.pt"
-    tb_log = None
-    if cfg.tensorboard:
-        from safecl.tblog import TensorBoardLog
-
-        tb_log = TensorBoardLog(out, log.path)  # rebuilt from the (truncated) progress.csv
-
-    def save_policy_snapshot(name: str) -> None:
-        # The actor and normaliser alone, small enough to commit (see safecl.policy).
-        space = envs.single_action_space
-        save_policy(policy_state(agent.model, normalizer, cfg, space.low, space.high, task=state.task,
-                                 epoch=state.epoch,
-                                 total_steps=state.epoch * cfg.steps_per_epoch,
-                                 config_hash=config_hash(cfg)),
-                    out / POLICY_DIR / f"{name}.pt")
-
-    def save_checkpoint() -> None:
-        atomic_write_bytes(ckpt_path, encode_checkpoint(state.to_checkpoint(config_hash(cfg),
-                                                                            log.text())))
-        save_policy_snapshot("last")
-        write_status(out, "finished" if state.epoch == cfg.total_epochs else "running",
-                     state.epoch, cfg.total_epochs)
-
-    segments = schedule.segments()
-    visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(segments)}
+    run = _Run(cfg, out, opened)
+    start_epoch = run.state.epoch
     bar = None
     if progress_bar:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.total_epochs, initial=start_epoch, unit="epoch",
                    desc=f"{cfg.robot}/{cfg.algo}/s{cfg.seed}", dynamic_ncols=True)
-    epochs_run = 0
     try:
-        for epoch in range(start_epoch, cfg.total_epochs):
-            # 1. the schedule: a new task visit switches and resets every env.
-            t_start = time.perf_counter()
-            step = epoch * cfg.steps_per_epoch
-            task, visit = schedule.visit_at(step)
-            index = schedule.index_at(step)
-            first_of_visit = epoch % cfg.epochs_per_task == 0
-            last_of_visit = (epoch + 1) % cfg.epochs_per_task == 0
-            if first_of_visit and epoch > 0:
-                set_vec_task(envs, task)
-                collector.reset()
-
-            with _NonFiniteGuard(agent, ckpt_path, epoch + 1):
-                # 2.-3. collect the epoch, then update.
-                batch, row_stats = collector.collect(visit_ids[(task, visit)])
-                t_rollout = time.perf_counter() - t_start
-                update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
-                t_update = time.perf_counter() - t_start - t_rollout
-                # 4. a visit's end: EWC's Fisher and anchors.
-                t_fisher = 0.0
-                if last_of_visit:
-                    t0 = time.perf_counter()
-                    agent.on_task_end(task, batch)
-                    t_fisher = time.perf_counter() - t0
-                # 5. evaluation on every task, when due.
-                evals = eval_columns(cfg)
-                t_eval = 0.0
-                due = (epoch + 1) % cfg.eval_every == 0 if cfg.eval_every else last_of_visit
-                if due:
-                    t0 = time.perf_counter()
-                    evals.update(evaluate(cfg, eval_env, agent, normalizer, epoch))
-                    t_eval = time.perf_counter() - t0
-            t_total = time.perf_counter() - t_start
-
-            # 6. the log row, then snapshots and the checkpoint.
-            row: dict[str, Any] = {
-                C.EPOCH: epoch + 1,
-                C.TOTAL_STEPS: (epoch + 1) * cfg.steps_per_epoch,
-                C.TASK_NAME: task,
-                C.TASK_INDEX: index,
-                C.TASK_VISIT: visit,
-                **{k: v for k, v in row_stats.items() if not C.is_timing(k)},
-                **update_logs,
-                **evals,
-                C.TIME_ROLLOUT: t_rollout,
-                C.TIME_ENV: row_stats[C.TIME_ENV],
-                C.TIME_INFERENCE: row_stats[C.TIME_INFERENCE],
-                C.TIME_UPDATE: t_update,
-                C.TIME_FISHER: t_fisher,
-                C.TIME_EVAL: t_eval,
-                C.TIME_TOTAL: t_total,
-                C.TIME_STEPS_PER_SECOND: (cfg.steps_per_epoch / t_rollout if t_rollout > 0
-                                          else float("nan")),
-            }
-            log.append(row)
-            if tb_log is not None:
-                tb_log.append(row)
-            epochs_run += 1
-            state.epoch, state.task = epoch + 1, task
-            done = state.epoch == cfg.total_epochs
+        for epochs_run, epoch in enumerate(range(start_epoch, cfg.total_epochs), start=1):
+            row = run.epoch(epoch)
+            run.record(row)
+            done = row[C.EPOCH] == cfg.total_epochs
+            last_of_visit = row[C.EPOCH] % cfg.epochs_per_task == 0
             stopping = (stop_after_epochs is not None and epochs_run >= stop_after_epochs) or (
                 should_stop is not None and should_stop())
             if last_of_visit:
-                save_policy_snapshot(snapshot_name(index, task))
-            if done or last_of_visit or stopping or state.epoch % cfg.checkpoint_every == 0:
-                save_checkpoint()
+                run.snapshot(snapshot_name(row[C.TASK_INDEX], row[C.TASK_NAME]))
+            if done or last_of_visit or stopping or row[C.EPOCH] % cfg.checkpoint_every == 0:
+                run.checkpoint()
             if on_epoch is not None:
                 on_epoch(row)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(task=task, ret=f"{row[C.RETURN]:.0f}", cost=f"{row[C.COST]:.1f}",
-                                sps=f"{cfg.steps_per_epoch / t_total:.0f}")
+                bar.set_postfix(task=row[C.TASK_NAME], ret=f"{row[C.RETURN]:.0f}",
+                                cost=f"{row[C.COST]:.1f}",
+                                sps=f"{cfg.steps_per_epoch / row[C.TIME_TOTAL]:.0f}")
             if stopping and not done:
-                return RunResult(out, state.epoch, False)
+                return RunResult(out, row[C.EPOCH], False)
     except NonFiniteLossError:
         status = run_status(out)
         write_status(out, "failed", status.get("epoch", 0), cfg.total_epochs)
@@ -382,9 +409,5 @@ def _train_locked(
     finally:
         if bar is not None:
             bar.close()
-        envs.close()
-        eval_env.close()
-        agent.close()
-        if tb_log is not None:
-            tb_log.close()
+        run.close()
     return RunResult(out, cfg.total_epochs, True)
