@@ -53,6 +53,23 @@ def _start_new(cfg: TrainConfig, out: Path, document: Callable[[TrainConfig], di
     return OpenedRun(finished=False)
 
 
+@dataclass
+class _Found:
+    """What a run folder holds, verified against the config: the checkpoint (or None), the status
+    and the log as read from disk, and whether the run is finished."""
+
+    ckpt: object | None
+    ckpt_path: Path
+    status: dict
+    disk_lines: list[str]
+    disk_good: int
+    finished: bool
+
+    @property
+    def ckpt_epoch(self) -> int:
+        return self.ckpt.epoch if self.ckpt is not None else 0
+
+
 def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
              document: Callable[[TrainConfig], dict]) -> OpenedRun:
     """Check, repair and prepare the locked run folder ``out`` for ``cfg`` (see the module doc).
@@ -67,6 +84,18 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
         entries = []
     if not entries:
         return _start_new(cfg, out, document)
+    found = _verify(cfg, out)
+    if not resume:
+        if found.finished:
+            raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")
+        raise RunFolderError(
+            f"{out} holds an unfinished run of this config (epoch {found.ckpt_epoch}); use --resume "
+            "to continue it or --overwrite to start again")
+    return _repair(cfg, out, found)
+
+
+def _verify(cfg: TrainConfig, out: Path) -> _Found:
+    """Read what ``out`` holds and refuse what cannot be this run, or cannot be trusted."""
     if not (out / "config.json").exists():
         raise RunFolderError(f"{out} is not empty and holds no run (no config.json); choose another --out")
     existing = read_run_config(out)
@@ -74,13 +103,13 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
     if any(k not in SPEED_FIELDS for k in diff):  # speed fields may differ (same maths)
         raise RunFolderError(
             f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it")
-    total = cfg.total_epochs
+    total, key = cfg.total_epochs, config_hash(cfg)
     ckpt_path = out / "checkpoints" / "last.pt"
     ckpt = read_checkpoint(ckpt_path) if ckpt_path.exists() else None
-    if ckpt is not None and ckpt.state.get("config_hash") != config_hash(cfg):
+    if ckpt is not None and ckpt.state.get("config_hash") != key:
         raise RunFolderError(
             f"{ckpt_path} belongs to another run (config hash {ckpt.state.get('config_hash')}, this "
-            f"run's is {config_hash(cfg)}); put back this run's checkpoint or start again with --overwrite")
+            f"run's is {key}); put back this run's checkpoint or start again with --overwrite")
     if ckpt is not None and not 0 < ckpt.epoch <= total:
         raise CorruptFileError(ckpt_path, f"is at epoch {ckpt.epoch}, outside 1..{total}",
                                "start again with --overwrite")
@@ -104,7 +133,7 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
     except CorruptFileError:
         if ckpt is None or ckpt.log_text is None:
             raise
-        disk_lines, disk_good = [], 0  # garbage: restored from the checkpoint's copy below
+        disk_lines, disk_good = [], 0  # garbage: restored from the checkpoint's copy
     finished = ckpt_epoch == total
     if ckpt is None and status["state"] == "finished":
         # a finished run whose checkpoint is gone (e.g. the committed results): its log is the run
@@ -113,41 +142,42 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
                 f"{out}: status.json says finished but {log_path} has {disk_good} of {total} rows and "
                 "there is no checkpoint to restore them from; start again with --overwrite")
         finished = True
-    if not resume:
-        if finished:
-            raise RunFolderError(f"{out} holds a finished run; use --overwrite to replace it")
-        raise RunFolderError(
-            f"{out} holds an unfinished run of this config (epoch {ckpt_epoch}); use --resume to "
-            "continue it or --overwrite to start again")
+    return _Found(ckpt, ckpt_path, status, disk_lines, disk_good, finished)
 
-    # resume: bring the log and the status in line with the checkpoint
+
+def _repair(cfg: TrainConfig, out: Path, found: _Found) -> OpenedRun:
+    """For a resume: bring the log and the status in line with the checkpoint, then say where
+    training starts."""
+    total, ckpt, ckpt_epoch, finished = cfg.total_epochs, found.ckpt, found.ckpt_epoch, found.finished
+    log_path = out / "progress.csv"
     if ckpt is None:
-        log_lines = disk_lines if finished else []
+        log_lines = found.disk_lines if finished else []
     elif ckpt.log_text is not None:
         log_lines = ckpt.log_text.splitlines(keepends=True)
-        if disk_lines[: ckpt_epoch + 1] != log_lines:
-            _note(f"{log_path} did not match the checkpoint (it had {disk_good} good rows, the "
+        if found.disk_lines[: ckpt_epoch + 1] != log_lines:
+            _note(f"{log_path} did not match the checkpoint (it had {found.disk_good} good rows, the "
                   f"checkpoint is at epoch {ckpt_epoch}); restored its rows from the checkpoint")
-    elif disk_good < ckpt_epoch:
+    elif found.disk_good < ckpt_epoch:
         raise RunFolderError(
-            f"{log_path} has {disk_good} complete rows but the checkpoint is at epoch {ckpt_epoch} "
+            f"{log_path} has {found.disk_good} complete rows but the checkpoint is at epoch {ckpt_epoch} "
             "and, written before checkpoints kept a copy of the log, cannot restore them; start "
             "again with --overwrite")
     else:
-        log_lines = disk_lines[: ckpt_epoch + 1]
+        log_lines = found.disk_lines[: ckpt_epoch + 1]
         ckpt = upgrade_legacy_checkpoint(ckpt, log_lines)
-        _note(f"upgraded {ckpt_path} to checkpoint format {CHECKPOINT_FORMAT} "
+        _note(f"upgraded {found.ckpt_path} to checkpoint format {CHECKPOINT_FORMAT} "
               "(checksummed, with a copy of the log)")
     if ckpt is not None:
-        want = "finished" if finished else ("failed" if status["state"] == "failed" else "running")
-        if status["state"] != want or status["epoch"] != ckpt_epoch:
+        state = found.status["state"]
+        want = "finished" if finished else ("failed" if state == "failed" else "running")
+        if state != want or found.status["epoch"] != ckpt_epoch:
             # the checkpoint was written, the status after it was not (or was damaged)
             write_status(out, want, ckpt_epoch, total)
             if finished:
                 _note(f"{out}: the final checkpoint was written but not the final status; "
                       "marked finished")
     if finished:
-        if disk_lines != log_lines:
+        if found.disk_lines != log_lines:
             atomic_write_text(log_path, "".join(log_lines))
         return OpenedRun(finished=True, start_epoch=total, log_lines=log_lines)
     (out / "checkpoints").mkdir(exist_ok=True)  # killed between config.json and this folder
