@@ -1,12 +1,11 @@
 """What the notebooks call: scale captions, the lambda pick, phase timings."""
 
-import numpy as np
 import pandas as pd
 import pytest
 
 from safecl import columns as C
 from safecl import metrics as M
-from safecl.experiments import report
+from safecl.experiments import benchmarks, report
 from safecl.experiments.grid import lambda_specs, study_specs
 
 
@@ -56,7 +55,7 @@ def _bench_doc():
 
 
 def test_benchmark_summary_checks_every_target_on_the_fast_path_only():
-    table = report.benchmark_summary(_bench_doc())
+    table = benchmarks.benchmark_summary(_bench_doc())
     after, before = "fast, 2 cores", "plain, 1 core"
     assert table.loc[("ant safe-ewc", after), "met"]  # 40 <= 45 min and 61% >= 60%
     assert not table.loc[("ant cpo", after), "met"]  # 55% < 60%
@@ -67,31 +66,31 @@ def test_benchmark_summary_checks_every_target_on_the_fast_path_only():
 
 
 def test_benchmark_breakdown_has_a_row_per_run_and_side(tmp_path):
-    breakdown = report.benchmark_breakdown(_bench_doc())
+    breakdown = benchmarks.benchmark_breakdown(_bench_doc())
     assert list(breakdown.index) == ["ant safe-ewc: plain", "ant safe-ewc: fast",
                                      "ant cpo: fast", "halfcheetah safe-ewc: fast"]
     assert breakdown.sum(axis=1).iloc[0] == pytest.approx(3.44)
-    caption = report.benchmark_caption(_bench_doc(), tmp_path / "2026-01-01-2core.json")
+    caption = benchmarks.benchmark_caption(_bench_doc(), tmp_path / "2026-01-01-2core.json")
     assert "2026-01-01-2core.json" in caption and "20 epochs" in caption and "5 epochs" in caption
 
 
 def test_latest_benchmark_is_the_newest_file_and_a_file_without_after_is_refused(tmp_path):
     import json
 
-    assert report.latest_benchmark(tmp_path) is None
+    assert benchmarks.latest_benchmark(tmp_path) is None
     for name in ("2026-01-02-2core.json", "2025-12-31-16core.json", "notes.json"):
         (tmp_path / name).write_text(json.dumps(_bench_doc()))
-    assert report.latest_benchmark(tmp_path).name == "2026-01-02-2core.json"
-    assert report.load_benchmark(tmp_path / "2026-01-02-2core.json")["after"]
+    assert benchmarks.latest_benchmark(tmp_path).name == "2026-01-02-2core.json"
+    assert benchmarks.load_benchmark(tmp_path / "2026-01-02-2core.json")["after"]
     (tmp_path / "9999-01-01-2core.json").write_text(json.dumps({"ant": {}}))
     with pytest.raises(ValueError, match="no 'after'"):
-        report.load_benchmark(report.latest_benchmark(tmp_path))
+        benchmarks.load_benchmark(benchmarks.latest_benchmark(tmp_path))
 
 
 def test_levers_table_keeps_the_settings_in_order(tmp_path):
     import json
 
-    assert report.latest_levers(tmp_path) is None
+    assert benchmarks.latest_levers(tmp_path) is None
     entry = _bench_entry("ant", 40.0, 0.5)
     entry.update(update_s_per_pass=0.1, rollout_steps_per_s=5000.0)
     doc = {"machine": {"cpu": "Test CPU", "cores": 2}, "robot": "ant", "algo": "safe-ewc",
@@ -99,10 +98,10 @@ def test_levers_table_keeps_the_settings_in_order(tmp_path):
                                      "compiled, processes=2": entry}}
     (tmp_path / "2026-01-01-2core-levers.json").write_text(json.dumps(doc))
     (tmp_path / "2026-01-01-2core.json").write_text(json.dumps(_bench_doc()))
-    path = report.latest_levers(tmp_path)
+    path = benchmarks.latest_levers(tmp_path)
     assert path.name == "2026-01-01-2core-levers.json"
-    assert report.latest_benchmark(tmp_path).name == "2026-01-01-2core.json"  # not the levers
-    table, caption = report.levers_table(path)
+    assert benchmarks.latest_benchmark(tmp_path).name == "2026-01-01-2core.json"  # not the levers
+    table, caption = benchmarks.levers_table(path)
     assert list(table.index) == ["plain", "compiled, processes=2"]
     assert table.loc["plain", "8M-step run (min, est.)"] == 100.0
     assert "ant safe-ewc" in caption and "6 epochs" in caption
@@ -110,10 +109,10 @@ def test_levers_table_keeps_the_settings_in_order(tmp_path):
 
 def test_benchmark_spread_of_repeated_runs():
     doc = _bench_doc()
-    assert report.benchmark_spread(doc).empty
+    assert benchmarks.benchmark_spread(doc).empty
     runs = [_bench_entry("ant", m, ratio) for m, ratio in ((30.0, 0.5), (40.0, 0.62), (35.0, 0.55))]
     doc["after_repeats"] = {"ant": {"safe-ewc": runs}}
-    spread = report.benchmark_spread(doc)
+    spread = benchmarks.benchmark_spread(doc)
     row = spread.loc["ant safe-ewc"]
     assert row[("repeats", "")] == 3
     assert tuple(row["run ratio"]) == (0.5, 0.55, 0.62)  # lowest, median, highest
@@ -163,8 +162,8 @@ def test_grid_layout_table_reads_the_benchmark(tmp_path):
            "study_hours": {"parallel": 8.2, "single": 10.1}}
     path = tmp_path / "2026-12-15-2core-grid-layout.json"
     path.write_text(json.dumps(doc))
-    assert report.latest_grid_layout(tmp_path) == path
-    table, caption = report.grid_layout_table(path)
+    assert benchmarks.latest_grid_layout(tmp_path) == path
+    table, caption = benchmarks.grid_layout_table(path)
     assert table.loc["ant/cpo", "study steps/s, 2 at once"] == round(2 * 20_000 / 6.0)
     assert table.loc["ant/cpo", "study steps/s, 1 at once"] == 5000
     assert "8.2 h with 2 runs at once" in caption and "10.1 h with one run at a time" in caption

@@ -1,0 +1,185 @@
+"""What the Performance chapter reads from ``benchmarks/results/``: the paper-scale benchmark
+(``safecl bench``, ``benchmarks/before_after.py``), the speed levers (``benchmarks/levers.py``)
+and the grid layouts (``benchmarks/grid_layout.py``), as tables and captions."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from safecl.paths import project_root
+
+BENCHMARK_VERSIONS = {"before": "plain", "after": "fast"}
+"""The two sides of a results file: ``before`` the plain reference on one core
+(``compute_backend="plain"``, ``processes=None``), ``after`` the compiled fast path on every core."""
+
+
+def _newest(pattern: str, folder: str | Path | None) -> Path | None:
+    """The last file matching ``pattern`` in ``folder`` (default ``benchmarks/results/``) in name
+    order (names start with the date), or ``None``."""
+    folder = Path(folder) if folder is not None else project_root() / "benchmarks" / "results"
+    files = sorted(folder.glob(pattern))
+    return files[-1] if files else None
+
+
+def latest_benchmark(folder: str | Path | None = None) -> Path | None:
+    """The newest ``<date>-<k>core.json`` results file in ``folder`` (default
+    ``benchmarks/results/``), or ``None`` when there is none."""
+    return _newest("*-*core.json", folder)
+
+
+def load_benchmark(path: str | Path) -> dict:
+    """A results file of ``benchmarks/before_after.py``: machine, load, ``before`` and ``after``."""
+    import json
+
+    doc = json.loads(Path(path).read_text())
+    if "after" not in doc:
+        raise ValueError(f"{path} is not a before/after benchmark file (no 'after' section)")
+    return doc
+
+
+def benchmark_summary(doc: dict) -> pd.DataFrame:
+    """One row per run (robot and algorithm) and side: the raw and training rates (steps/s), the ratio of
+    the measured epochs and of the estimated whole run to the raw rate, the estimated 8M-step run
+    in minutes, the Fisher's seconds and the peak memory (MB), with the targets beside the fast
+    path's rows and whether it met all of them."""
+    from safecl.bench import FISHER_TARGET_S, MEMORY_TARGET_MB, TARGETS
+
+    rows = []
+    for side in ("before", "after"):
+        for robot, by_algo in doc.get(side, {}).items():
+            for algo, r in by_algo.items():
+                target = TARGETS.get(robot, {})
+                rows.append({
+                    "run": f"{robot} {algo}",
+                    "version": f"{BENCHMARK_VERSIONS[side]}, {r['cores']} core"
+                               + ("s" if r["cores"] > 1 else ""),
+                    "raw/s": round(r["raw_steps_per_s"]),
+                    "train/s": round(r["train_steps_per_s"]),
+                    "ratio": round(r["ratio_to_raw"], 3),
+                    "run ratio": round(r["run_ratio_to_raw"], 3),
+                    "target ratio": target.get("ratio") if side == "after" else None,
+                    "8M min": round(r["est_8M_minutes"], 1),
+                    "target min": target.get("minutes") if side == "after" else None,
+                    "Fisher s": round(r["fisher_s"], 3),
+                    "peak MB": round(r["peak_rss_mb"]),
+                    "met": (r["est_8M_minutes"] <= target["minutes"]
+                            and r["run_ratio_to_raw"] >= target["ratio"]
+                            and r["fisher_s"] < FISHER_TARGET_S
+                            and r["peak_rss_mb"] < MEMORY_TARGET_MB)
+                    if side == "after" and target else None,
+                })
+    return pd.DataFrame(rows).set_index(["run", "version"])
+
+
+def benchmark_breakdown(doc: dict) -> pd.DataFrame:
+    """Seconds of the estimated run's mean epoch by phase, one row per robot, algorithm and side
+    (``breakdown_s_per_epoch``; physics, inference, buffer, update, Fisher, evaluation, logging)."""
+    rows = []
+    for side in ("before", "after"):
+        for robot, by_algo in doc.get(side, {}).items():
+            for algo, r in by_algo.items():
+                if "breakdown_s_per_epoch" in r:
+                    rows.append({"run": f"{robot} {algo}: {BENCHMARK_VERSIONS[side]}",
+                                 **r["breakdown_s_per_epoch"]})
+    return pd.DataFrame(rows).set_index("run") if rows else pd.DataFrame()
+
+
+def benchmark_spread(doc: dict) -> pd.DataFrame:
+    """Lowest, median and highest whole-run ratio and 8M-step minutes over the fast path's
+    repeated benchmarks (``after_repeats``, from ``before_after.py --repeat``); empty without."""
+    rows = []
+    for robot, by_algo in doc.get("after_repeats", {}).items():
+        for algo, runs in by_algo.items():
+            ratios = np.array([r["run_ratio_to_raw"] for r in runs])
+            minutes = np.array([r["est_8M_minutes"] for r in runs])
+            rows.append({("run", ""): f"{robot} {algo}", ("repeats", ""): len(runs),
+                         ("run ratio", "lowest"): round(ratios.min(), 3),
+                         ("run ratio", "median"): round(float(np.median(ratios)), 3),
+                         ("run ratio", "highest"): round(ratios.max(), 3),
+                         ("8M min", "lowest"): round(minutes.min(), 1),
+                         ("8M min", "median"): round(float(np.median(minutes)), 1),
+                         ("8M min", "highest"): round(minutes.max(), 1)})
+    if not rows:
+        return pd.DataFrame()
+    table = pd.DataFrame(rows)
+    table.columns = pd.MultiIndex.from_tuples(table.columns)
+    return table.set_index(("run", "")).rename_axis("run")
+
+
+def benchmark_caption(doc: dict, path: str | Path) -> str:
+    """Where and how the benchmark was made, for the figure and table captions."""
+    machine = doc["machine"]
+    epochs = {side: sorted({r["epochs"] for by in doc.get(side, {}).values() for r in by.values()})
+              for side in ("before", "after")}
+    parts = [f"`{Path(path).name}`: {machine['cpu']}, {machine['cores']} cores, "
+             f"torch {machine['torch']}, MuJoCo {machine['mujoco']}",
+             "paper hyperparameters (20,000 steps an epoch, 400 epochs an 8M-step run)",
+             f"fast path: {', '.join(map(str, epochs['after']))} epochs measured"]
+    if epochs["before"]:
+        parts.append(f"plain reference: {', '.join(map(str, epochs['before']))} epochs measured")
+    return "; ".join(parts)
+
+
+def latest_levers(folder: str | Path | None = None) -> Path | None:
+    """The newest ``<date>-<k>core-levers.json`` of ``benchmarks/levers.py``, or ``None``."""
+    return _newest("*-*core-levers.json", folder)
+
+
+def levers_table(path: str | Path) -> tuple[pd.DataFrame, str]:
+    """The speed settings added one at a time (rows in order) and a caption saying on what."""
+    import json
+
+    doc = json.loads(Path(path).read_text())
+    rows = []
+    for label, r in doc["settings"].items():
+        rows.append({
+            "settings": label, "cores": r["cores"],
+            "update s/pass": round(r["update_s_per_pass"], 3),
+            "rollout steps/s": round(r["rollout_steps_per_s"]),
+            "raw steps/s": round(r["raw_steps_per_s"]),
+            "whole-run ratio to raw": round(r["run_ratio_to_raw"], 3),
+            "8M-step run (min, est.)": round(r["est_8M_minutes"], 1),
+        })
+    machine = doc["machine"]
+    caption = (f"`{Path(path).name}`: {doc['robot']} {doc['algo']}, {doc['epochs']} epochs of "
+               f"20,000 steps per setting, {machine['cpu']}, {machine['cores']} cores")
+    return pd.DataFrame(rows).set_index("settings"), caption
+
+
+def latest_grid_layout(folder: str | Path | None = None, late: bool = False) -> Path | None:
+    """The newest ``benchmarks/results/*core-grid-layout.json`` (``benchmarks/grid_layout.py``);
+    ``late``: of runs resumed part-way (``*core-grid-layout-late.json``, ``--from``)."""
+    return _newest("*core-grid-layout-late.json" if late else "*core-grid-layout.json", folder)
+
+
+def grid_layout_table(path: str | Path) -> tuple[pd.DataFrame, str]:
+    """Seconds per epoch of each measured run in the two grid layouts, the study steps per second
+    they give, and a caption with the study's estimated wall time in each."""
+    doc = json.loads(Path(path).read_text())
+    per_epoch = doc["seconds_per_epoch"]
+    cores = doc.get("cores", 2)
+    rows = []
+    for run in per_epoch["parallel"]:
+        par, single = per_epoch["parallel"][run], per_epoch["single"].get(run, math.nan)
+        rows.append({"run": run,
+                     f"{cores} at once, 1 process: s/epoch": round(par, 2),
+                     f"1 at once, {cores} processes: s/epoch": round(single, 2),
+                     "study steps/s, 2 at once": round(cores * 20_000 / par),
+                     "study steps/s, 1 at once": round(20_000 / single)})
+    hours = doc.get("study_hours", {})
+    caption = (f"{cores} cores, {doc['made_at']}; steady state over {doc.get('window_s', 0):.0f} s "
+               f"after {doc.get('warmup', 0)} warm-up epochs")
+    if "from" in doc:
+        caption += (" of copies of runs resumed part-way ("
+                    + ", ".join(f"{name.split('#')[0]} {Path(src['run']).name} from its checkpoint "
+                                f"at epoch {src['epoch']}" for name, src in doc["from"].items()) + ")")
+    if all(math.isfinite(hours.get(k, math.nan)) for k in ("parallel", "single")):
+        caption += (f". The whole paper study (36 runs) from scratch at these rates: "
+                    f"{hours['parallel']:.1f} h with {cores} runs at once, {hours['single']:.1f} h "
+                    "with one run at a time")
+    return pd.DataFrame(rows).set_index("run"), caption + f" (`{Path(path).name}`)"
