@@ -41,9 +41,11 @@ LAMBDA_SEEDS: dict[str, tuple[int, ...]] = {"smoke": (0,), "quick": (0,), "paper
 """Seeds of the lambda study per profile: at paper scale three (the paper ran seed 0 only); the
 small profiles keep their one seed, so their books train nothing new."""
 
-LAMBDA_STAR: float | None = None
+LAMBDA_STAR: float | None = 5.0
 """lambda*, the rule's choice from the committed lambda runs (None until they are all finished;
-``tests/experiments/test_working_ewc.py`` holds it equal to what :func:`choose_lambda` picks)."""
+``tests/experiments/test_working_ewc.py`` holds it equal to what :func:`choose_lambda` picks).
+Recorded from the 18 runs of seeds 0-2: the Working EWC chapter shows the scores and how close
+the runner-up is."""
 
 FINAL_EPOCHS = 5
 """The last epochs of the back visit whose evaluation returns are averaged into a run's final
