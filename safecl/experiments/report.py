@@ -6,6 +6,7 @@ Notebooks hold narrative and parameters; every computation they show goes throug
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -14,6 +15,7 @@ import pandas as pd
 
 from safecl import columns as C
 from safecl import metrics as M
+from safecl.algorithms import uses_ewc
 from safecl.config import TrainConfig
 from safecl.experiments.backends import run_grid, summarize
 from safecl.experiments.grid import RunSpec, study_specs
@@ -241,3 +243,31 @@ def logged_seconds(run_dir: str | Path) -> float:
     except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
         return 0.0
 
+
+
+def run_times(results: str | Path, group: str = "study") -> pd.DataFrame:
+    """The committed runs of a results folder by robot and algorithm: how many finished runs,
+    their wall time each by their own epoch clocks (``Time/Total`` summed; min and max over
+    runs) and their folder size (mean), read from the folders under ``<results>/<group>``."""
+    from safecl.runfolder import is_finished_run
+
+    rows = []
+    for folder in sorted(Path(results, group).glob("*/*/seed*-*")):
+        if not is_finished_run(folder):
+            continue
+        size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+        frozen = json.loads((folder / "config.json").read_text()).get("ewc_anchor") == "frozen"
+        algo = folder.parts[-2] + (" (working EWC)" if frozen and uses_ewc(folder.parts[-2]) else "")
+        rows.append({"robot": folder.parts[-3], "algo": algo,
+                     "minutes": logged_seconds(folder) / 60, "MB": size / 1e6})
+    if not rows:
+        return pd.DataFrame(columns=["robot", "agent", "runs", "minutes per run", "MB per run"])
+    frame = pd.DataFrame(rows)
+    grouped = frame.groupby(["robot", "algo"], sort=False)
+    return pd.DataFrame({
+        "robot": [M.ROBOT_LABELS.get(r, r) for r, _ in grouped.groups],
+        "agent": [M.agent_label(a.split(" (")[0]) + a[len(a.split(" (")[0]):] for _, a in grouped.groups],
+        "runs": grouped.size().to_numpy(),
+        "minutes per run": [f"{g.minutes.min():.1f} to {g.minutes.max():.1f}" for _, g in grouped],
+        "MB per run": [f"{g.MB.mean():.2f}" for _, g in grouped],
+    })
