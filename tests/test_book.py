@@ -263,7 +263,7 @@ def test_every_page_shows_what_it_captions_fits_its_column_and_logs_no_error(bui
 
 
 def test_the_first_screen_says_what_was_found(built_book, browser, server):
-    for page, must in (("book/intro.html", ("What this book found", "of the paper's table cells lie within 2",
+    for page, must in (("book/intro.html", ("What this book found", "cells of the paper's table lie within 2 standard deviations",
                                             "no gradient")),
                        ("book/generated/results_halfcheetah.html", ("What this chapter found", "lie within 2")),
                        ("book/generated/results_ant.html", ("What this chapter found", "lie within 2"))):
