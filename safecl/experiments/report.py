@@ -244,7 +244,6 @@ def logged_seconds(run_dir: str | Path) -> float:
         return 0.0
 
 
-
 def run_times(results: str | Path, group: str = "study") -> pd.DataFrame:
     """The committed runs of a results folder by robot and algorithm: how many finished runs,
     their wall time each by their own epoch clocks (``Time/Total`` summed; min and max over

@@ -187,3 +187,25 @@ def test_seeds_used_says_shared_seeds_once_and_others_per_agent():
 
     assert report.seeds_used({"cpo": runs(0, 1), "ppo": runs(1, 0)}) == "seeds 0, 1 of every agent"
     assert report.seeds_used({"cpo": runs(0, 1), "ppo": runs(0)}) == "CPO seeds 0, 1; PPO seed 0"
+
+
+def test_run_times_read_finished_runs_by_agent_and_tell_the_working_ewc_apart(tmp_path):
+    import json
+
+    def run(algo, seed, seconds, anchor="live", finished=True):
+        folder = tmp_path / "study" / "halfcheetah" / algo / f"seed{seed}-abc{seed}{anchor[0]}"
+        folder.mkdir(parents=True)
+        (folder / "config.json").write_text(json.dumps({"ewc_anchor": anchor}))
+        (folder / "progress.csv").write_text(
+            f"{C.EPOCH},{C.TIME_TOTAL}\n" + "".join(f"{e},{seconds / 2}\n" for e in (1, 2)))
+        (folder / "status.json").write_text(json.dumps(
+            {"state": "finished" if finished else "running", "epoch": 2, "total_epochs": 2, "format": 2}))
+
+    run("ppo-ewc", 0, 60.0)
+    run("ppo-ewc", 1, 120.0)
+    run("ppo-ewc", 0, 600.0, anchor="frozen")
+    run("cpo", 0, 30.0, finished=False)  # unfinished: left out
+    times = report.run_times(tmp_path).set_index("agent")
+    assert sorted(times.index) == ["PPO+EWC", "PPO+EWC (working EWC)"]
+    assert times.loc["PPO+EWC", "runs"] == 2 and times.loc["PPO+EWC", "minutes per run"] == "1.0 to 2.0"
+    assert times.loc["PPO+EWC (working EWC)", "minutes per run"] == "10.0 to 10.0"
