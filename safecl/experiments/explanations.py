@@ -29,6 +29,8 @@ class Evidence:
     ours: Mapping[str, Sequence[M.Run]]
     authors: Mapping[str, Sequence[M.Run]] = field(default_factory=dict)
     ablations: Mapping[str, Mapping[tuple[str, str], Sequence[M.Run]]] = field(default_factory=dict)
+    new_seeds: Mapping[tuple[str, str], Sequence[M.Run]] = field(default_factory=dict)
+    """Runs of seeds no other run uses (the Validation chapter's test of chance), by (robot, agent)."""
 
     def per_seed(self, agent: str, task: str, metric: str) -> list[tuple[int, float]]:
         """``[(seed, value)]`` of one cell, paper convention."""
@@ -100,8 +102,18 @@ def slow_first_task(evidence: Evidence, agent: str, task: str, metric: str, pape
     text = (f"our {M.agent_label(agent)} ends slower on {task} (Final Reward {_mean_std(final)} against the "
             f"paper's {_fmt(paper_final)}), so it spends fewer steps above the limit. It already learns the "
             f"first task more slowly: the return at 1M steps is {_mean_std(ours_1m)} over our {len(ours_1m)} "
-            f"seeds against {_mean_std(theirs_1m)} over the authors' {len(theirs_1m)}. Whether that is "
-            "chance, and where it comes from, is the Validation chapter's question.")
+            f"seeds against {_mean_std(theirs_1m)} over the authors' {len(theirs_1m)}.")
+    fresh = evidence.new_seeds.get((evidence.robot, agent), ())
+    if fresh:
+        from safecl.experiments import validation as V
+
+        gaps = V.gap_table(fresh, evidence.authors.get(agent, ()))
+        verdict = "beyond chance" if V.gap_is_real(gaps) else "within chance"
+        text += (f" Over {len(fresh)} new seeds (the Validation chapter) the first task ends at "
+                 f"{_mean_std(_column_at(fresh, epochs - 1))}, and the gap to the authors is {verdict}: "
+                 f"its 95% interval excludes 0 at {int(gaps['beyond_chance'].sum())} of {len(gaps)} checked epochs.")
+    else:
+        text += " Whether that is chance is the Validation chapter's question."
     joint = evidence.ablations.get("grad_clip-joint", {}).get((evidence.robot, agent))
     if joint:
         ends = _column_at(joint, epochs - 1)
@@ -169,6 +181,19 @@ def ratio_near_zero(evidence: Evidence, agent: str, task: str, metric: str, pape
         f"{t_ratio[0]:+,.0f} % for theirs (means over seeds). The later revisits, left at returns of at "
         f"least {_fmt(o_left[:, 1:].min())}, give ours {later} and the authors' {later_theirs}. The "
         "metric's ratio near 0, not the agent's forgetting, makes this cell."))
+
+
+def new_seeds(folder) -> dict[tuple[str, str], list[M.Run]]:
+    """The Validation chapter's runs of new seeds (``results/validation-ablations/new-seeds``)."""
+    from pathlib import Path
+
+    from safecl.experiments import validation as V
+
+    path = Path(folder) / V.NEW_SEEDS_DIR
+    if not path.is_dir():
+        return {}
+    return {key: [r for r in runs if r.config.get("seed") in V.NEW_SEEDS]
+            for key, runs in V.load_validation_runs(path).items()}
 
 
 def validation_ablations(folder) -> dict[str, dict[tuple[str, str], list[M.Run]]]:
