@@ -68,7 +68,8 @@ def test_acts_on_raw_observations_deterministic_or_sampled(trained_run):
 
 def test_missing_snapshots_say_what_to_do(tmp_path, trained_run):
     _, out = trained_run
-    (tmp_path / "old").mkdir()
+    (tmp_path / "old").mkdir()  # a run trained before snapshots were kept: its config, no policies/
+    (tmp_path / "old" / "config.json").write_text((out / "config.json").read_text())
     with pytest.raises(PolicyNotFoundError, match="no policy snapshots.*retrain"):
         load_policy(tmp_path / "old")
     with pytest.raises(PolicyNotFoundError, match="has no policy 'visit7-front'.*visit0-nominal"):
@@ -86,3 +87,10 @@ def test_an_ant_v5_policy_is_evaluated_in_the_ant_it_was_trained_in(tmp_path):
     assert policy.obs_dim == 105 and policy.env_kwargs()["version"] == "v5"
     result = evaluate_policy(policy, tasks=["nominal"], episodes=1, progress_bar=False)
     assert len(result.episodes["nominal"]["return"]) == 1
+
+
+def test_eval_of_a_folder_that_is_not_a_run_says_so(tmp_path):
+    from safecl.policy import PolicyNotFoundError, load_policy
+
+    with pytest.raises(PolicyNotFoundError, match="is not a run folder"):
+        load_policy(tmp_path)

@@ -21,7 +21,7 @@ from safecl.config import profile_config
 from safecl.runfolder import run_status
 from safecl.train import train
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--profile", "smoke", "--algo", "ppo", "--set", "tasks=nominal,back", "--no-progress"]
 
 

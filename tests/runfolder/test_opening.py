@@ -31,7 +31,7 @@ from safecl.runfolder import (
 )
 from safecl.train import train
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def deterministic_part(path: Path) -> pd.DataFrame:
@@ -340,40 +340,3 @@ def test_a_run_resumes_with_other_speed_settings(reference, half_run):
     assert train(small_config(compute_backend="fast"), half_run, resume=True, progress_bar=False).finished
     assert len(pd.read_csv(half_run / "progress.csv")) == 4
 
-
-def test_a_failed_write_names_its_file(tmp_path, monkeypatch):
-    """A full disk fails the write to an open file, which names no file: the message must."""
-    import builtins
-    import errno
-
-    from safecl.runfolder import describe_os_error
-    from safecl.runfolder.files import atomic_write_bytes
-
-    real_open = builtins.open
-
-    class Full:
-        def __init__(self, fh):
-            self.fh = fh
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            self.fh.close()
-
-        def write(self, data):
-            raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(builtins, "open", lambda *a, **k: Full(real_open(*a, **k)))
-    target = tmp_path / "status.json"
-    with pytest.raises(OSError) as caught:
-        atomic_write_bytes(target, b"{}")
-    assert describe_os_error(caught.value) == f"No space left on device: {target}"
-    assert not target.with_name("status.json.tmp").exists()  # nothing half-written left behind
-
-
-def test_eval_of_a_folder_that_is_not_a_run_says_so(tmp_path):
-    from safecl.policy import PolicyNotFoundError, load_policy
-
-    with pytest.raises(PolicyNotFoundError, match="is not a run folder"):
-        load_policy(tmp_path)

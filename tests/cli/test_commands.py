@@ -13,7 +13,7 @@ import pytest
 
 from safecl.cli import build_parser, main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COMMITTED = ROOT / "results" / "quick" / "study" / "halfcheetah"
 
 
