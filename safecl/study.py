@@ -32,3 +32,6 @@ PAPER_STEPS_PER_TASK = 1_000_000
 
 PAPER_EPOCHS_PER_TASK = 50
 """Epochs of one task visit in the paper: 1,000,000 steps in epochs of 20,000 (spec §3)."""
+
+PAPER_LAMBDAS: tuple[float, ...] = (0.5, 1.0, 5.0, 10.0, 25.0, 100.0)
+"""The EWC strengths of the paper's lambda study (HalfCheetah, nominal then back; spec §1)."""

@@ -22,13 +22,11 @@ from safecl.config import (
 )
 from safecl.algorithms import ALGORITHM_NAMES
 from safecl.paper_numbers import PAPER_AGENTS
-from safecl.study import ROBOTS
+from safecl.study import PAPER_LAMBDAS, ROBOTS
 
 EXTRA_ALGOS = ("ppo-lag", "ppo-lag-ewc", "cpo-ewc")
 """Beyond the paper: the authors' extra baseline and two safe-and-continual combinations."""
 STUDY_ALGOS = PAPER_AGENTS + EXTRA_ALGOS
-LAMBDAS = (0.5, 1.0, 5.0, 10.0, 25.0, 100.0)
-"""The lambda grid of the paper's EWC study (spec §1)."""
 DEFAULT_SEEDS = {"smoke": (0,), "quick": (0, 1), "paper": (0, 1, 2, 3, 4)}
 DEFAULT_ALGOS = {"smoke": STUDY_ALGOS, "quick": STUDY_ALGOS, "paper": PAPER_AGENTS}
 """The agents a profile's study runs: at paper scale the paper's three (30 runs, hours each);
@@ -143,7 +141,7 @@ def study_specs(
     ]
 
 
-def lambda_specs(profile: str, lambdas: Sequence[float] = LAMBDAS, seed: int = 0,
+def lambda_specs(profile: str, lambdas: Sequence[float] = PAPER_LAMBDAS, seed: int = 0,
                  **overrides) -> list[RunSpec]:
     """The lambda study: PPO+EWC on HalfCheetah {nominal, back}, evaluated every epoch, one run
     per EWC strength lambda.

@@ -194,14 +194,6 @@ def main_study(profile: str, robot: str, algos: Sequence[str] | None = None,
     return study_specs(profile, robots=(robot,), algos=algos, seeds=seeds, **overrides)
 
 
-def lambda_study(profile: str) -> list[RunSpec]:
-    """The lambda study's runs: the paper's grid with the working penalty, over the profile's seeds
-    (:func:`safecl.experiments.working_ewc.lambda_runs`)."""
-    from safecl.experiments.working_ewc import lambda_runs
-
-    return lambda_runs(profile)
-
-
 def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:
     """Mean seconds per epoch in each phase of the loop, per algorithm (from ``Time/*``).
 

@@ -27,9 +27,8 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.experiments.grid import LAMBDAS as PAPER_LAMBDAS
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
-from safecl.study import ROBOTS
+from safecl.study import PAPER_LAMBDAS, ROBOTS
 
 NAME = "working-ewc"
 """The study's name (``safecl grid --study working-ewc``)."""

@@ -14,7 +14,8 @@ import pytest
 
 from safecl import columns as C
 from safecl.experiments.backends import run_grid
-from safecl.experiments.grid import LAMBDAS, lambda_specs, parse_seeds, study_specs
+from safecl.experiments.grid import lambda_specs, parse_seeds, study_specs
+from safecl.study import PAPER_LAMBDAS
 from safecl.runfolder import FolderLock
 from safecl.runfolder import run_status
 from safecl.train import train
@@ -35,7 +36,7 @@ def test_specs_expand_the_grid_with_stable_distinct_folders(tmp_path):
     paper_cheetah = [s for s in specs if s.name == "halfcheetah/safe-ewc/seed3"][0]
     assert paper_cheetah.config.total_steps == 8_000_000 and paper_cheetah.config.seed == 3
     lam = lambda_specs("paper")
-    assert [s.config.ewc_lambda for s in lam] == list(LAMBDAS)
+    assert [s.config.ewc_lambda for s in lam] == list(PAPER_LAMBDAS)
     assert all(s.config.tasks == ("nominal", "back") and s.config.eval_every == 1 for s in lam)
     assert all(s.folder(tmp_path).parts[-4] == "lambda" for s in lam)
 
