@@ -251,6 +251,7 @@ def test_every_page_shows_what_it_captions_fits_its_column_and_logs_no_error(bui
                    if not p.name.startswith(("genindex", "search"))
                    and p.relative_to(built_book).parts[0] not in ("_static", "_sources"))
     problems = []
+    browser.get_log("browser")  # drop what earlier tests' pages logged
     for page in pages:
         browser.get(urljoin(server, page))
         uncaptioned, wide, _ = browser.execute_script(PAGE_CHECKS)

@@ -174,7 +174,8 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
     for job in notebook_jobs(profile):
         known = {P.PROFILE: profile, P.RESULTS_DIR: _notebook_path(results, root),
                  P.REFERENCE_DIR: _notebook_path(reference, root) if reference else None,
-                 P.TRAIN_MISSING: train}
+                 P.TRAIN_MISSING: train,
+                 P.MEDIA_DIR: _notebook_path(out_dir / "media" / "videos", root)}
         parameters: dict[str, Any] = {**{p.name: v for p, v in known.items() if P.takes(job.source, p)},
                                       **job.parameters}
         if published is None:

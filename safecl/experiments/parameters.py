@@ -44,6 +44,9 @@ REFERENCE_DIR = Parameter("reference_dir", str, None,
                           "the authors' published logs (default: where `safecl reference` puts them)")
 MAX_PARALLEL = Parameter("max_parallel", int, None, "runs trained at once (default: by cores)")
 TRAIN_MISSING = Parameter("train_missing", bool, True, "train the runs that are not finished")
+MEDIA_DIR = Parameter("media_dir", str, None,
+                      "where the videos are written (default book/generated/media/videos, which the "
+                      "build copies beside the pages)")
 
 NOTEBOOKS: Mapping[str, tuple[Parameter, ...]] = {
     "tasks": (PROFILE,
@@ -55,7 +58,8 @@ NOTEBOOKS: Mapping[str, tuple[Parameter, ...]] = {
                 MAX_PARALLEL, TRAIN_MISSING),
     "watch": (PROFILE, RESULTS_DIR,
               Parameter("seed", int, 0, "the seed whose agents are filmed"),
-              Parameter("steps", int, None, "steps per clip (default: one episode)")),
+              Parameter("steps", int, None, "steps per clip (default: one episode)"),
+              MEDIA_DIR),
     "lambda_study": (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
     "working_ewc": (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
     "performance": (PROFILE, RESULTS_DIR,
