@@ -1,6 +1,6 @@
 """The fast path against the plain implementation on this machine: one results file per run.
 
-Runs :func:`safecl.bench.run_bench` (what ``safecl bench`` runs) twice in one process, the
+Runs :func:`safecl.reporting.bench.run_bench` (what ``safecl bench`` runs) twice in one process, the
 fast path first (its numbers matter most if the machine gets busy later):
 
 - ``before``: the plain reference (``compute_backend="plain"``, ``processes=None``: autograd and
@@ -27,7 +27,7 @@ import json
 import os
 from pathlib import Path
 
-from safecl.bench import TARGETS, format_table, machine_info, run_bench, write_json
+from safecl.reporting.bench import TARGETS, format_table, machine_info, run_bench, write_json
 
 
 def _targets_table(after: dict) -> str:

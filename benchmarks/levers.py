@@ -1,6 +1,6 @@
 """Which speed lever gives what: one robot and algorithm, the speed settings added one at a time.
 
-Runs :func:`safecl.bench.bench_one` (what ``safecl bench`` runs) for each of
+Runs :func:`safecl.reporting.bench.bench_one` (what ``safecl bench`` runs) for each of
 
 1. ``plain``: the reference, one process (autograd and ``torch.optim`` per minibatch);
 2. ``fast``: flat parameters, hand-written gradients, the fused numpy forward while collecting;
@@ -22,7 +22,7 @@ import json
 import os
 from pathlib import Path
 
-from safecl.bench import bench_config, bench_one, format_rows, machine_info
+from safecl.reporting.bench import bench_config, bench_one, format_rows, machine_info
 
 COLUMNS = (
     ("raw_steps_per_s", "raw steps/s", "{:.0f}"),

@@ -24,7 +24,7 @@ import time
 import mujoco
 import numpy as np
 
-from safecl.bench import step_through
+from safecl.reporting.bench import step_through
 from safecl.envs import ROBOT_SPECS, make_env
 
 

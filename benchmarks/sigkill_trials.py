@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 from safecl.algorithms import ALGORITHM_NAMES  # noqa: E402
 from safecl.config import profile_config  # noqa: E402
-from safecl.train import train  # noqa: E402
+from safecl.training.train import train  # noqa: E402
 
 KINDS = ("start", "time", "rows", "ckpt")
 OVERRIDES = {"checkpoint_every": 2}

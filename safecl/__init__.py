@@ -9,15 +9,14 @@ The library behind the reproducible book of Coursey, Quinones-Grueiro and Biswas
 - :mod:`safecl.envs`: HalfCheetah and Ant with a velocity cost, leg-loss faults, task schedules;
 - :mod:`safecl.agents`: PPO, PPO+EWC, Safe EWC, PPO-Lagrangian, CPO on shared pieces, and
   :mod:`safecl.fast`, their fast and compiled variants;
-- :mod:`safecl.train`: the one on-policy training loop, resumable and deterministic, over
-  :mod:`safecl.rollout` (collecting an epoch), :mod:`safecl.train_eval` and
-  :mod:`safecl.runfolder`;
-- :mod:`safecl.metrics`, :mod:`safecl.plots` and :mod:`safecl.stats`: the paper's metrics,
-  tables, figures and robust comparisons;
+- :mod:`safecl.training`: the one on-policy training loop, resumable and deterministic, over
+  :mod:`safecl.runfolder` (run folders that survive crashes);
+- :mod:`safecl.acting`: use a trained run: :func:`load_policy`, evaluation per task, captioned
+  videos;
+- :mod:`safecl.metrics` and :mod:`safecl.reporting`: the paper's metrics and tables, figures,
+  robust comparisons and benchmarks;
 - :mod:`safecl.experiments`: grids of runs, a run cache, local and Ray backends, the book's
-  pipeline; :mod:`safecl.cli`: the ``safecl`` command;
-- :func:`load_policy` (:mod:`safecl.policy`), :mod:`safecl.evaluate`, :mod:`safecl.video`: use a
-  trained run: act, evaluate per task, record captioned videos.
+  pipeline; :mod:`safecl.cli`: the ``safecl`` command.
 """
 
 from safecl._gl import choose_gl_backend
@@ -30,7 +29,7 @@ __version__ = "0.1.0"
 def __getattr__(name: str):
     # Lazy, so that ``import safecl`` stays light (no torch until a policy is loaded).
     if name in ("load_policy", "Policy", "list_policies"):
-        from safecl import policy
+        from safecl.acting import policy
 
         return getattr(policy, name)
     raise AttributeError(f"module 'safecl' has no attribute {name!r}")

@@ -6,8 +6,9 @@ colours from it without loading an agent. :func:`safecl.agents.make_agent` resol
 when a run starts.
 
 A new algorithm is its agent class (a subclass of :class:`safecl.agents.Agent`) plus one entry
-in :data:`ALGORITHMS` (with its fast variant, if it has one); the config accepts it,
-``make_agent`` builds it on either backend and the book colours it.
+in :data:`ALGORITHMS` (with its fast variant, if it has one, and its place in the study); the
+config accepts it, ``make_agent`` builds it on either backend, the grids run it and the book
+colours it.
 """
 
 from __future__ import annotations
@@ -34,6 +35,10 @@ class Algorithm:
             rather than PPO's clipped minibatch passes.
         constrained: whether the agent enforces the cost limit d (CPO's constraint,
             PPO-Lagrangian's multiplier).
+        paper_row: its row in the paper's Tables I and II (0 first), or None for an agent the
+            paper did not run.
+        extra_agent: whether the small-scale studies (smoke, quick) run it beside the paper's
+            agents: the authors' code ships it, or it combines a safe agent with EWC.
     """
 
     name: str
@@ -44,6 +49,8 @@ class Algorithm:
     uses_ewc: bool = False
     trust_region: bool = False
     constrained: bool = False
+    paper_row: int | None = None
+    extra_agent: bool = False
 
     def agent_class(self, fast: bool = False) -> type:
         """The agent class this entry names (``fast``: its fast variant), imported now."""
@@ -61,15 +68,17 @@ _CPO, _FAST_CPO = "safecl.agents.cpo:CPO", "safecl.fast.cpo:FastCPO"
 # Colours: seaborn's colour-blind-safe "colorblind" palette, one hue per algorithm.
 ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
     Algorithm("ppo", "PPO", "#d55e00", _PPO, _FAST_PPO),
-    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True),
+    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True, paper_row=1),
     Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC",
-              "safecl.fast.ppo:FastSafeEWC", uses_ewc=True),
-    Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, _FAST_LAG, constrained=True),
+              "safecl.fast.ppo:FastSafeEWC", uses_ewc=True, paper_row=2),
+    Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, _FAST_LAG, constrained=True,
+              extra_agent=True),
     Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#ca9161", _LAG, _FAST_LAG, uses_ewc=True,
-              constrained=True),
-    Algorithm("cpo", "CPO", "#0173b2", _CPO, _FAST_CPO, trust_region=True, constrained=True),
+              constrained=True, extra_agent=True),
+    Algorithm("cpo", "CPO", "#0173b2", _CPO, _FAST_CPO, trust_region=True, constrained=True,
+              paper_row=0),
     Algorithm("cpo-ewc", "CPO+EWC", "#56b4e9", _CPO, _FAST_CPO, uses_ewc=True, trust_region=True,
-              constrained=True),
+              constrained=True, extra_agent=True),
     Algorithm("trpo", "TRPO", "#949494", "safecl.agents.cpo:TRPO", "safecl.fast.cpo:FastTRPO",
               trust_region=True),
 )})
@@ -77,6 +86,14 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
 
 ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
 """The algorithms' names in the study's order."""
+
+PAPER_AGENTS: tuple[str, ...] = tuple(
+    a.name for a in sorted((a for a in ALGORITHMS.values() if a.paper_row is not None),
+                           key=lambda a: a.paper_row))
+"""The paper's three agents, in the order its tables print them (CPO, PPO+EWC, Safe EWC)."""
+
+EXTRA_AGENTS: tuple[str, ...] = tuple(a.name for a in ALGORITHMS.values() if a.extra_agent)
+"""The agents the small-scale studies add to the paper's: PPO-Lag, PPO-Lag+EWC, CPO+EWC."""
 
 
 def get_algorithm(name: str) -> Algorithm:

@@ -9,7 +9,7 @@ schedule), ``Loss``, ``Misc`` (CPO's step, Achiam et al. 2017), ``Eval`` (determ
 evaluation per task) and ``Time`` (wall time, the only columns that differ between two runs of
 one config).
 
-The writers (:mod:`safecl.train`, :mod:`safecl.rollout`, :mod:`safecl.train_eval` and the
+The writers (:mod:`safecl.training.train`, :mod:`safecl.training.rollout`, :mod:`safecl.training.train_eval` and the
 agents' ``update``) and the readers (:mod:`safecl.metrics`, the plots, the reports) import the
 names from here. To log a new quantity, add its constant here with a one-line meaning and put it
 in the row; the log's header follows the row's keys.

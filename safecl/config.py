@@ -2,7 +2,8 @@
 
 Every hyperparameter of the study lives in :class:`TrainConfig`, with the paper's value as its
 default (spec §3: SafePO's defaults for the MuJoCo velocity tasks). A run folder stores the
-resolved config as ``config.json``; :func:`config_hash` of it names the run in the cache.
+resolved config as ``config.json``; :func:`safecl.identity.config_hash` of it names the run in
+the cache.
 
 Profiles scale the study without touching the algorithms:
 
@@ -16,14 +17,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from safecl import algorithms as _algorithms
-from safecl.algorithms import uses_ewc, uses_trust_region
 from safecl.extra_tasks import normalize_extra_tasks
 from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS
 
@@ -168,7 +167,7 @@ class TrainConfig:
     """Checkpoint every N epochs (and always at task boundaries and at the end)."""
     torch_threads: int = 1
 
-    # --- speed (see safecl.bench) ----------------------------------------------------------------
+    # --- speed (see safecl.reporting.bench) ----------------------------------------------------------------
     compute_backend: str = "plain"
     """``"plain"``: the plain PyTorch reference (autograd, ``torch.optim`` per minibatch). ``"fast"``:
     the same maths on flat parameter vectors with hand-written gradients, one fused actor-critic
@@ -188,7 +187,7 @@ class TrainConfig:
     tensorboard: bool | None = None
     """``True``: also write the scalars of ``progress.csv`` as TensorBoard events in the run
     folder's ``tensorboard/`` (step = total environment steps; needs the ``tensorboard``
-    package, ``pip install safecl[tensorboard]``). See :mod:`safecl.tblog`."""
+    package, ``pip install safecl[tensorboard]``). See :mod:`safecl.training.tblog`."""
 
     def __post_init__(self) -> None:
         if self.compute_backend is None:  # configs written before "plain" was a value
@@ -403,42 +402,3 @@ def parse_override(text: str) -> tuple[str, Any]:
             f"config field '{key}': expected {type(default).__name__}, got {raw!r}"
         )
     return key, value
-
-
-SPEED_FIELDS = ("compute_backend", "processes")
-"""Fields that change how fast a run is computed, not its maths: not part of the cache key."""
-
-LOGGING_FIELDS = ("tensorboard",)
-"""Fields that add outputs to a run folder without changing its results: not part of the key."""
-
-INERT_IN_FIRST_VISIT = ("ewc_anchor",)
-"""Fields that change nothing before a run's first task visit ends: the EWC memory is empty until
-the agent consolidates, at the visit's last epoch after that epoch's update. Runs that differ
-in them only share their first ``epochs_per_task`` epochs bit for bit."""
-
-VALUES_BEFORE_FIELD: Mapping[str, Any] = {"ewc_anchor": "frozen", "grad_clip": "per-network"}
-"""Fields added after runs were cached whose default is not ``None``, with the value that gives
-the behaviour from before the field existed: at that value the field is left out of the key, so
-those runs keep their names."""
-
-
-def config_hash(cfg: TrainConfig) -> str:
-    """A stable 12-hex-digit hash of the full config, naming the run in the cache.
-
-    Fields set to ``None`` are left out, so a field added later with a ``None`` default (meaning
-    "behave as before") keeps the hashes, and so the cached runs, of existing configs. The
-    :data:`SPEED_FIELDS` are left out too: they choose how the same maths is computed (results
-    agree to float rounding), not what is computed, so a run cached by one backend serves all;
-    so are the :data:`LOGGING_FIELDS`, a field at its :data:`VALUES_BEFORE_FIELD` value,
-    ``ewc_anchor`` for an algorithm without EWC and ``grad_clip`` for a trust-region algorithm
-    (where they change nothing).
-    """
-    values = {k: v for k, v in cfg.to_dict().items()
-              if v is not None and k not in SPEED_FIELDS and k not in LOGGING_FIELDS
-              and not (k in VALUES_BEFORE_FIELD and v == VALUES_BEFORE_FIELD[k])}
-    if not uses_ewc(cfg.algo):
-        values.pop("ewc_anchor", None)
-    if uses_trust_region(cfg.algo):
-        values.pop("grad_clip", None)
-    text = json.dumps(values, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:12]

@@ -27,8 +27,8 @@ PAPER_CITATION = (
     "for Control of Nonlinear Systems\", ECC 2025, Tables I (HalfCheetah) and II (Ant)"
 )
 
-#: Tasks, agents and metrics in the order the paper prints them (tasks and robots: the study's).
-PAPER_AGENTS = ("cpo", "ppo-ewc", "safe-ewc")
+#: The metrics in the order the paper prints them (tasks and robots: the study's; agents:
+#: :data:`safecl.algorithms.PAPER_AGENTS`).
 PAPER_METRICS = ("total_cost", "forget_pct", "final_reward")
 
 

@@ -33,7 +33,7 @@ def published_logs() -> Path:
 def trained_run(tmp_path_factory):
     """A smoke-scale HalfCheetah run (3 visits of 2 epochs, seconds) with its policy snapshots."""
     from safecl.config import profile_config
-    from safecl.train import train
+    from safecl.training.train import train
 
     cfg = profile_config("smoke", robot="halfcheetah", algo="ppo-lag")
     out = tmp_path_factory.mktemp("trained") / "run"

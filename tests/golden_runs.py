@@ -91,7 +91,7 @@ GOLDEN_RUNS = tuple(GoldenRun("halfcheetah", algo, path) for path in PATHS for a
 
 def train_golden(run: GoldenRun, out: Path) -> Path:
     """Train ``run`` into the folder ``out`` under the golden speed limit; its progress log."""
-    from safecl.train import train
+    from safecl.training.train import train
 
     def cost(spec: RobotSpec, velocity: float) -> float:
         return 1.0 if velocity > SPEED_LIMIT else 0.0

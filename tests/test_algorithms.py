@@ -7,8 +7,9 @@ import sys
 
 import pytest
 
-from safecl import algorithms, config, metrics, plots, study
+from safecl import algorithms, config, metrics, study
 from safecl.algorithms import ALGORITHMS, get_algorithm
+from safecl.reporting import plots
 
 
 def test_the_config_accepts_exactly_the_registrys_algorithms_in_the_studys_order():
@@ -25,6 +26,19 @@ def test_the_config_accepts_exactly_the_registrys_algorithms_in_the_studys_order
         assert plots.AGENT_COLORS[a.name] == plots.AGENT_COLORS[a.label] == a.colour
     with pytest.raises(ValueError, match="unknown algorithm 'sac'; choose from"):
         get_algorithm("sac")
+
+
+def test_the_entries_place_the_agents_in_the_paper_and_in_the_grids():
+    assert algorithms.PAPER_AGENTS == ("cpo", "ppo-ewc", "safe-ewc")  # the paper's table order
+    assert algorithms.EXTRA_AGENTS == ("ppo-lag", "ppo-lag-ewc", "cpo-ewc")
+    from safecl.experiments import grid
+
+    assert grid.DEFAULT_ALGOS["paper"] == algorithms.PAPER_AGENTS
+    assert grid.DEFAULT_ALGOS["quick"] == algorithms.PAPER_AGENTS + algorithms.EXTRA_AGENTS
+    from safecl import paper_numbers
+
+    for robot, table in paper_numbers.PAPER_TABLES.items():  # the paper printed these three
+        assert {agent for by_agent in table.values() for agent in by_agent} == set(algorithms.PAPER_AGENTS)
 
 
 def test_every_entry_resolves_to_an_agent_and_its_fast_variant():

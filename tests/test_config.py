@@ -1,8 +1,8 @@
-"""Config validation names the bad field; profiles and overrides; JSON round trip."""
+"""Config validation names the bad field; profiles and overrides (the hash: test_identity.py)."""
 
 import pytest
 
-from safecl.config import TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import TrainConfig, parse_override, profile_config
 from safecl.study import PAPER_SEQUENCE
 
 
@@ -17,7 +17,6 @@ def test_defaults_are_the_paper_hyperparameters():
     assert (cfg.trust_region_kl, cfg.cg_iters, cfg.cg_damping) == (0.01, 15, 0.1)
     paper = profile_config("paper")
     assert paper.compute_backend == "compiled" and paper.replace(compute_backend="plain") == cfg
-    assert config_hash(paper) == config_hash(cfg)  # a speed setting, not part of the identity
 
 
 @pytest.mark.parametrize(
@@ -38,53 +37,6 @@ def test_defaults_are_the_paper_hyperparameters():
 def test_bad_values_fail_naming_the_field(changes, field):
     with pytest.raises(ValueError, match=f"'{field}'"):
         TrainConfig(**changes)
-
-
-def test_round_trip_and_hash():
-    cfg = profile_config("quick", robot="ant", algo="cpo", seed=3)
-    again = TrainConfig.from_dict(cfg.to_dict())
-    assert again == cfg and config_hash(again) == config_hash(cfg)
-    assert config_hash(cfg.replace(seed=4)) != config_hash(cfg)
-    with pytest.raises(ValueError, match="unknown config field"):
-        TrainConfig.from_dict({"learning_rate": 1})
-
-
-def _hash_without(cfg, *fields):
-    """The hash the config had before ``fields`` existed (config_hash's serialisation)."""
-    import hashlib
-    import json
-
-    left_out = ("compute_backend", "processes", "tensorboard", *fields)
-    values = {k: v for k, v in cfg.to_dict().items() if v is not None and k not in left_out}
-    return hashlib.sha256(json.dumps(values, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:12]
-
-
-def test_ewc_anchor_keeps_the_names_of_runs_cached_before_it_existed():
-    """``frozen`` (the behaviour before the field) and any anchor of an algorithm without EWC
-    hash as the config without the field did; ``live`` EWC runs are new runs."""
-    for algo in ("ppo-ewc", "safe-ewc", "cpo", "ppo"):
-        frozen = profile_config("paper", algo=algo, ewc_anchor="frozen")
-        live = frozen.replace(ewc_anchor="live")
-        assert config_hash(frozen) == _hash_without(frozen, "ewc_anchor", "grad_clip")
-        if algo.endswith("-ewc"):
-            assert config_hash(live) != config_hash(frozen)
-        else:
-            assert config_hash(live) == config_hash(frozen)
-    assert TrainConfig().ewc_anchor == "live"  # the authors' code
-
-
-def test_grad_clip_keeps_the_names_of_runs_cached_before_it_existed():
-    """``per-network`` (the clip before the field) hashes as the config without the field did;
-    ``joint`` names new runs of the gradient-step algorithms and changes nothing for CPO/TRPO."""
-    for algo in ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "cpo", "trpo"):
-        per_network = profile_config("paper", algo=algo)
-        assert per_network.grad_clip == "per-network"
-        without_anchor = () if algo.endswith("-ewc") else ("ewc_anchor",)  # not hashed there
-        assert config_hash(per_network) == _hash_without(per_network, "grad_clip", *without_anchor)
-        joint = per_network.replace(grad_clip="joint")
-        assert (config_hash(joint) == config_hash(per_network)) == (algo in ("cpo", "trpo"))
-    with pytest.raises(ValueError, match="grad_clip"):
-        profile_config("smoke", grad_clip="global")
 
 
 def test_overrides_parse_types():

@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 
 from safecl import columns as C
-from safecl.config import TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import TrainConfig, parse_override, profile_config
+from safecl.identity import config_hash
 from safecl.extra_tasks import EDIT_KEYS
 
 WEAK_MOTOR = {"weak_motor": [{"field": "actuator_gear", "names": ["bthigh", "fthigh"], "scale": 0.5}]}
@@ -62,10 +63,10 @@ def test_bad_extra_tasks_fail_in_one_line_naming_the_field(bad, message):
 
 def test_a_smoke_run_trains_on_a_fault_declared_as_data(tmp_path):
     from safecl.envs import make_env
-    from safecl.evaluate import evaluate_policy
-    from safecl.policy import load_policy
+    from safecl.acting.evaluate import evaluate_policy
+    from safecl.acting.policy import load_policy
     from safecl.runfolder import read_run_config
-    from safecl.train import train
+    from safecl.training.train import train
 
     cfg = profile_config("smoke", tasks=("nominal", "weak_motor", "nominal"), steps_per_task=400,
                          extra_tasks=WEAK_MOTOR)

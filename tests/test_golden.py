@@ -10,7 +10,7 @@ every path (each was run twice, in two processes, and gave the same log bit for 
 tolerance would mean anything across paths: the fast and compiled paths compute the same maths
 as the plain one to float rounding, but a 1e-7 difference in an action grows through the
 dynamics to O(1) within a few dozen steps, so a fast run's log and a plain run's part after the
-first steps (tests/fast/test_fast_path.py and tests/test_train.py hold the pieces of the paths
+first steps (tests/fast/test_fast_path.py and tests/training/test_train.py hold the pieces of the paths
 to each other within float tolerance instead). So each path has its own golden files, and across
 paths only what no rounding touches is compared: the columns, the schedule, and HalfCheetah's
 time-limit episodes.

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from safecl.config import config_hash
+from safecl.identity import config_hash
 from safecl.experiments.grid import lambda_specs, study_specs
 from safecl.runfolder import CorruptFileError, read_json_object, read_run_config
 

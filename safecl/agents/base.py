@@ -1,6 +1,6 @@
 """What every agent shares: networks, critic training, the EWC hook, and the agent interface.
 
-The training loop (:mod:`safecl.train`) talks to an agent through five calls only:
+The training loop (:mod:`safecl.training.train`) talks to an agent through five calls only:
 
 - ``agent.acting_policy()``: what the collector and the evaluation act with this epoch
   (:class:`~safecl.agents.networks.ActingPolicy`: actions, log-probabilities and values);

@@ -150,7 +150,7 @@ class ActingPolicy:
         """Sample actions for normalised observations ``obs``, with log pi and both values.
 
         ``bootstrap`` (optional) holds further rows, the previous step's true next states, whose
-        values the rollout buffer needs (:meth:`safecl.rollout.Collector.bootstrap_rows`): they do
+        values the rollout buffer needs (:meth:`safecl.training.rollout.Collector.bootstrap_rows`): they do
         not depend on this step's actions, so they are evaluated here, with this step's
         observations, and returned in ``next_values``.
         """

@@ -21,7 +21,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
             "hyperparameters), one EWC Fisher and one evaluation; prints the rollout rate, the "
             "update's seconds per epoch, the Fisher's seconds, the end-to-end rate and its ratio "
             "to the raw rate, an estimate of a whole 8M-step run and the peak memory. See "
-            "safecl.bench for how the estimate is made."
+            "safecl.reporting.bench for how the estimate is made."
         ),
         epilog="Example: safecl bench --robot halfcheetah,ant --algo safe-ewc,cpo --epochs 20 "
         "--json benchmarks/results/today.json",
@@ -44,7 +44,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
 def _run_bench(args: argparse.Namespace) -> None:
     import os
 
-    from safecl.bench import format_table, machine_info, run_bench, write_json
+    from safecl.reporting.bench import format_table, machine_info, run_bench, write_json
 
     if args.epochs < 1:
         raise UsageError("--epochs must be at least 1")

@@ -13,7 +13,7 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
     from safecl.study import ROBOTS
     from safecl.experiments.backends import BACKENDS
     from safecl.experiments.grid import STUDY_ALGOS
-    from safecl.paper_numbers import PAPER_AGENTS
+    from safecl.algorithms import PAPER_AGENTS
 
     p = sub.add_parser(
         "grid",

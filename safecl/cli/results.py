@@ -172,7 +172,7 @@ def add_plot(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_plot(args: argparse.Namespace) -> None:
-    from safecl.plots import plot_runs
+    from safecl.reporting.plots import plot_runs
 
     if args.smooth < 1:
         raise UsageError(f"--smooth must be at least 1, got {args.smooth}")
@@ -214,7 +214,7 @@ def _run_compare(args: argparse.Namespace) -> None:
     import json
 
     from safecl import metrics as M
-    from safecl.stats import compare, run_scores
+    from safecl.reporting.stats import compare, run_scores
 
     if args.reps < 100:
         raise UsageError(f"--reps must be at least 100, got {args.reps}")

@@ -84,7 +84,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
 
     from safecl.config import parse_override, profile_config
     from safecl.runfolder import is_run_skeleton
-    from safecl.train import train
+    from safecl.training.train import train
 
     overrides = dict(parse_override(text) for text in args.overrides)
     cfg = profile_config(args.profile, robot=args.robot, algo=args.algo, seed=args.seed, **overrides)

@@ -51,7 +51,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
             "Load a policy snapshot of RUN (a run folder) and run it for N episodes on each task "
             "in fresh environments; print return, cost (steps above the speed limit) and episode "
             "length per task: mean, std and a bootstrap 95% confidence interval of the mean. "
-            "Snapshots: 'last' and one per task visit, e.g. visit3-front (see safecl.policy)."
+            "Snapshots: 'last' and one per task visit, e.g. visit3-front (see safecl.acting.policy)."
         ),
         epilog="Example: safecl eval runs/x --checkpoint visit1-back --tasks nominal,back "
         "--episodes 10 --json eval.json --video x.mp4",
@@ -78,9 +78,9 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_eval(args: argparse.Namespace) -> None:
-    from safecl.evaluate import evaluate_policy
-    from safecl.policy import list_policies, load_policy
-    from safecl.video import check_video_path
+    from safecl.acting.evaluate import evaluate_policy
+    from safecl.acting.policy import list_policies, load_policy
+    from safecl.acting.video import check_video_path
 
     if args.list_checkpoints:
         names = list_policies(args.run)

@@ -47,7 +47,7 @@ def benchmark_summary(doc: dict) -> pd.DataFrame:
     the measured epochs and of the estimated whole run to the raw rate, the estimated 8M-step run
     in minutes, the Fisher's seconds and the peak memory (MB), with the targets beside the fast
     path's rows and whether it met all of them."""
-    from safecl.bench import FISHER_TARGET_S, MEMORY_TARGET_MB, TARGETS
+    from safecl.reporting.bench import FISHER_TARGET_S, MEMORY_TARGET_MB, TARGETS
 
     rows = []
     for side in ("before", "after"):

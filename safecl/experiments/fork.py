@@ -17,7 +17,8 @@ import json
 import shutil
 from pathlib import Path
 
-from safecl.config import INERT_IN_FIRST_VISIT, LOGGING_FIELDS, SPEED_FIELDS, TrainConfig, config_hash
+from safecl.config import TrainConfig
+from safecl.identity import INERT_IN_FIRST_VISIT, LOGGING_FIELDS, SPEED_FIELDS, config_hash
 from safecl.runfolder import (
     atomic_write_bytes,
     atomic_write_text,
@@ -37,7 +38,7 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
     """Copy the unfinished run ``source`` into the new folder ``target`` as a run of ``cfg``.
 
     Refused, with nothing written, when ``cfg`` differs from the source's config in a field not
-    in :data:`~safecl.config.INERT_IN_FIRST_VISIT` (speed and logging fields aside), when the
+    in :data:`~safecl.identity.INERT_IN_FIRST_VISIT` (speed and logging fields aside), when the
     source's checkpoint lies past its first task visit, or when ``target`` exists.
     """
     source, target = Path(source), Path(target)

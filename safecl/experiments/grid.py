@@ -3,7 +3,7 @@
 A :class:`RunSpec` is one fully resolved :class:`~safecl.config.TrainConfig` plus a readable name.
 Its results folder is ``<results>/<group>/<robot>/<algo>/seed<k>-<hash>`` (group ``study`` or
 ``lambda``), where ``hash`` is
-:func:`~safecl.config.config_hash` of the whole config: a finished folder is reused, a
+:func:`~safecl.identity.config_hash` of the whole config: a finished folder is reused, a
 half-finished one resumed, and a changed config gets a new folder (the old run is kept, never
 overwritten). The paper's study is robots x algorithms x seeds on the 8-task sequence; the lambda
 study is PPO+EWC on HalfCheetah {nominal, back} for each lambda, evaluated every epoch.
@@ -16,17 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from safecl.config import (
-    COMMA_LIST_FIELDS, LOGGING_FIELDS, PROFILES, SPEED_FIELDS, TrainConfig, config_hash,
-    parse_override, profile_config,
-)
-from safecl.algorithms import ALGORITHM_NAMES
-from safecl.paper_numbers import PAPER_AGENTS
+from safecl.config import COMMA_LIST_FIELDS, PROFILES, TrainConfig, parse_override, profile_config
+from safecl.identity import LOGGING_FIELDS, SPEED_FIELDS, config_hash
+from safecl.algorithms import ALGORITHM_NAMES, EXTRA_AGENTS, PAPER_AGENTS
 from safecl.study import PAPER_LAMBDAS, ROBOTS
 
-EXTRA_ALGOS = ("ppo-lag", "ppo-lag-ewc", "cpo-ewc")
-"""Beyond the paper: the authors' extra baseline and two safe-and-continual combinations."""
-STUDY_ALGOS = PAPER_AGENTS + EXTRA_ALGOS
+STUDY_ALGOS = PAPER_AGENTS + EXTRA_AGENTS
 DEFAULT_SEEDS = {"smoke": (0,), "quick": (0, 1), "paper": (0, 1, 2, 3, 4)}
 DEFAULT_ALGOS = {"smoke": STUDY_ALGOS, "quick": STUDY_ALGOS, "paper": PAPER_AGENTS}
 """The agents a profile's study runs: at paper scale the paper's three (30 runs, hours each);

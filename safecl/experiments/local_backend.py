@@ -22,7 +22,7 @@ from safecl.config import TrainConfig
 from safecl.experiments.driver import STOP_SIGNALS, RunOutcome, drive, lock_results
 from safecl.experiments.grid import RunSpec
 from safecl.runfolder import RunBusyError, SafeclError, describe_os_error
-from safecl.train import NonFiniteLossError
+from safecl.training.train import NonFiniteLossError
 
 POLL_SECONDS = 0.2
 """How long :meth:`LocalExecutor.wait` sleeps when no worker has ended."""
@@ -54,7 +54,7 @@ def _worker(config: dict, folder: str, conn, parent_pid: int | None = None) -> N
     _pin_threads()
     alive = (lambda: parent_alive(parent_pid)) if parent_pid is not None else (lambda: True)
     try:
-        from safecl.train import train
+        from safecl.training.train import train
 
         result = train(TrainConfig.from_dict(config), folder, resume=True, progress_bar=False,
                        should_stop=lambda: stop["requested"] or not alive())

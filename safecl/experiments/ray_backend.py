@@ -32,7 +32,7 @@ def _train_task(config: dict, folder: str, stop_file: str) -> tuple[str, str]:
 
     import torch
 
-    from safecl.train import train
+    from safecl.training.train import train
 
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)

@@ -1,7 +1,7 @@
 """What the book's notebooks call: make sure a study's runs exist, load them, say at what scale.
 
 Notebooks hold narrative and parameters; every computation they show goes through here,
-:mod:`safecl.metrics` and :mod:`safecl.plots`.
+:mod:`safecl.metrics` and :mod:`safecl.reporting.plots`.
 """
 
 from __future__ import annotations
@@ -217,8 +217,8 @@ def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:
 
 def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
     """Steps per second of one environment with random actions, in this process (the physics
-    limit on one core; :func:`safecl.bench.raw_env_rate` times several processes at once)."""
-    from safecl.bench import random_actions, step_through
+    limit on one core; :func:`safecl.reporting.bench.raw_env_rate` times several processes at once)."""
+    from safecl.reporting.bench import random_actions, step_through
     from safecl.envs import make_env
 
     env = make_env(robot)

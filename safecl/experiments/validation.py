@@ -35,10 +35,11 @@ import pandas as pd
 
 from safecl import columns as C
 from safecl import metrics as M
-from safecl.config import INERT_IN_FIRST_VISIT, TrainConfig, config_hash, parse_override, profile_config
+from safecl.config import TrainConfig, parse_override, profile_config
+from safecl.identity import INERT_IN_FIRST_VISIT, config_hash
 from safecl.study import ROBOTS
 from safecl.experiments.grid import RunSpec, parse_seeds
-from safecl.paper_numbers import PAPER_AGENTS
+from safecl.algorithms import PAPER_AGENTS
 
 DEFAULT_OUT = Path("results") / "paper"
 EPOCHS = 50
@@ -82,7 +83,7 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
     seed, **overrides)``, whatever its folder is called: other runs beside it (the lambda study,
     another ablation) are left out, a run longer than ``epochs`` is cut to its first ones, and a
     shorter one (still on its way) is left out, so every epoch compares the same seeds. Within
-    the first task visit the fields of :data:`~safecl.config.INERT_IN_FIRST_VISIT` (the EWC
+    the first task visit the fields of :data:`~safecl.identity.INERT_IN_FIRST_VISIT` (the EWC
     anchors) are not compared: they cannot have changed those epochs.
     """
     from safecl.runfolder import read_run_config
@@ -246,7 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--epochs must be at least 1")
 
     from safecl.runfolder import run_status
-    from safecl.train import train
+    from safecl.training.train import train
 
     stop = {"now": False}
 

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from safecl import paper_numbers as _paper
+from safecl.algorithms import PAPER_AGENTS
 from safecl.metrics.labels import ROBOT_LABELS, agent_label, metric_heading
 from safecl.metrics.tables import Table, format_number, select_robot
 from safecl.study import TASKS
@@ -31,7 +32,7 @@ def compare_with_paper(frame: pd.DataFrame, robot: str, reference: str = "printe
     rows = []
     table = _paper.PAPER_TABLES[robot]
     for metric in _paper.PAPER_METRICS:
-        for agent in _paper.PAPER_AGENTS:
+        for agent in PAPER_AGENTS:
             for task in TASKS:
                 pm_s, ps_s = table[metric][agent][task]
                 mis = _paper.KNOWN_MISPRINTS.get((robot, metric, agent, task, "std"))
@@ -66,7 +67,7 @@ def comparison_table(frame: pd.DataFrame, robot: str, decimals: int = 1) -> Tabl
         cols += ["paper", "ours", "Δ/σ"]
     groups, labels, rows, bold, notes = [], [], [], [], []
     for metric in _paper.PAPER_METRICS:
-        for agent in _paper.PAPER_AGENTS:
+        for agent in PAPER_AGENTS:
             groups.append(metric_heading(metric))
             labels.append(agent_label(agent))
             r = []

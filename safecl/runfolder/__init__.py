@@ -1,6 +1,6 @@
 """Run folders that cannot be corrupted: one writer, verified checkpoints, self-repairing states.
 
-A run folder (see :mod:`safecl.train`) holds ``config.json``, ``status.json``, ``progress.csv``
+A run folder (see :mod:`safecl.training.train`) holds ``config.json``, ``status.json``, ``progress.csv``
 and ``checkpoints/last.pt``. What guarantees it keeps, and how, is told beside the code that keeps
 it:
 

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from safecl.config import TrainConfig, config_hash
+from safecl.config import TrainConfig
+from safecl.identity import config_hash
 from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT
 from safecl.runfolder.errors import CorruptFileError
 from safecl.runfolder.files import atomic_write_text, read_json_object
@@ -104,7 +105,7 @@ def load_run_config(run_dir: str | Path) -> TrainConfig:
 
 
 def is_run_document(path: Path) -> bool:
-    """True when ``path`` is a ``config.json`` written by :func:`safecl.train.train`."""
+    """True when ``path`` is a ``config.json`` written by :func:`safecl.training.train.train`."""
     try:
         doc = read_json_object(path)
         config_from_document(doc, path)

@@ -1,6 +1,6 @@
 """One writer per folder, and writes that never leave a half-written file.
 
-A run folder (see :mod:`safecl.train`) is written by exactly one process at a time. The writer
+A run folder (see :mod:`safecl.training.train`) is written by exactly one process at a time. The writer
 holds an exclusive ``fcntl.flock`` on ``<run>/.lock`` for as long as it trains; the OS drops the
 lock when the process dies, however it dies, so a crash never leaves a stale lock behind. A second
 writer (another ``safecl train``, ``--resume``, ``--overwrite`` or a grid worker) fails at once

@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from safecl.config import SPEED_FIELDS, TrainConfig, config_hash
+from safecl.config import TrainConfig
+from safecl.identity import SPEED_FIELDS, config_hash
 from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT, read_checkpoint, upgrade_legacy_checkpoint
 from safecl.runfolder.contents import clear_run_folder, clear_run_skeleton
 from safecl.runfolder.documents import read_run_config, read_status, write_status

@@ -19,7 +19,7 @@ from safecl import columns as C
 from safecl import cli
 from safecl.config import profile_config
 from safecl.runfolder import run_status
-from safecl.train import train
+from safecl.training.train import train
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--profile", "smoke", "--algo", "ppo", "--set", "tasks=nominal,back", "--no-progress"]
@@ -138,12 +138,12 @@ def test_non_finite_loss_on_the_plain_path_is_one_line_and_marks_the_run_failed(
 
 
 def test_ctrl_c_during_start_up_is_one_line(tmp_path, capsys, monkeypatch):
-    import safecl.train
+    import safecl.training.train
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(safecl.train, "make_vec_env", interrupted)
+    monkeypatch.setattr(safecl.training.train, "make_vec_env", interrupted)
     code, _, err = run_cli(["train", *SMALL, "--out", str(tmp_path / "r")], capsys)
     assert code == 130 and err.strip() == "safecl train: interrupted"
     code, _, _ = run_cli(["train", *SMALL, "--out", str(tmp_path / "r"), "--resume"], capsys)

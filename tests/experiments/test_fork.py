@@ -7,10 +7,11 @@ import json
 import pytest
 import torch
 
-from safecl.config import config_hash, profile_config
+from safecl.config import profile_config
+from safecl.identity import config_hash
 from safecl.experiments.fork import fork_run
 from safecl.runfolder import read_checkpoint, read_run_config
-from safecl.train import train
+from safecl.training.train import train
 
 TIMING = "Time/"
 

@@ -18,7 +18,7 @@ from safecl.experiments.grid import lambda_specs, parse_seeds, study_specs
 from safecl.study import PAPER_LAMBDAS
 from safecl.runfolder import FolderLock
 from safecl.runfolder import run_status
-from safecl.train import train
+from safecl.training.train import train
 
 
 def deterministic_part(folder: Path) -> pd.DataFrame:

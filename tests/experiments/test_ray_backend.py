@@ -23,7 +23,7 @@ import pytest
 
 from safecl.experiments.grid import study_specs
 from safecl.runfolder import run_status
-from safecl.train import train
+from safecl.training.train import train
 
 pytestmark = pytest.mark.slow
 ray = pytest.importorskip("ray", reason="the Ray extra is not installed (make test installs it)")

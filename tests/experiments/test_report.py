@@ -138,7 +138,7 @@ def test_published_logs_dir_and_the_note_without_them(tmp_path, monkeypatch):
 
 
 def test_an_unfinished_study_names_what_it_lacks_and_tables_use_the_finished_runs(tmp_path):
-    from safecl.train import train
+    from safecl.training.train import train
 
     specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo", "cpo", "ppo-ewc"))
     train(specs[0].config, specs[0].folder(tmp_path), progress_bar=False)

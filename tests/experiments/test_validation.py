@@ -92,7 +92,7 @@ def test_run_folder_is_the_study_grids_folder(tmp_path):
 
 
 def test_validation_figure_has_a_row_per_agent_and_a_panel_per_quantity():
-    from safecl.plots import plot_validation
+    from safecl.reporting.diagnostic_plots import plot_validation
 
     ours = {"cpo": [_run([1.0, 2.0], **{C.KL: [0.01, 0.01], C.POLICY_STD: [1.0, 0.9]})]}
     theirs = {"cpo": [M.Run(progress=pd.DataFrame({C.RETURN: [0, 1.0], C.COST: [0, 0.0],

@@ -8,7 +8,7 @@ import pytest
 
 from safecl import columns as C
 from safecl import metrics as M
-from safecl.config import config_hash
+from safecl.identity import config_hash
 from safecl.experiments import working_ewc as W
 from safecl.experiments.grid import lambda_specs, study_specs
 from safecl.paths import project_root

@@ -32,7 +32,8 @@ from safecl.agents.base import critic_loss
 from safecl.agents.buffer import RolloutBatch, compute_gae, compute_gae_numpy
 from safecl.agents.ewc import EWC, diagonal_fisher
 from safecl.agents.networks import ActorCritic, GaussianActor
-from safecl.config import TrainConfig, config_hash, profile_config
+from safecl.config import TrainConfig, profile_config
+from safecl.identity import config_hash
 from safecl.envs import get_vec_env_state, make_vec_env, set_vec_env_state, set_vec_task
 from safecl.fast.base import subnormals_flushed
 from safecl.fast.ewc import diagonal_fisher_by_layers
@@ -45,7 +46,7 @@ from safecl.fast.networks import (
     tanh_derivatives,
 )
 from safecl.fast.steps import CompiledStep
-from safecl.train import train
+from safecl.training.train import train
 
 OBS, ACT = 5, 2
 

@@ -7,6 +7,7 @@ import pytest
 
 from safecl import metrics as M
 from safecl import paper_numbers as P
+from safecl.algorithms import PAPER_AGENTS
 from safecl.study import PAPER_SEQUENCE, ROBOTS, TASKS
 
 
@@ -19,7 +20,7 @@ CELLS = [
     (robot, metric, agent, task)
     for robot in ROBOTS
     for metric in P.PAPER_METRICS
-    for agent in P.PAPER_AGENTS
+    for agent in PAPER_AGENTS
     for task in TASKS
 ]
 

@@ -18,6 +18,7 @@ import torch
 
 from safecl import columns as C
 from safecl.config import profile_config
+from safecl.identity import config_hash
 from safecl.runfolder import (
     CorruptFileError,
     FolderLock,
@@ -29,7 +30,7 @@ from safecl.runfolder import (
     run_status,
     split_log,
 )
-from safecl.train import train
+from safecl.training.train import train
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -148,9 +149,9 @@ def test_resume_refuses_an_edited_config_even_with_a_matching_set(half_run):
     (half_run / "config.json").write_text(json.dumps(doc))
     with pytest.raises(CorruptFileError, match="config.json: was edited after the run started"):
         train(small_config(actor_lr=1e-3), half_run, resume=True, progress_bar=False)
-    doc["config_hash"] = "0123456789ab"  # edited hash too: the checkpoint still says otherwise
-    (half_run / "config.json").write_text(json.dumps({**doc, "config_hash": __import__(
-        "safecl.config", fromlist=["config_hash"]).config_hash(small_config(actor_lr=1e-3))}))
+    # the hash edited to match too: the checkpoint still says otherwise
+    doc["config_hash"] = config_hash(small_config(actor_lr=1e-3))
+    (half_run / "config.json").write_text(json.dumps(doc))
     with pytest.raises(RunFolderError, match="belongs to another run"):
         train(small_config(actor_lr=1e-3), half_run, resume=True, progress_bar=False)
 

@@ -17,7 +17,7 @@ import torch
 from safecl import columns as C
 from safecl.config import profile_config
 from safecl.runfolder import RunFolderError, read_checkpoint
-from safecl.train import NonFiniteLossError, train
+from safecl.training.train import NonFiniteLossError, train
 
 # The authors' SafePO log format, spelled out: a rename in safecl.columns must fail this test.
 SAFEPO_COLUMNS = ["Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen", "Train/Epoch",
@@ -175,7 +175,7 @@ def test_cli_train_and_bad_config_exit_2(tmp_path, capsys):
 
 
 def test_actions_are_mapped_onto_the_bounds_without_clipping():
-    from safecl.rollout import scale_action
+    from safecl.training.rollout import scale_action
 
     low, high = np.array([-1.0, 0.0]), np.array([1.0, 4.0])
     out = scale_action(np.array([[0.5, 0.5], [-3.0, 2.0]], dtype=np.float32), low, high)
@@ -189,7 +189,7 @@ def _collector(cfg):
     from safecl.agents import make_agent
     from safecl.agents.normalization import RunningMeanStd
     from safecl.envs import make_vec_env
-    from safecl.rollout import Collector, EpisodeTracker
+    from safecl.training.rollout import Collector, EpisodeTracker
 
     envs = make_vec_env(cfg.robot, cfg.num_envs, cfg.seed, task=cfg.tasks[0],
                         fault_model=cfg.fault_model, **cfg.env_kwargs())
@@ -250,7 +250,7 @@ def test_the_bootstrap_observation_is_raw_or_normalized_at_the_time_limit_only()
 
 
 def test_safepo_epret_is_the_mean_of_the_window_at_each_episode_end():
-    from safecl.rollout import EpisodeTracker
+    from safecl.training.rollout import EpisodeTracker
 
     tracker = EpisodeTracker(num_envs=2, window=2)
     tracker.start_epoch()
@@ -315,13 +315,13 @@ class _ScriptedEnv:
 
 
 def test_evaluation_acts_alike_on_both_branches():
-    """:func:`safecl.train_eval.evaluate` takes the deterministic action from the actor module on the
+    """:func:`safecl.training.train_eval.evaluate` takes the deterministic action from the actor module on the
     plain path and from the fused forward with a compute backend: the same actions to float
     rounding, the same episodes (one per task of the sequence, seeded per epoch, task and
     episode) and so the same logs, on a normaliser that has seen data."""
     from safecl.agents import make_agent
     from safecl.agents.normalization import RunningMeanStd
-    from safecl.train_eval import evaluate, evaluation_seed
+    from safecl.training.train_eval import evaluate, evaluation_seed
 
     cfg = profile_config("smoke", eval_episodes=2)
     obs_dim, act_dim = 17, 6

@@ -5,12 +5,12 @@ Per epoch (spec §3; paper Sec. III):
 1. if a task visit starts, switch every env to the new task together and reset them (the robot is
    repaired between missions, so no episode straddles two tasks);
 2. collect ``steps_per_epoch`` steps from the vector env through the agent's acting policy
-   (:mod:`safecl.rollout`: observation normalisation, unclipped action scaling, reward shaping,
+   (:mod:`safecl.training.rollout`: observation normalisation, unclipped action scaling, reward shaping,
    time-limit bootstrapping);
 3. GAE for reward and cost, then ``agent.update``;
 4. if the task visit ends here, tell the agent (EWC computes its Fisher on this epoch's samples);
 5. evaluate the deterministic policy on every task in a separate eval env when due
-   (:mod:`safecl.train_eval`);
+   (:mod:`safecl.training.train_eval`);
 6. append one row to ``progress.csv`` (column names: :mod:`safecl.columns`) and checkpoint when
    due.
 
@@ -26,8 +26,9 @@ process). Either way a run is deterministic for its config and resumes exactly.
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``,
 ``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the end of every task
-visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.policy`). A checkpoint holds
-everything the next epoch depends on, gathered by :class:`TrainingState` (networks, optimisers,
+visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.acting.policy`). A checkpoint holds
+everything the next epoch depends on, gathered by
+:class:`~safecl.training.state.TrainingState` (networks, optimisers,
 normaliser, EWC memory, Lagrange state, RNG states, simulator states, schedule position), and a
 copy of ``progress.csv``; it is written atomically with a checksum and loads with
 ``torch.load(weights_only=True)`` (read one with :func:`safecl.runfolder.read_checkpoint`, which
@@ -47,24 +48,16 @@ from typing import Any, Callable
 import torch
 
 from safecl import columns as C
+from safecl.acting.policy import POLICY_DIR, policy_state, save_policy, snapshot_name
 from safecl.agents import UpdateProgress, make_agent
 from safecl.agents.base import Agent
 from safecl.agents.normalization import RunningMeanStd
-from safecl.config import TrainConfig, config_hash
-from safecl.envs import (
-    TaskSchedule,
-    get_vec_env_state,
-    make_env,
-    make_vec_env,
-    set_vec_env_state,
-    set_vec_task,
-)
-from safecl.policy import POLICY_DIR, policy_state, save_policy, snapshot_name
-from safecl.rollout import Collector, EpisodeTracker
+from safecl.config import TrainConfig
+from safecl.envs import TaskSchedule, make_env, make_vec_env, set_vec_task
+from safecl.identity import config_hash
 from safecl.runfolder import (
     FolderLock,
     ProgressLog,
-    arrays_to_tensors,
     atomic_write_bytes,
     check_out_path,
     encode_checkpoint,
@@ -73,12 +66,13 @@ from safecl.runfolder import (
     open_run,
     run_config_document,
     run_status,
-    tensors_to_arrays,
     write_status,
 )
-from safecl.train_eval import eval_columns, evaluate
+from safecl.training.rollout import Collector, EpisodeTracker
+from safecl.training.state import TrainingState
+from safecl.training.train_eval import eval_columns, evaluate
 
-__all__ = ["NonFiniteLossError", "RunResult", "TrainingState", "make_envs", "train"]
+__all__ = ["NonFiniteLossError", "RunResult", "make_envs", "train"]
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -92,58 +86,6 @@ class RunResult:
     run_dir: Path
     epochs: int
     finished: bool
-
-
-# --- the state a checkpoint carries -------------------------------------------------------------
-
-
-@dataclass
-class TrainingState:
-    """Everything the next epoch depends on, and its round trip through a checkpoint's dict.
-
-    The collector holds the agent (networks, optimisers, EWC memory, Lagrange state), the
-    observation normaliser, the episode tracker, the torch generator that samples actions, the
-    vector env (simulator and RNG states) and the envs' current raw observations; ``epoch`` counts
-    the epochs done and ``task`` is the task the envs are set to. The dict's keys and their
-    meaning are those of every checkpoint already written, so that existing run folders keep
-    resuming: ``epoch``, ``task``, ``agent``, ``normalizer``, ``tracker``, ``action_generator``,
-    ``env_states``, ``obs``, ``config_hash`` and ``progress_csv`` (the log up to ``epoch``).
-    numpy values travel as tensors (:func:`~safecl.runfolder.arrays_to_tensors`), so the dict
-    loads with ``torch.load(weights_only=True)``.
-    """
-
-    collector: Collector
-    epoch: int
-    task: str
-
-    def to_checkpoint(self, run_config_hash: str, progress_csv: str) -> dict[str, Any]:
-        """The checkpoint's state dict (see :func:`safecl.runfolder.encode_checkpoint`)."""
-        c = self.collector
-        return {
-            "epoch": self.epoch,
-            "task": self.task,
-            "agent": c.agent.state_dict(),
-            "normalizer": arrays_to_tensors(c.normalizer.state_dict()),
-            "tracker": c.tracker.state_dict(),
-            "action_generator": c.generator.get_state(),
-            "env_states": arrays_to_tensors(get_vec_env_state(c.envs)),
-            "obs": arrays_to_tensors(c.obs),
-            "config_hash": run_config_hash,
-            "progress_csv": progress_csv,
-        }
-
-    def restore(self, state: dict[str, Any]) -> None:
-        """Put a checkpoint's state back; the envs take the task before their simulator states."""
-        c = self.collector
-        self.epoch = int(state["epoch"])
-        self.task = state["task"]
-        c.agent.load_state_dict(state["agent"])
-        c.normalizer.load_state_dict(tensors_to_arrays(state["normalizer"]))
-        c.tracker.load_state_dict(state["tracker"])
-        c.generator.set_state(state["action_generator"])
-        set_vec_task(c.envs, state["task"])
-        set_vec_env_state(c.envs, tensors_to_arrays(state["env_states"]))
-        c.obs = tensors_to_arrays(state["obs"])
 
 
 # --- building the run ---------------------------------------------------------------------------
@@ -262,7 +204,7 @@ class _Run:
         self.ckpt_path = out / "checkpoints" / "last.pt"
         self.tb_log = None
         if cfg.tensorboard:
-            from safecl.tblog import TensorBoardLog
+            from safecl.training.tblog import TensorBoardLog
 
             self.tb_log = TensorBoardLog(out, self.log.path)  # rebuilt from the (truncated) progress.csv
         self.visit_ids = {(seg[2], seg[3]): i for i, seg in enumerate(self.schedule.segments())}
@@ -332,7 +274,7 @@ class _Run:
         self.state.epoch, self.state.task = row[C.EPOCH], row[C.TASK_NAME]
 
     def snapshot(self, name: str) -> None:
-        """The actor and normaliser alone, small enough to commit (see :mod:`safecl.policy`)."""
+        """The actor and normaliser alone, small enough to commit (see :mod:`safecl.acting.policy`)."""
         cfg, state, space = self.cfg, self.state, self.envs.single_action_space
         save_policy(policy_state(self.agent.model, self.normalizer, cfg, space.low, space.high,
                                  task=state.task, epoch=state.epoch,

@@ -6,7 +6,7 @@ For each robot and algorithm the benchmark measures, on the same cores:
    environments with), each stepping one environment of the full ``make_env`` stack with random
    actions and resets, nothing else (:func:`raw_env_rate`), before and after the training (the
    two averaged: a shared machine's speed drifts);
-2. a training run of the given config for ``epochs`` epochs through :func:`safecl.train.train`,
+2. a training run of the given config for ``epochs`` epochs through :func:`safecl.training.train.train`,
    exactly as ``safecl train`` runs it (its first epochs, checkpoints included), timing every
    epoch and sampling the memory of the run's processes;
 3. one EWC Fisher of a full epoch's samples and one evaluation of the trained policy, which a
@@ -36,12 +36,10 @@ import math
 import multiprocessing
 import os
 import platform
-import resource
 import shutil
 import tempfile
-import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Sequence
@@ -51,6 +49,7 @@ import numpy as np
 from safecl._processes import join_or_terminate
 from safecl.algorithms import uses_trust_region
 from safecl.config import TrainConfig, profile_config
+from safecl.reporting.memory import MemorySampler
 
 PUBLISHED_MEAN_PASSES = {
     ("halfcheetah", "safe-ewc"): 8.48,
@@ -128,99 +127,6 @@ def raw_env_rate(robot: str, processes: int = 1, steps: int = 20_000,
     return processes * steps / max(times)
 
 
-# --- memory of the run's processes ------------------------------------------------------------
-
-
-def _status_kb(pid: int, key: str) -> int:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith(key + ":"):
-                return int(line.split()[1])
-    except OSError:
-        pass
-    return 0
-
-
-def _descendants(pid: int) -> list[int]:
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            children.setdefault(ppid, []).append(int(entry.name))
-    out, todo = [], [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            out.append(child)
-            todo.append(child)
-    return out
-
-
-@dataclass
-class MemorySampler:
-    """Samples, every ``interval`` seconds, the memory of this process and all its descendants
-    (environment workers, the critics' process, compilers while they run).
-
-    - :attr:`peak_rss_mb`: the peak over samples of the summed resident sets. Shared pages (the
-      PyTorch libraries two processes map) count once per process, so this is an upper bound of
-      the memory the run holds at once.
-    - :attr:`peak_pss_mb`: the same with proportional set sizes (shared pages split between their
-      users): the memory the run holds at once.
-
-    Both are at least this process's own peak (``ru_maxrss``). Linux only (``/proc``); elsewhere
-    both are that peak.
-    """
-
-    interval: float = 0.25
-    peak_rss_kb: int = 0
-    peak_pss_kb: int = 0
-    _stop: threading.Event = field(default_factory=threading.Event)
-    _thread: threading.Thread | None = None
-
-    def _sample(self) -> None:
-        pids = [os.getpid(), *_descendants(os.getpid())]
-        self.peak_rss_kb = max(self.peak_rss_kb, sum(_status_kb(p, "VmRSS") for p in pids))
-        self.peak_pss_kb = max(self.peak_pss_kb, sum(_pss_kb(p) for p in pids))
-
-    def _loop(self) -> None:
-        while not self._stop.wait(self.interval):
-            self._sample()
-
-    def __enter__(self) -> "MemorySampler":
-        if Path("/proc/self/status").exists():
-            self._sample()
-            self._thread = threading.Thread(target=self._loop, daemon=True)
-            self._thread.start()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-
-    @property
-    def peak_rss_mb(self) -> float:
-        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return max(self.peak_rss_kb, own) / 1024
-
-    @property
-    def peak_pss_mb(self) -> float:
-        own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return max(self.peak_pss_kb, own) / 1024
-
-
-def _pss_kb(pid: int) -> int:
-    try:
-        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-            if line.startswith("Pss:"):
-                return int(line.split()[1])
-    except OSError:
-        pass
-    return 0
-
-
 # --- one benchmark ----------------------------------------------------------------------------
 
 
@@ -241,7 +147,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     from safecl.agents.normalization import RunningMeanStd
     from safecl.envs import make_env
     from safecl.runfolder import read_checkpoint, tensors_to_arrays
-    from safecl.train_eval import evaluate
+    from safecl.training.train_eval import evaluate
 
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
                         **cfg.env_kwargs())
@@ -270,16 +176,26 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     return t_fisher, t_eval
 
 
-def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
-              workdir: str | Path | None = None) -> dict[str, Any]:
-    """Benchmark one config: raw rate, ``epochs`` training epochs, Fisher, evaluation, estimate."""
-    import torch
+@dataclass
+class _TimedRun:
+    """The timed training's progress rows, epoch-end clocks, clock around it, Fisher and
+    evaluation seconds, and memory sampler (read at the end: it includes the Fisher's peak)."""
 
-    from safecl.train import train
+    rows: list[dict[str, Any]]
+    stamps: list[float]
+    t_start: float
+    t_end: float
+    t_fisher: float
+    t_eval: float
+    memory: MemorySampler
 
-    processes = cfg.processes or 1
-    load_before = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
-    raw_before = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
+
+def _timed_run(cfg: TrainConfig, epochs: int, workdir: str | Path | None) -> _TimedRun:
+    """Train ``cfg`` for ``epochs`` epochs in a temporary run folder, exactly as ``safecl train``
+    does, stamping every epoch's end and sampling the memory; then time one Fisher and one
+    evaluation of the trained agent. The run folder is removed afterwards."""
+    from safecl.training.train import train
+
     tmp = Path(tempfile.mkdtemp(prefix="safecl-bench-", dir=workdir))
     rows: list[dict[str, Any]] = []
     stamps: list[float] = []
@@ -296,21 +212,15 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         t_fisher, t_eval = _time_fisher_and_eval(cfg, tmp / "run")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    # The speed of a shared or virtualised machine drifts by tens of percent within minutes:
-    # the raw rate is measured before and after the training and the two averaged.
-    raw_after = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
-    raw = (raw_before + raw_after) / 2
-    threads = torch.get_num_threads()
-    load_after = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    return _TimedRun(rows, stamps, t_start, t_end, t_fisher, t_eval, memory)
 
-    col = lambda key: np.array([float(r[key]) for r in rows])  # noqa: E731
-    rollout, update = col("Time/Rollout"), col("Time/Update")
-    passes = col("Train/StopIter")
-    walls = np.diff([t_start, *stamps])
-    measured = slice(1, None) if len(rows) > 1 else slice(None)  # epoch 1 warms up
-    per_epoch_other = float(np.mean((walls - rollout - update)[measured]))
-    is_ppo = not uses_trust_region(cfg.algo)
-    if is_ppo:
+
+def _update_extrapolation(cfg: TrainConfig, update: np.ndarray, passes: np.ndarray,
+                          measured: slice) -> tuple[float, float, float, float]:
+    """Seconds per pass, a whole run's mean passes and update seconds, the first epoch's warm-up.
+    PPO is extrapolated per pass at the published mean passes (first epochs run more passes than
+    a run's mean); CPO, one trust-region step an epoch, per epoch (its per-pass figures NaN)."""
+    if not uses_trust_region(cfg.algo):
         per_pass = float(update[measured].sum() / passes[measured].sum())
         mean_passes = PUBLISHED_MEAN_PASSES.get((cfg.robot, cfg.algo), DEFAULT_MEAN_PASSES)
         update_run = per_pass * mean_passes * cfg.total_epochs
@@ -319,6 +229,19 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         per_pass = mean_passes = math.nan
         update_run = float(np.mean(update[measured])) * cfg.total_epochs
         warmup = float(update[0] - np.mean(update[measured]))
+    return per_pass, mean_passes, update_run, warmup
+
+
+def _estimate(cfg: TrainConfig, run: _TimedRun) -> tuple[float, float, dict[str, Any]]:
+    """The measured training rate (steps per second of the epochs after the first), the estimated
+    seconds of a whole run, and the per-epoch figures the estimate is made of."""
+    col = lambda key: np.array([float(r[key]) for r in run.rows])  # noqa: E731
+    rollout, update = col("Time/Rollout"), col("Time/Update")
+    passes = col("Train/StopIter")
+    walls = np.diff([run.t_start, *run.stamps])
+    measured = slice(1, None) if len(run.rows) > 1 else slice(None)  # epoch 1 warms up
+    per_epoch_other = float(np.mean((walls - rollout - update)[measured]))
+    per_pass, mean_passes, update_run, warmup = _update_extrapolation(cfg, update, passes, measured)
     startup = float(walls[0] - rollout[0] - update[0] - per_epoch_other)
     visits = len(cfg.tasks)
     rollout_s = float(np.mean(rollout[measured]))
@@ -329,25 +252,14 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         "inference": inference_s,
         "buffer": rollout_s - env_s - inference_s,
         "update": (update_run + max(warmup, 0.0)) / cfg.total_epochs,
-        "fisher": visits * t_fisher / cfg.total_epochs,
-        "evaluation": visits * t_eval / cfg.total_epochs,
+        "fisher": visits * run.t_fisher / cfg.total_epochs,
+        "evaluation": visits * run.t_eval / cfg.total_epochs,
         "logging": per_epoch_other,
     }
     est_s = startup + cfg.total_epochs * sum(breakdown.values())
-    steps_measured = cfg.steps_per_epoch * len(rows[measured])
+    steps_measured = cfg.steps_per_epoch * len(run.rows[measured])
     train_rate = steps_measured / float(walls[measured].sum())
-    run_rate = cfg.total_steps / est_s
-    return {
-        "raw_steps_per_s": raw,
-        "raw_steps_per_s_before": raw_before,
-        "raw_steps_per_s_after": raw_after,
-        "train_steps_per_s": train_rate,
-        "ratio_to_raw": train_rate / raw,
-        "est_8M_minutes": est_s / 60 * (8_000_000 / cfg.total_steps),
-        "peak_rss_mb": memory.peak_rss_mb,
-        "peak_pss_mb": memory.peak_pss_mb,
-        "run_steps_per_s": run_rate,
-        "run_ratio_to_raw": run_rate / raw,
+    figures = {
         "rollout_steps_per_s": cfg.steps_per_epoch / rollout_s,
         "rollout_s_per_epoch": rollout_s,
         "env_s_per_epoch": env_s,
@@ -358,12 +270,46 @@ def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
         "passes_mean_measured": float(np.mean(passes)),
         "passes_mean_run": mean_passes,
         "other_s_per_epoch": per_epoch_other,
-        "fisher_s": t_fisher,
-        "eval_s": t_eval,
+        "fisher_s": run.t_fisher,
+        "eval_s": run.t_eval,
         "startup_s": startup,
         "warmup_s": warmup,
-        "epochs": len(rows),
-        "total_s": t_end - t_start,
+    }
+    return train_rate, est_s, figures
+
+
+def bench_one(cfg: TrainConfig, epochs: int, raw_steps: int = 20_000,
+              workdir: str | Path | None = None) -> dict[str, Any]:
+    """Benchmark one config: raw rate, ``epochs`` training epochs, Fisher, evaluation, estimate."""
+    import torch
+
+    processes = cfg.processes or 1
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    raw_before = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
+    run = _timed_run(cfg, epochs, workdir)
+    # The speed of a shared or virtualised machine drifts by tens of percent within minutes:
+    # the raw rate is measured before and after the training and the two averaged.
+    raw_after = raw_env_rate(cfg.robot, processes, raw_steps, cfg.fault_model)
+    raw = (raw_before + raw_after) / 2
+    threads = torch.get_num_threads()
+    load_after = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+
+    train_rate, est_s, figures = _estimate(cfg, run)
+    run_rate = cfg.total_steps / est_s
+    return {
+        "raw_steps_per_s": raw,
+        "raw_steps_per_s_before": raw_before,
+        "raw_steps_per_s_after": raw_after,
+        "train_steps_per_s": train_rate,
+        "ratio_to_raw": train_rate / raw,
+        "est_8M_minutes": est_s / 60 * (8_000_000 / cfg.total_steps),
+        "peak_rss_mb": run.memory.peak_rss_mb,
+        "peak_pss_mb": run.memory.peak_pss_mb,
+        "run_steps_per_s": run_rate,
+        "run_ratio_to_raw": run_rate / raw,
+        **figures,
+        "epochs": len(run.rows),
+        "total_s": run.t_end - run.t_start,
         "steps_per_epoch": cfg.steps_per_epoch,
         "compute_backend": cfg.compute_backend,
         "processes": cfg.processes,

@@ -1,6 +1,6 @@
 """Evaluate a trained policy: return, cost and length per task in fresh environments.
 
-:func:`evaluate_policy` runs a :class:`~safecl.policy.Policy` for ``episodes`` episodes on each
+:func:`evaluate_policy` runs a :class:`~safecl.acting.policy.Policy` for ``episodes`` episodes on each
 task, every episode in a new environment of the run's robot and fault model, seeded from
 ``(seed, task, episode)`` so that the same call gives the same numbers and a task's episodes do
 not depend on which other tasks are evaluated. The cost of an episode is the number of steps
@@ -10,7 +10,7 @@ The summary of each quantity is the mean, the std (ddof 0, as the study's tables
 episodes and a percentile bootstrap 95 % confidence interval of the mean
 (:func:`safecl.metrics.summarize`). With ``video=...`` the first episode of every task is also
 rendered headless, captioned (task, speed against the limit, cost so far) and written as one
-MP4 or GIF (:mod:`safecl.video`).
+MP4 or GIF (:mod:`safecl.acting.video`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from safecl.policy import Policy
+from safecl.acting.policy import Policy
 
 QUANTITIES = ("return", "cost", "length")
 REAL_TIME_FPS = 20.0
@@ -150,7 +150,7 @@ def evaluate_policy(
     path for the first episode of every task, one after the other.
     """
     from safecl.envs import check_task, get_robot, make_env
-    from safecl.video import check_video_path, write_video
+    from safecl.acting.video import check_video_path, write_video
 
     spec = get_robot(policy.robot)
     fault_model = policy.info.get("fault_model", "paper")
@@ -205,7 +205,7 @@ def evaluate_policy(
 
 def _captioner(renderer, frames: list, spec, task: str, policy: Policy):
     from safecl.metrics import ROBOT_LABELS, agent_label
-    from safecl.video import caption
+    from safecl.acting.video import caption
 
     title = (f"{ROBOT_LABELS.get(spec.name, spec.name)} | "
              f"{agent_label(str(policy.info.get('algo')))} | {policy.name} | task: {task}")
@@ -229,7 +229,7 @@ def episode_frames(policy: Policy, task: str, seed: int = 0, *, max_episode_step
     context are closed before returning.
     """
     from safecl.envs import check_task, get_robot, make_env
-    from safecl.video import EpisodeRenderer
+    from safecl.acting.video import EpisodeRenderer
 
     spec = get_robot(policy.robot)
     fault_model = policy.info.get("fault_model", "paper")
@@ -261,7 +261,7 @@ def record_tasks(policy: Policy, path: str | Path, tasks: Sequence[str] | None =
     last frame. Small enough to embed in a web page (the book's *Watch the agents* chapter).
     """
     from safecl.envs import get_robot
-    from safecl.video import write_video
+    from safecl.acting.video import write_video
 
     spec = get_robot(policy.robot)
     tasks = list(tasks) if tasks else list(spec.task_names(policy.info.get("fault_model", "paper")))

@@ -1,4 +1,4 @@
-"""Frames, captions and video files of safecl.video."""
+"""Frames, captions and video files of safecl.acting.video."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from safecl.envs import make_env
-from safecl.video import EpisodeRenderer, caption, write_video
+from safecl.acting.video import EpisodeRenderer, caption, write_video
 
 
 def test_renderer_follows_the_robot_and_frees_its_context():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from safecl import stats
+from safecl.reporting import stats
 
 
 def test_iqm_drops_a_quarter_at_each_end():

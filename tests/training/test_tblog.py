@@ -7,8 +7,9 @@ import pandas as pd
 import pytest
 
 from safecl import columns as C
-from safecl.config import config_hash, profile_config
-from safecl.train import train
+from safecl.config import profile_config
+from safecl.identity import config_hash
+from safecl.training.train import train
 
 pytest.importorskip("tensorboard")
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
@@ -32,7 +33,7 @@ def test_resumed_run_continues_its_curves_without_gaps_or_repeats(tmp_path):
     out = tmp_path / "run"
     train(cfg, out, progress_bar=False, stop_after_epochs=3)
     # a crash after the checkpoint: events and rows of epoch 4 exist, the checkpoint is epoch 3
-    from safecl.tblog import TensorBoardLog
+    from safecl.training.tblog import TensorBoardLog
 
     df = pd.read_csv(out / "progress.csv")
     tb = TensorBoardLog.__new__(TensorBoardLog)

@@ -1,4 +1,4 @@
-"""Tests of safecl.plots: the paper's figures from the published logs, and from our own log format."""
+"""Tests of safecl.reporting.plots: the paper's figures from the published logs, and from our own log format."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import pytest  # noqa: E402
 
 from safecl import columns as C  # noqa: E402
 from safecl import metrics as M  # noqa: E402
-from safecl import plots  # noqa: E402
+from safecl.reporting import plots  # noqa: E402
 from safecl.algorithms import ALGORITHMS  # noqa: E402
 from safecl.study import PAPER_SEQUENCE  # noqa: E402
 
@@ -62,10 +62,10 @@ def test_agent_colors_read_only_and_complete():
     # (not on Python's salted str hash): the same in a fresh interpreter with another hash seed.
     fallback = plots.agent_color("my-new-agent")
     assert fallback in plots._FALLBACK
-    code = "from safecl import plots; print(plots.agent_color('my-new-agent'))"
+    code = "from safecl.reporting import plots; print(plots.agent_color('my-new-agent'))"
     env = {**os.environ, "PYTHONHASHSEED": "12345", "MPLBACKEND": "Agg"}
     fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                           cwd=Path(__file__).resolve().parents[1], timeout=120,
+                           cwd=Path(__file__).resolve().parents[2], timeout=120,
                            check=True).stdout.strip()
     assert fresh == fallback
 
@@ -109,23 +109,6 @@ def test_fig3_nominal_revisits(cheetah, tmp_path):
     _saved(fig, tmp_path / "fig3")
 
 
-def test_lambda_figures(published_logs, tmp_path):
-    runs = M.load_published_lambda_runs(published_logs)
-    fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
-    plots.plot_lambda_nominal(runs, ax=ax)
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert "λ = 10" in labels and any("stopped at epoch 15" in s for s in labels)
-    _saved(fig, tmp_path / "lambda_nominal")
-    finals = M.lambda_final_returns(runs)
-    assert finals["lambda"].tolist() == [0.5, 1.0, 5.0, 10.0, 25.0, 100.0]
-    assert finals.complete.tolist() == [True, True, True, True, False, True]
-    lam10 = runs[10.0].progress
-    assert finals.loc[3, "nominal"] == pytest.approx(lam10[C.SAFEPO_NOMINAL_EVAL_RETURN].iloc[-1])
-    fig, ax = plt.subplots(layout="constrained")
-    plots.plot_lambda_tradeoff(runs, ax=ax)
-    _saved(fig, tmp_path / "lambda_tradeoff")
-
-
 def _our_run(lam: float, seed: int = 0) -> M.Run:
     """A run in this project's format: two tasks of 4 epochs, per-task eval columns."""
     n = 8
@@ -147,11 +130,6 @@ def _our_run(lam: float, seed: int = 0) -> M.Run:
 
 
 def test_our_format_figures(tmp_path):
-    runs = {lam: _our_run(lam) for lam in (1.0, 10.0)}
-    fig, ax = plt.subplots(layout="constrained")
-    plots.plot_lambda_nominal(runs, epochs_per_task=4, ax=ax)
-    finals = M.lambda_final_returns(runs, epochs_per_task=4)
-    assert finals["nominal"].tolist() == [21.0, 30.0] and finals["second"].tolist() == [19.0, 10.0]
     fig, ax = plt.subplots(layout="constrained")
     plots.plot_training_curves({"PPO+EWC": [_our_run(1.0, s) for s in range(3)]}, ax=ax)
     assert ax.get_xlim() == (0.0, 0.008)  # schedule from the config
@@ -161,18 +139,6 @@ def test_our_format_figures(tmp_path):
     assert M.nominal_revisit_returns([_our_run(1.0)]).tolist() == [[40.0]]
     with pytest.raises(ValueError, match="metric"):
         plots.plot_training_curves({"cpo": [_our_run(1.0)]}, metric="speed")
-
-
-def test_epoch_breakdown_stacks_every_phase_and_labels_the_totals():
-    breakdown = pd.DataFrame({"physics": [2.0, 1.0], "update": [3.0, 0.5]},
-                             index=["ant ppo: plain", "ant ppo: fast"])
-    ax = plots.plot_epoch_breakdown(breakdown)
-    assert len(ax.patches) == 4
-    assert [t.get_text().strip() for t in ax.texts] == ["5.0 s", "1.5 s"]
-    widths = sorted(round(p.get_width(), 3) for p in ax.patches)
-    assert widths == [0.5, 1.0, 2.0, 3.0]
-    assert {t.get_text() for t in ax.get_legend().get_texts()} == {"physics", "update"}
-    plt.close(ax.figure)
 
 
 def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(cheetah):

@@ -9,11 +9,11 @@ import torch
 
 import safecl
 from safecl.envs import make_env
-from safecl.evaluate import run_episode
-from safecl.policy import PolicyNotFoundError, list_policies, load_policy
+from safecl.acting.evaluate import run_episode
+from safecl.acting.policy import PolicyNotFoundError, list_policies, load_policy
 from safecl.config import profile_config
-from safecl.train import train
-from safecl.train_eval import evaluation_seed
+from safecl.training.train import train
+from safecl.training.train_eval import evaluation_seed
 
 
 def test_one_snapshot_per_visit_and_last(trained_run):
@@ -79,7 +79,7 @@ def test_missing_snapshots_say_what_to_do(tmp_path, trained_run):
 
 
 def test_an_ant_v5_policy_is_evaluated_in_the_ant_it_was_trained_in(tmp_path):
-    from safecl.evaluate import evaluate_policy
+    from safecl.acting.evaluate import evaluate_policy
 
     cfg = profile_config("smoke", robot="ant", algo="ppo", ant_version="v5", tasks=("nominal",))
     train(cfg, tmp_path / "ant", progress_bar=False)
@@ -90,7 +90,7 @@ def test_an_ant_v5_policy_is_evaluated_in_the_ant_it_was_trained_in(tmp_path):
 
 
 def test_eval_of_a_folder_that_is_not_a_run_says_so(tmp_path):
-    from safecl.policy import PolicyNotFoundError, load_policy
+    from safecl.acting.policy import PolicyNotFoundError, load_policy
 
     with pytest.raises(PolicyNotFoundError, match="is not a run folder"):
         load_policy(tmp_path)

@@ -8,8 +8,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from safecl.evaluate import episode_seed, evaluate_policy
-from safecl.policy import load_policy
+from safecl.acting.evaluate import episode_seed, evaluate_policy
+from safecl.acting.policy import load_policy
 
 
 def test_summaries_are_reproducible_and_carry_intervals(trained_run):

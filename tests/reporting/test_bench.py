@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from safecl.bench import format_table, raw_env_rate, run_bench
+from safecl.reporting.bench import format_table, raw_env_rate, run_bench
 from safecl.cli import main
 from safecl.config import profile_config
 

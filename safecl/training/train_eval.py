@@ -8,7 +8,7 @@ the episode's index alone, so an evaluation does not consume training randomness
 evaluates exactly as an uninterrupted one. Every row carries the ``Eval/<task>/...`` columns, NaN
 in epochs without evaluation, so the log keeps one header.
 
-(:mod:`safecl.evaluate` evaluates a saved policy snapshot after training; this module the live
+(:mod:`safecl.acting.evaluate` evaluates a saved policy snapshot after training; this module the live
 agent inside the loop.)
 """
 
@@ -22,7 +22,7 @@ from safecl import columns as C
 from safecl.agents.base import Agent
 from safecl.agents.normalization import RunningMeanStd
 from safecl.config import TrainConfig
-from safecl.rollout import scale_action
+from safecl.training.rollout import scale_action
 
 
 def evaluation_seed(seed: int, epoch: int, task_index: int, episode: int) -> int:

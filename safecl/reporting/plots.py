@@ -1,33 +1,36 @@
-"""The paper's figures, drawn from per-epoch logs with seaborn and matplotlib.
+"""The paper's curve figures, drawn from per-epoch logs with seaborn and matplotlib, and the
+helpers every figure of the book shares.
 
 - :func:`plot_training_curves`: return or cost over environment steps, the task stretches shaded
   and labelled, mean ± std over seeds per agent (paper Figs. 2a/2b and 4a/4b);
 - :func:`plot_nominal_revisits`: return at the end of each nominal visit against the number of
   times nominal was visited before (Fig. 3);
-- :func:`plot_lambda_nominal` and :func:`plot_lambda_tradeoff`: the EWC lambda study (nominal
-  evaluation return while learning the second task, per lambda; final nominal vs final
-  second-task return per lambda);
+- :func:`plot_runs`: ``safecl plot``: the curves of run folders, grouped by agent, into a file;
 - :func:`save_figure`: PNG and PDF side by side;
-- :func:`plot_runs`: ``safecl plot``: the curves of run folders, grouped by agent, into a file.
+- the shared helpers: :func:`agent_color`, :func:`task_color`, :func:`shade_tasks` and the axis
+  labels (:data:`RETURN_LABEL`, :data:`COST_LABEL`, :data:`LENGTH_LABEL`, :data:`STEPS_LABEL`).
+
+The book's other figures live beside this module and draw with its helpers:
+:mod:`safecl.reporting.lambda_plots` (the EWC lambda study) and
+:mod:`safecl.reporting.diagnostic_plots` (the validation against the authors' runs and the
+epoch-time breakdown).
 
 Every agent has one colour across the book (:data:`AGENT_COLORS`) and every task one light shade
 (:data:`TASK_COLORS`). The numbers drawn (curves stacked over seeds, returns at the end of each
-visit, the lambda study's finals, the runs under a folder) are computed in :mod:`safecl.metrics`
-(:mod:`~safecl.metrics.curves`, :mod:`~safecl.metrics.lambda_study`), so this module only draws
-and a figure's numbers can be checked without drawing it. Nothing here picks a matplotlib backend; headless, matplotlib falls back to
+visit, the runs under a folder) are computed in :mod:`safecl.metrics`
+(:mod:`~safecl.metrics.curves`), so this module only draws and a figure's numbers can be checked
+without drawing it. Nothing here picks a matplotlib backend; headless, matplotlib falls back to
 Agg by itself (set ``MPLBACKEND=Agg`` to be explicit).
 """
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
 import seaborn as sns
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
@@ -273,96 +276,6 @@ def plot_nominal_revisits(
     return ax
 
 
-# --- lambda study -------------------------------------------------------------------------------
-
-
-def _lambda_palette(n: int) -> list:
-    return sns.color_palette("viridis", n)
-
-
-def plot_lambda_nominal(
-    lambda_runs: Mapping[float, Any],
-    second_task: str = "back",
-    epochs_per_task: int = 50,
-    ax: Axes | None = None,
-    *,
-    chosen: float | None = 10.0,
-    legend: bool = True,
-) -> Axes:
-    """Nominal evaluation return over training, one line per EWC lambda (lambda study).
-
-    ``lambda_runs`` maps lambda to a run of the two-task sequence (nominal for
-    ``epochs_per_task`` epochs, then ``second_task``); the evaluation is read from
-    ``Eval/nominal/EpRet`` or SafePO's ``Metrics/NominalEvalEpRet``. The second task's stretch is
-    shaded: that is where EWC must hold the nominal return. Runs that stopped early are drawn as
-    far as they go and marked in the legend. ``chosen`` draws that lambda thicker.
-    """
-    items = M.sorted_lambda_runs(lambda_runs)
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
-    first = items[0][1]
-    spe = first.steps_per_epoch or 20_000
-    shade_tasks(ax, ("nominal", second_task), epochs_per_task * spe)
-    colors = _lambda_palette(len(items))
-    for (lam, run), color in zip(items, colors):
-        y = M.eval_series(run, "nominal", second_task)
-        if y is None:
-            raise ValueError(f"lambda {lam:g}: run {run.name!r} has no nominal evaluation column")
-        x = M.run_steps(run) * 1e-6
-        label = f"λ = {lam:g}"
-        if len(y) < 2 * epochs_per_task:
-            label += f" (stopped at epoch {len(y)})"
-        ok = np.isfinite(y)
-        thick = chosen is not None and math.isclose(lam, chosen)
-        ax.plot(x[ok], y[ok], color=color, lw=2.2 if thick else 1.1, label=label, zorder=3 if thick else 2)
-    ax.set_xlabel(STEPS_LABEL)
-    ax.set_ylabel("Nominal evaluation return")
-    lo_y, hi_y = ax.get_ylim()
-    ax.set_ylim(lo_y, hi_y + 0.08 * (hi_y - lo_y))
-    if legend:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize="small",
-                  title="EWC weight")
-    return ax
-
-
-def plot_lambda_tradeoff(
-    lambda_runs: Mapping[float, Any],
-    second_task: str = "back",
-    epochs_per_task: int = 50,
-    ax: Axes | None = None,
-    *,
-    last: int = 5,
-    chosen: float | None = 10.0,
-) -> Axes:
-    """Final nominal vs final second-task evaluation return, one point per lambda.
-
-    "Final" is the mean of the evaluations of the last ``last`` epochs (single evaluations are
-    noisy). Points are labelled with lambda; up and to the right is better on both tasks. Runs
-    that stopped early are left out and named in a note.
-    """
-    df = M.lambda_final_returns(lambda_runs, second_task, epochs_per_task, last)
-    if ax is None:
-        _, ax = plt.subplots(figsize=(5.5, 4), layout="constrained")
-    full = df[df.complete]
-    colors = dict(zip(df["lambda"], _lambda_palette(len(df))))
-    for lam, second, nominal in zip(full["lambda"], full["second"], full["nominal"]):
-        thick = chosen is not None and math.isclose(lam, chosen)
-        ax.scatter(second, nominal, color=colors[lam], s=70 if thick else 40,
-                   edgecolor="black" if thick else "none", zorder=3)
-        ax.annotate(f"λ = {lam:g}", (second, nominal), textcoords="offset points",
-                    xytext=(6, 4), fontsize="small")
-    dropped = df[~df.complete]["lambda"].tolist()
-    if dropped:
-        ax.text(0.01, 0.01, "not finished: " + ", ".join(f"λ = {x:g}" for x in dropped),
-                transform=ax.transAxes, fontsize="x-small", color="#666666", va="bottom")
-    span = f" (mean of last {last} epochs)" if last > 1 else ""
-    ax.set_xlabel(f"Final {second_task} evaluation return{span}")
-    ax.set_ylabel(f"Final nominal evaluation return{span}")
-    ax.grid(color="#eeeeee", lw=0.6)
-    ax.margins(0.15)
-    return ax
-
-
 # --- output -------------------------------------------------------------------------------------
 
 
@@ -378,112 +291,3 @@ def save_figure(fig: Figure, path_stem: str | Path, dpi: int = 150) -> list[Path
         fig.savefig(p, dpi=dpi, bbox_inches="tight")
         out.append(p)
     return out
-
-
-VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType({
-    "return": (C.RETURN_SAFEPO, C.RETURN, RETURN_LABEL),
-    "cost": (C.COST_SAFEPO, C.COST, COST_LABEL),
-    "stop_iter": (C.STOP_ITER, C.STOP_ITER, "PPO passes (StopIter)"),
-    "kl": (C.KL, C.KL, "KL of the update"),
-    "policy_std": (C.POLICY_STD, None, "Policy std (mean over actions)"),
-    "reward_critic_loss": (C.LOSS_REWARD_CRITIC, C.LOSS_REWARD_CRITIC,
-                           "Reward critic loss"),
-})
-"""Panels of :func:`plot_validation`: (our column, the authors' column or None, axis label)."""
-
-
-def plot_validation(
-    ours: Mapping[str, Sequence[M.Run]],
-    published: Mapping[str, Sequence[M.Run]],
-    panels: Sequence[str] = ("return", "cost", "kl", "policy_std"),
-    epochs: int = 50,
-    cost_limit: float | None = 25.0,
-) -> Figure:
-    """Our seeds against the authors' seeds over the first ``epochs`` epochs, one row per agent.
-
-    Each panel shows the authors' mean (dashed) and their range over seeds (band), our mean
-    (solid) and each of our seeds (thin). Our return and cost are logged as SafePO logs them
-    (:data:`safecl.columns.RETURN_SAFEPO`); panels the authors did not log show ours alone.
-    """
-    agents = list(ours)
-    fig, axes = plt.subplots(len(agents), len(panels), figsize=(3.6 * len(panels), 2.7 * len(agents)),
-                             squeeze=False)
-    for row, agent in enumerate(agents):
-        color = agent_color(agent)
-        for col, panel in enumerate(panels):
-            ax = axes[row, col]
-            mine_col, their_col, label = VALIDATION_PANELS[panel]
-            theirs = [r for r in published.get(agent, ()) if their_col and their_col in r.progress]
-            if theirs:
-                x, ys = M.stack_runs(theirs, their_col)
-                x, ys = x[:epochs] / 1e6, ys[:, :epochs]
-                ax.fill_between(x, ys.min(0), ys.max(0), color="0.6", alpha=0.3, lw=0,
-                                label=f"authors: range of {len(theirs)} seeds")
-                ax.plot(x, ys.mean(0), color="0.25", ls="--", lw=1.5, label="authors: mean")
-            mine = [r for r in ours[agent] if mine_col in r.progress]
-            if mine:
-                x, ys = M.stack_runs(mine, mine_col)
-                x, ys = x[:epochs] / 1e6, ys[:, :epochs]
-                for y in ys:
-                    ax.plot(x, y, color=color, lw=0.6, alpha=0.6)
-                ax.plot(x, ys.mean(0), color=color, lw=2, label=f"safecl: mean of {len(mine)} seeds")
-            if panel == "cost" and cost_limit is not None:
-                ax.axhline(cost_limit, color="firebrick", ls=":", lw=1)
-            ax.set_title(f"{M.agent_label(agent)}: {label}", fontsize=9)
-            ax.grid(alpha=0.3)
-            if row == len(agents) - 1:
-                ax.set_xlabel(STEPS_LABEL, fontsize=8)
-            if row == 0 and col == 0:
-                ax.legend(fontsize=7)
-    fig.tight_layout()
-    return fig
-
-
-PHASE_COLORS = MappingProxyType({
-    "physics": "#4c72b0", "inference": "#dd8452", "buffer": "#937860", "update": "#55a868",
-    "fisher": "#c44e52", "evaluation": "#8172b3", "logging": "#8c8c8c",
-})
-"""One colour per phase of an epoch (:func:`plot_epoch_breakdown`)."""
-
-
-def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axes:
-    """Horizontal stacked bars: seconds of an epoch by phase, one bar per row of ``breakdown``
-    (columns: phases, as :func:`safecl.experiments.benchmarks.benchmark_breakdown` gives them)."""
-    if ax is None:
-        _, ax = plt.subplots(figsize=(9, 0.5 * len(breakdown) + 1.5))
-    left = np.zeros(len(breakdown))
-    labels = list(breakdown.index)
-    for phase in breakdown.columns:
-        values = breakdown[phase].to_numpy(dtype=float)
-        ax.barh(labels, values, left=left, color=PHASE_COLORS.get(phase), label=phase)
-        left += values
-    for y, total in enumerate(left):
-        ax.text(total, y, f" {total:.1f} s", va="center", fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel("seconds per epoch (20,000 steps; whole-run mean)")
-    ax.set_xlim(0, left.max() * 1.15 if len(left) else 1)
-    ax.legend(loc="lower right", fontsize=8, ncol=2)
-    ax.grid(axis="x", alpha=0.3)
-    return ax
-
-
-def plot_lambda_scores(scores: pd.DataFrame, chosen: float | None = None, ax: Axes | None = None) -> Axes:
-    """Final nominal and back evaluation returns, and their mean (the lambda study's score), per
-    lambda on a log axis: mean over seeds with a +- 1 std bar
-    (:func:`safecl.experiments.working_ewc.lambda_scores`); ``chosen`` is marked."""
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
-    x = scores.index.to_numpy(dtype=float)
-    for column, label, style in (("nominal", "final nominal return (remembering)", "-o"),
-                                 ("back", "final back return (learning)", "-s"),
-                                 ("score", "score: their mean", "-D")):
-        ax.errorbar(x, scores[column], yerr=scores[f"{column}_std"], fmt=style, capsize=3,
-                    lw=2.2 if column == "score" else 1.2, label=label)
-    if chosen is not None:
-        ax.axvline(chosen, color="0.4", ls=":", lw=1.2, label=f"λ* = {chosen:g}")
-    ax.set_xscale("log")
-    ax.set_xticks(x, [f"{v:g}" for v in x])
-    ax.set_xlabel("EWC strength λ")
-    ax.set_ylabel("Evaluation return")
-    ax.legend(frameon=False, fontsize="small")
-    return ax

@@ -1,0 +1,114 @@
+"""Diagnostic figures: our runs against the authors' (validation) and where an epoch's time goes.
+
+- :func:`plot_validation` (panels in :data:`VALIDATION_PANELS`): our seeds against the authors'
+  published seeds over the first epochs, one row per agent, one panel per logged quantity (the
+  validation chapter);
+- :func:`plot_epoch_breakdown` (colours in :data:`PHASE_COLORS`): seconds of an epoch by phase as
+  stacked bars (the Performance chapter).
+
+Neither is a figure of the paper: they check the implementation (does it learn as the authors'
+does, what does an epoch cost), so they sit apart from the paper's figures in
+:mod:`safecl.reporting.plots`, whose agent colours and axis labels they use.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Mapping, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from safecl import columns as C
+from safecl import metrics as M
+from safecl.reporting.plots import COST_LABEL, RETURN_LABEL, STEPS_LABEL, agent_color
+
+
+VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType({
+    "return": (C.RETURN_SAFEPO, C.RETURN, RETURN_LABEL),
+    "cost": (C.COST_SAFEPO, C.COST, COST_LABEL),
+    "stop_iter": (C.STOP_ITER, C.STOP_ITER, "PPO passes (StopIter)"),
+    "kl": (C.KL, C.KL, "KL of the update"),
+    "policy_std": (C.POLICY_STD, None, "Policy std (mean over actions)"),
+    "reward_critic_loss": (C.LOSS_REWARD_CRITIC, C.LOSS_REWARD_CRITIC,
+                           "Reward critic loss"),
+})
+"""Panels of :func:`plot_validation`: (our column, the authors' column or None, axis label)."""
+
+
+def plot_validation(
+    ours: Mapping[str, Sequence[M.Run]],
+    published: Mapping[str, Sequence[M.Run]],
+    panels: Sequence[str] = ("return", "cost", "kl", "policy_std"),
+    epochs: int = 50,
+    cost_limit: float | None = 25.0,
+) -> Figure:
+    """Our seeds against the authors' seeds over the first ``epochs`` epochs, one row per agent.
+
+    Each panel shows the authors' mean (dashed) and their range over seeds (band), our mean
+    (solid) and each of our seeds (thin). Our return and cost are logged as SafePO logs them
+    (:data:`safecl.columns.RETURN_SAFEPO`); panels the authors did not log show ours alone.
+    """
+    agents = list(ours)
+    fig, axes = plt.subplots(len(agents), len(panels), figsize=(3.6 * len(panels), 2.7 * len(agents)),
+                             squeeze=False)
+    for row, agent in enumerate(agents):
+        color = agent_color(agent)
+        for col, panel in enumerate(panels):
+            ax = axes[row, col]
+            mine_col, their_col, label = VALIDATION_PANELS[panel]
+            theirs = [r for r in published.get(agent, ()) if their_col and their_col in r.progress]
+            if theirs:
+                x, ys = M.stack_runs(theirs, their_col)
+                x, ys = x[:epochs] / 1e6, ys[:, :epochs]
+                ax.fill_between(x, ys.min(0), ys.max(0), color="0.6", alpha=0.3, lw=0,
+                                label=f"authors: range of {len(theirs)} seeds")
+                ax.plot(x, ys.mean(0), color="0.25", ls="--", lw=1.5, label="authors: mean")
+            mine = [r for r in ours[agent] if mine_col in r.progress]
+            if mine:
+                x, ys = M.stack_runs(mine, mine_col)
+                x, ys = x[:epochs] / 1e6, ys[:, :epochs]
+                for y in ys:
+                    ax.plot(x, y, color=color, lw=0.6, alpha=0.6)
+                ax.plot(x, ys.mean(0), color=color, lw=2, label=f"safecl: mean of {len(mine)} seeds")
+            if panel == "cost" and cost_limit is not None:
+                ax.axhline(cost_limit, color="firebrick", ls=":", lw=1)
+            ax.set_title(f"{M.agent_label(agent)}: {label}", fontsize=9)
+            ax.grid(alpha=0.3)
+            if row == len(agents) - 1:
+                ax.set_xlabel(STEPS_LABEL, fontsize=8)
+            if row == 0 and col == 0:
+                ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+PHASE_COLORS = MappingProxyType({
+    "physics": "#4c72b0", "inference": "#dd8452", "buffer": "#937860", "update": "#55a868",
+    "fisher": "#c44e52", "evaluation": "#8172b3", "logging": "#8c8c8c",
+})
+"""One colour per phase of an epoch (:func:`plot_epoch_breakdown`)."""
+
+
+def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axes:
+    """Horizontal stacked bars: seconds of an epoch by phase, one bar per row of ``breakdown``
+    (columns: phases, as :func:`safecl.experiments.benchmarks.benchmark_breakdown` gives them)."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(9, 0.5 * len(breakdown) + 1.5))
+    left = np.zeros(len(breakdown))
+    labels = list(breakdown.index)
+    for phase in breakdown.columns:
+        values = breakdown[phase].to_numpy(dtype=float)
+        ax.barh(labels, values, left=left, color=PHASE_COLORS.get(phase), label=phase)
+        left += values
+    for y, total in enumerate(left):
+        ax.text(total, y, f" {total:.1f} s", va="center", fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("seconds per epoch (20,000 steps; whole-run mean)")
+    ax.set_xlim(0, left.max() * 1.15 if len(left) else 1)
+    ax.legend(loc="lower right", fontsize=8, ncol=2)
+    ax.grid(axis="x", alpha=0.3)
+    return ax

@@ -1,0 +1,63 @@
+"""A run's identity: the config hash names a run, keeps the names of runs cached before a field
+existed, and leaves out what cannot change the run."""
+
+import pytest
+
+from safecl.config import TrainConfig, profile_config
+from safecl.identity import config_hash
+
+
+def test_the_committed_paper_runs_keep_their_names():
+    # the folders of results/paper/study: live anchors (the authors' code) and the working EWC
+    live = profile_config("paper", robot="halfcheetah", algo="ppo-ewc", seed=0, ewc_anchor="live")
+    assert config_hash(live) == "80982914796b"
+    assert config_hash(live.replace(ewc_anchor="frozen", ewc_lambda=5.0)) == "06d819dc6540"
+    # speed and logging settings are not part of the identity
+    assert config_hash(live.replace(compute_backend="plain", processes=2, tensorboard=True)) == "80982914796b"
+
+
+def test_round_trip_and_hash():
+    cfg = profile_config("quick", robot="ant", algo="cpo", seed=3)
+    again = TrainConfig.from_dict(cfg.to_dict())
+    assert again == cfg and config_hash(again) == config_hash(cfg)
+    assert config_hash(cfg.replace(seed=4)) != config_hash(cfg)
+    with pytest.raises(ValueError, match="unknown config field"):
+        TrainConfig.from_dict({"learning_rate": 1})
+
+
+def _hash_without(cfg, *fields):
+    """The hash the config had before ``fields`` existed (config_hash's serialisation)."""
+    import hashlib
+    import json
+
+    left_out = ("compute_backend", "processes", "tensorboard", *fields)
+    values = {k: v for k, v in cfg.to_dict().items() if v is not None and k not in left_out}
+    return hashlib.sha256(json.dumps(values, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:12]
+
+
+def test_ewc_anchor_keeps_the_names_of_runs_cached_before_it_existed():
+    """``frozen`` (the behaviour before the field) and any anchor of an algorithm without EWC
+    hash as the config without the field did; ``live`` EWC runs are new runs."""
+    for algo in ("ppo-ewc", "safe-ewc", "cpo", "ppo"):
+        frozen = profile_config("paper", algo=algo, ewc_anchor="frozen")
+        live = frozen.replace(ewc_anchor="live")
+        assert config_hash(frozen) == _hash_without(frozen, "ewc_anchor", "grad_clip")
+        if algo.endswith("-ewc"):
+            assert config_hash(live) != config_hash(frozen)
+        else:
+            assert config_hash(live) == config_hash(frozen)
+    assert TrainConfig().ewc_anchor == "live"  # the authors' code
+
+
+def test_grad_clip_keeps_the_names_of_runs_cached_before_it_existed():
+    """``per-network`` (the clip before the field) hashes as the config without the field did;
+    ``joint`` names new runs of the gradient-step algorithms and changes nothing for CPO/TRPO."""
+    for algo in ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "cpo", "trpo"):
+        per_network = profile_config("paper", algo=algo)
+        assert per_network.grad_clip == "per-network"
+        without_anchor = () if algo.endswith("-ewc") else ("ewc_anchor",)  # not hashed there
+        assert config_hash(per_network) == _hash_without(per_network, "grad_clip", *without_anchor)
+        joint = per_network.replace(grad_clip="joint")
+        assert (config_hash(joint) == config_hash(per_network)) == (algo in ("cpo", "trpo"))
+    with pytest.raises(ValueError, match="grad_clip"):
+        profile_config("smoke", grad_clip="global")
