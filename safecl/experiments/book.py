@@ -21,61 +21,16 @@ import json
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from safecl.config import PROFILES
 from safecl.experiments import parameters as P
-from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments import working_ewc
-from safecl.experiments.grid import RunSpec, study_specs
+from safecl.experiments.backends import BACKENDS, run_grid, summarize
+from safecl.experiments.chapters import NotebookJob, notebook_jobs, takes
+from safecl.experiments.grid import study_specs
 from safecl.paths import project_root
-from safecl.study import ROBOTS
-
-
-@dataclass(frozen=True)
-class NotebookJob:
-    """One execution of a notebook: source name, output name, extra parameters, runs it reads.
-
-    ``title``, when given, replaces the notebook's first heading in the executed copy (the
-    results notebook runs once per robot and each page needs its own title).
-    """
-
-    source: str
-    output: str
-    parameters: dict = field(default_factory=dict)
-    reads: tuple[RunSpec, ...] = ()
-    title: str | None = None
-    read_globs: tuple[str, ...] = ()
-    """Further input files, as globs relative to the repository root."""
-
-
-def notebook_jobs(profile: str) -> list[NotebookJob]:
-    study = {robot: tuple(study_specs(profile, robots=(robot,))) for robot in ROBOTS}
-    return [
-        NotebookJob("tasks", "tasks"),
-        NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, study["halfcheetah"],
-                    title="Results: HalfCheetah"),
-        NotebookJob("results", "results_ant", {"robot": "ant"}, study["ant"], title="Results: Ant"),
-        NotebookJob("watch", "watch", {}, study["halfcheetah"] + study["ant"],
-                    read_globs=(f"results/{profile}/study/*/*/seed0-*/policies/last.pt",)),
-        NotebookJob("lambda_study", "lambda_study", {}, tuple(working_ewc.lambda_runs(profile))),
-        NotebookJob("working_ewc", "working_ewc", {}, tuple(working_ewc.lambda_runs(profile))
-                    + tuple(s for robot in ROBOTS
-                            for specs in working_ewc.row_specs(profile, robot).values() for s in specs)),
-        NotebookJob("performance", "performance", {}, study["halfcheetah"] + study["ant"],
-                    read_globs=("benchmarks/results/*core.json",
-                                "benchmarks/results/*core-levers.json",
-                                "benchmarks/results/*core-grid-layout*.json",
-                                "results/paper/*/*/*/*/progress.csv",
-                                "results/quick/study/*/*/*/progress.csv")),
-        NotebookJob("validation", "validation",
-                    read_globs=("results/paper/study/*/*/*/progress.csv",
-                                "results/validation-ablations/*/*/*/*/progress.csv",
-                                "results/ablations/ewc_anchor-frozen/paper/*/*/*/*/progress.csv",
-                                "benchmarks/results/*-simulator-parity.json")),
-    ]
 
 
 def _library_fingerprint(root: Path) -> str:
@@ -176,7 +131,7 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
                  P.REFERENCE_DIR: _notebook_path(reference, root) if reference else None,
                  P.TRAIN_MISSING: train,
                  P.MEDIA_DIR: _notebook_path(out_dir / "media" / "videos", root)}
-        parameters: dict[str, Any] = {**{p.name: v for p, v in known.items() if P.takes(job.source, p)},
+        parameters: dict[str, Any] = {**{p.name: v for p, v in known.items() if takes(job.source, p)},
                                       **job.parameters}
         if published is None:
             published = reference is not None

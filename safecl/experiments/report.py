@@ -144,13 +144,6 @@ def seeds_used(runs: dict[str, list[M.Run]]) -> str:
     return "; ".join(f"{M.agent_label(algo)} {seeds(v)}" for algo, v in by_agent.items())
 
 
-def load_lambda_runs(specs: Sequence[RunSpec], results: str | Path,
-                     finished_only: bool = False) -> dict[float, M.Run]:
-    """``{lambda: Run}`` of the lambda study's runs with a log (``finished_only``: finished)."""
-    by_algo = load_runs(specs, results, finished_only)
-    return {run.config["ewc_lambda"]: run for rs in by_algo.values() for run in rs}
-
-
 @dataclass(frozen=True)
 class Scale:
     """The scale a table or figure was made at, for its caption."""

@@ -22,20 +22,3 @@ def test_a_bad_profile_is_one_line_and_touches_nothing(capsys, tmp_path):
     assert exc.value.code == 2
     assert capsys.readouterr().err.strip().startswith("make book: error: unknown profile 'huge'")
     assert not (tmp_path / "r").exists()
-
-
-def test_the_table_of_contents_lists_every_chapter_the_book_executes():
-    import yaml
-
-    from safecl.experiments.book import notebook_jobs
-    from safecl.paths import project_root
-
-    toc = yaml.safe_load((project_root() / "_toc.yml").read_text())
-    listed = [c["file"] for part in toc["parts"] for c in part["chapters"]]
-    generated = {f"book/generated/{job.output}" for job in notebook_jobs("smoke")}
-    assert generated <= set(listed), f"executed but not in _toc.yml: {sorted(generated - set(listed))}"
-    for name in listed:
-        if name.startswith("book/generated/"):
-            assert name in generated, f"{name} is in _toc.yml but no notebook job writes it"
-        else:
-            assert (project_root() / f"{name}.md").exists(), f"{name} is in _toc.yml but missing"

@@ -23,9 +23,8 @@ def test_phase_timings_split_an_epoch():
     assert t.loc["ppo-ewc", "logging + other"] == pytest.approx(5.5 - 1 - 0.5 - 3 - 0.1 - 0.5)
 
 
-def test_lambda_study_specs_use_the_cache_layout(tmp_path):
-    specs = lambda_specs("smoke")
-    assert report.load_lambda_runs(specs, tmp_path) == {}
+def test_a_results_folder_without_runs_loads_none(tmp_path):
+    assert report.load_runs(lambda_specs("smoke"), tmp_path) == {}
     assert report.load_runs(study_specs("smoke"), tmp_path) == {}
 
 
