@@ -22,14 +22,21 @@ book: setup
 
 # The tests that compare with the authors' published logs need a copy: fetched here (pinned,
 # checksummed, cached; a no-op when a copy exists), else those tests are skipped, as said.
+# tests/ runs on one pytest-xdist worker per core (tests/conftest.py keeps each test file on one
+# worker, and every test that starts a Jupyter kernel on the same one); the notebooks then run
+# under nbval in one process, cell after cell (nbval's cells are one kernel's sequence). Both
+# run, and the target fails if either failed.
 test: setup-test
 	@$(PY) -m safecl.cli reference fetch || echo "make test: no copy of the authors' published logs; the tests that compare with them will be skipped"
-	$(PY) -m pytest -q --nbval-lax --nbval-current-env tests notebooks
+	@status=0; \
+	$(PY) -m pytest -q -n auto --dist loadgroup tests || status=1; \
+	$(PY) -m pytest -q --nbval-lax --nbval-current-env notebooks || status=1; \
+	exit $$status
 
 # The fast tier, a few minutes: tests/ without the tests marked slow (pytest -m slow lists them:
 # the notebooks, the book build, killed and resumed processes, grids, compiled runs).
 test-fast: setup-test
-	$(PY) -m pytest -q -m "not slow" tests
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" tests
 
 clean-book:
 	rm -rf _build

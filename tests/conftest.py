@@ -39,3 +39,18 @@ def trained_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("trained") / "run"
     train(cfg, out, progress_bar=False)
     return cfg, out
+
+
+KERNEL_TESTS = ("test_book.py", "test_notebooks.py", "test_book_pipeline.py")
+"""Test files that start Jupyter kernels (papermill, the book build)."""
+
+
+def pytest_collection_modifyitems(config, items):
+    """Groups for pytest-xdist's ``--dist loadgroup`` (``make test`` runs one worker per core
+    over ``tests/``). Each test file stays on one worker, so that its module fixtures are built
+    once; the files that start Jupyter kernels share one worker, since kernels started at once
+    on one machine can draw the same ports and die. (The notebooks run under nbval in a pytest
+    of their own, in one process: their cells are one kernel's sequence.)"""
+    for item in items:
+        path = Path(str(item.path))
+        item.add_marker(pytest.mark.xdist_group("kernels" if path.name in KERNEL_TESTS else str(path)))
