@@ -28,6 +28,7 @@ html:
   use_issues_button: false
   use_edit_page_button: false
   home_page_in_navbar: true
+  favicon: book/_static/favicon.svg
 
 parse:
   myst_enable_extensions:

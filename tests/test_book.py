@@ -255,8 +255,7 @@ def test_every_page_shows_what_it_captions_fits_its_column_and_logs_no_error(bui
     for page in pages:
         browser.get(urljoin(server, page))
         uncaptioned, wide, _ = browser.execute_script(PAGE_CHECKS)
-        errors = [e["message"] for e in browser.get_log("browser") if e["level"] == "SEVERE"
-                  and "favicon.ico" not in e["message"]]  # the browser's own request, not the page's
+        errors = [e["message"] for e in browser.get_log("browser") if e["level"] == "SEVERE"]
         problems += [f"{page}: caption without its figure: {c}" for c in uncaptioned]
         problems += [f"{page}: wider than the column: {w}" for w in wide]
         problems += [f"{page}: console error: {e[:160]}" for e in errors]
