@@ -76,6 +76,23 @@ def benchmark_summary(doc: dict) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index(["run", "version"])
 
 
+def pass_counts(doc: dict) -> dict[str, tuple[float, float]]:
+    """The range over the file's PPO-based runs (both sides) of the mean PPO passes per epoch:
+    ``"measured"`` in the benchmark's first epochs, ``"run"`` over a whole run (the authors'
+    logged ``Train/StopIter``), which the estimates use; empty when the file holds neither."""
+    from safecl.algorithms import uses_trust_region
+
+    rows = [r for side in ("before", "after") for by_algo in doc.get(side, {}).values()
+            for algo, r in by_algo.items() if not uses_trust_region(algo)
+            and all(isinstance(r.get(k), (int, float)) and math.isfinite(r[k])
+                    for k in ("passes_mean_measured", "passes_mean_run"))]
+    if not rows:
+        return {}
+    measured = [r["passes_mean_measured"] for r in rows]
+    run = [r["passes_mean_run"] for r in rows]
+    return {"measured": (min(measured), max(measured)), "run": (min(run), max(run))}
+
+
 def benchmark_breakdown(doc: dict) -> pd.DataFrame:
     """Seconds of the estimated run's mean epoch by phase, one row per robot, algorithm and side
     (``breakdown_s_per_epoch``; physics, inference, buffer, update, Fisher, evaluation, logging)."""
