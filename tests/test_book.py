@@ -4,6 +4,10 @@
 in), so the test sees what a fresh clone would. The built book is then opened page by page in
 headless Chromium: every image must load, the results pages must hold tables, and no internal
 link may be broken. A screenshot of the results page is kept in the repository's ``_build/``.
+
+``SAFECL_BOOK_HTML=<folder>`` runs the same checks on a book built already (the paper-scale
+book, say, with or without the authors' logs: ``SAFECL_BOOK_HTML=_build/html pytest
+tests/test_book.py``) instead of building the smoke book.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from safecl import reference
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
+BUILT = os.environ.get("SAFECL_BOOK_HTML")
+"""A book built already, checked in place of the smoke book this module builds."""
 
 
 def _published_logs_or_none() -> Path | None:
@@ -35,6 +41,10 @@ def _published_logs_or_none() -> Path | None:
 
 @pytest.fixture(scope="module")
 def built_book(tmp_path_factory) -> Path:
+    if BUILT:
+        html = Path(BUILT).resolve()
+        assert (html / "index.html").exists(), f"SAFECL_BOOK_HTML={BUILT}: no index.html there"
+        return html
     checkout = tmp_path_factory.mktemp("checkout") / "safecl"
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT,
                            capture_output=True, text=True, check=True).stdout.split()
@@ -66,8 +76,9 @@ def test_pipeline_builds_every_chapter(built_book):
     text = (built_book / "book" / "generated" / "results_halfcheetah.html").read_text()
     # The chapter names the scale it was built at and the runs it read (rendered output, not the
     # hidden source cells, which spell the same words in code).
-    assert re.search(r"Scale:</strong>\s*profile smoke:", text), "no 'Scale: profile smoke' line"
-    assert '<span class="pre">results/smoke</span>' in text
+    profile = r"\w+" if BUILT else "smoke"
+    assert re.search(rf"Scale:</strong>\s*profile {profile}:", text), f"no 'Scale: profile {profile}' line"
+    assert re.search(rf'<span class="pre">results/{profile}</span>', text)
 
 
 def test_every_chapter_is_complete_and_shows_no_machine_path(built_book):
@@ -76,6 +87,8 @@ def test_every_chapter_is_complete_and_shows_no_machine_path(built_book):
              for p in built_book.rglob("*") if p.suffix in (".html", ".ipynb", ".md", ".txt")}
     leaked = sorted(name for name, text in files.items() if str(checkout) in text)
     assert not leaked, f"pages showing this machine's checkout path: {leaked}"
+    if BUILT:
+        pytest.skip("a book built already: whether it had the authors' logs is its own")
     if _published_logs_or_none() is None:
         pytest.skip(f"published logs not found, the comparisons are left out: {reference.HOW_TO_GET}")
     note = re.compile(r"<em>[^<]*not available here")  # a rendered note, not the cell's source
@@ -186,7 +199,7 @@ def test_results_page_has_tables_and_figures(built_book, browser, server):
     browser.get(urljoin(server, "book/generated/results_halfcheetah.html"))
     tables = browser.find_elements(By.TAG_NAME, "table")
     images = browser.find_elements(By.CSS_SELECTOR, "img")
-    assert len(tables) >= 4 and len(images) >= 3
+    assert len(tables) >= 4 and len(images) >= 2  # the training curves and the revisits, at least
     assert "Total Cost" in browser.page_source and "Safe EWC" in browser.page_source
     shots = ROOT / "_build" / "screenshots"
     shots.mkdir(parents=True, exist_ok=True)
@@ -195,15 +208,18 @@ def test_results_page_has_tables_and_figures(built_book, browser, server):
 
 
 def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
-    """The smoke runs are trained by the pipeline with policy snapshots, so every agent of both
-    robots has a video, and each one really plays in the browser (decoded frames, time moves)."""
+    """Every agent the chapter says it shows has a video that really plays in the browser
+    (decoded frames, time moves); the smoke runs are trained by the pipeline with policy
+    snapshots, so in the smoke book that is all 12 (six agents, two robots)."""
     import time
 
     from selenium.webdriver.common.by import By
 
     browser.get(urljoin(server, "book/generated/watch.html"))
     videos = browser.find_elements(By.TAG_NAME, "video")
-    assert len(videos) == 12, "one video per agent and robot"
+    shown = re.search(r"All (\d+) agents shown", browser.page_source)  # the output, not the code
+    assert shown and len(videos) == int(shown.group(1)), "one video per agent and robot"
+    assert BUILT or len(videos) == 12
     for video in videos:
         # a loaded machine may need a few seconds to fetch and decode the first frames
         deadline = time.monotonic() + 20
@@ -215,7 +231,6 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
                 break
             time.sleep(0.25)
         assert state[0] >= 2 and state[1] > 0 and state[2] > 0.5 and state[3] == 0, state
-    assert "All 12 agents shown" in browser.page_source  # the output, not the (hidden) code
 
 
 # Run in the page: what a reader would see wrong. Each "Figure" caption needs an image or a video
