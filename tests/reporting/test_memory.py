@@ -47,9 +47,13 @@ def test_descendants_include_a_child_process():
 def test_the_peaks_include_a_childs_memory():
     child = _start_holder()
     try:
+        # this process's own memory moves a little while the suite runs: take the smaller of
+        # its readings just before and just after the sample
+        before = _status_kb(os.getpid(), "VmRSS"), _pss_kb(os.getpid())
         with MemorySampler(interval=0.02) as sampler:  # entering takes a first sample
             pass
-        own_rss_kb, own_pss_kb = _status_kb(os.getpid(), "VmRSS"), _pss_kb(os.getpid())
+        after = _status_kb(os.getpid(), "VmRSS"), _pss_kb(os.getpid())
+        own_rss_kb, own_pss_kb = min(before[0], after[0]), min(before[1], after[1])
     finally:
         _stop(child)
     child_kb = (CHILD_MB - 50) * 1024  # the child's block, less a margin
