@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from safecl.algorithms import uses_trust_region
 from safecl.paths import project_root
 
 BENCHMARK_VERSIONS = {"before": "plain", "after": "fast"}
@@ -80,8 +81,6 @@ def pass_counts(doc: dict) -> dict[str, tuple[float, float]]:
     """The range over the file's PPO-based runs (both sides) of the mean PPO passes per epoch:
     ``"measured"`` in the benchmark's first epochs, ``"run"`` over a whole run (the authors'
     logged ``Train/StopIter``), which the estimates use; empty when the file holds neither."""
-    from safecl.algorithms import uses_trust_region
-
     rows = [r for side in ("before", "after") for by_algo in doc.get(side, {}).values()
             for algo, r in by_algo.items() if not uses_trust_region(algo)
             and all(isinstance(r.get(k), (int, float)) and math.isfinite(r[k])

@@ -4,7 +4,6 @@ problem and the file (exit status 2, traceback only with --debug), clean stops o
 from __future__ import annotations
 
 import errno
-import json
 import os
 import signal
 import subprocess
@@ -170,17 +169,24 @@ def test_bench_json_to_an_unwritable_path_fails_before_the_benchmark(tmp_path, c
 # --- signals ------------------------------------------------------------------------------------
 
 
+def _train_until(tmp_path, extra, rows, stdout=subprocess.PIPE):
+    """Start `safecl train` on ``tmp_path/r`` in the background and wait (at most 120 s) until its
+    log holds ``rows`` lines: (command, environment, process, log)."""
+    cmd = [sys.executable, "-m", "safecl.cli", "train", *SMALL, *extra, "--out", str(tmp_path / "r")]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(cmd, stdout=stdout, stderr=subprocess.PIPE, text=True, env=env)
+    log = tmp_path / "r" / "progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= rows):
+        time.sleep(0.05)
+    return cmd, env, proc, log
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_checkpoints_at_the_next_epoch_and_resume_matches(tmp_path, sig):
     extra = ["--set", "steps_per_task=2400", "--set", "checkpoint_every=100"]
-    cmd = [sys.executable, "-m", "safecl.cli", "train", *SMALL, *extra, "--out", str(tmp_path / "r")]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    log = tmp_path / "r" / "progress.csv"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= 3):
-        time.sleep(0.05)
+    cmd, env, proc, log = _train_until(tmp_path, extra, rows=3)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig, err
@@ -203,14 +209,8 @@ def test_two_writers_on_one_run_the_second_is_refused(tmp_path):
     The first run is far longer than the test needs (it must still hold the lock when the second
     command has imported torch, however fast the machine), so the test stops it with SIGTERM and
     checks that its log is intact."""
-    extra = ["--set", "steps_per_task=400000"]
-    cmd = [sys.executable, "-m", "safecl.cli", "train", *SMALL, *extra, "--out", str(tmp_path / "r")]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
-    log = tmp_path / "r" / "progress.csv"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= 2):
-        time.sleep(0.05)
+    cmd, env, first, log = _train_until(tmp_path, ["--set", "steps_per_task=400000"], rows=2,
+                                        stdout=subprocess.DEVNULL)
     try:
         for flag in ("--resume", "--overwrite"):
             second = subprocess.run([*cmd, flag], env=env, capture_output=True, text=True, timeout=120)
