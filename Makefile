@@ -29,14 +29,14 @@ book: setup
 test: setup-test
 	@$(PY) -m safecl.cli reference fetch || echo "make test: no copy of the authors' published logs; the tests that compare with them will be skipped"
 	@status=0; \
-	$(PY) -m pytest -q -n auto --dist loadgroup tests || status=1; \
+	$(PY) -m pytest -q -n auto --dist loadgroup --no-loadscope-reorder tests || status=1; \
 	$(PY) -m pytest -q --nbval-lax --nbval-current-env notebooks || status=1; \
 	exit $$status
 
 # The fast tier, a few minutes: tests/ without the tests marked slow (pytest -m slow lists them:
 # the notebooks, the book build, killed and resumed processes, grids, compiled runs).
 test-fast: setup-test
-	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" tests
+	$(PY) -m pytest -q -n auto --dist loadgroup --no-loadscope-reorder -m "not slow" tests
 
 clean-book:
 	rm -rf _build

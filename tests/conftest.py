@@ -8,6 +8,11 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One xdist worker per core: each computes on one thread, as every training run does
+    # (``TrainConfig.torch_threads``); two threads each on a full machine spin and wait.
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 
 @pytest.fixture(scope="session")
@@ -44,13 +49,34 @@ def trained_run(tmp_path_factory):
 KERNEL_TESTS = ("test_book.py", "test_notebooks.py", "test_book_pipeline.py")
 """Test files that start Jupyter kernels (papermill, the book build)."""
 
+KERNEL_GROUP = "kernels"
 
+
+def _group(item) -> str:
+    path = Path(str(item.path))
+    return KERNEL_GROUP if path.name in KERNEL_TESTS else str(path)
+
+
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Groups for pytest-xdist's ``--dist loadgroup`` (``make test`` runs one worker per core
-    over ``tests/``). Each test file stays on one worker, so that its module fixtures are built
-    once; the files that start Jupyter kernels share one worker, since kernels started at once
-    on one machine can draw the same ports and die. (The notebooks run under nbval in a pytest
-    of their own, in one process: their cells are one kernel's sequence.)"""
+    over ``tests/``, with ``--no-loadscope-reorder``). Each test file stays on one worker, so
+    that its module fixtures are built once (the smoke book, the compiled graphs' cache); the
+    files that start Jupyter kernels share one worker, since kernels started at once on one
+    machine can draw the same ports and die. (The notebooks run under nbval in a pytest of their
+    own, in one process: their cells are one kernel's sequence.)
+
+    ``tryfirst``: xdist reads the groups in its own hook, so they must be set before it runs.
+    The groups are handed out in the order of ``items``, so the longest come first: the kernel
+    group (the smoke book build), then the files holding slow tests, then the rest; otherwise
+    the book build, handed out last, would finish alone.
+    """
     for item in items:
-        path = Path(str(item.path))
-        item.add_marker(pytest.mark.xdist_group("kernels" if path.name in KERNEL_TESTS else str(path)))
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
+    slow_files = {_group(item) for item in items if item.get_closest_marker("slow")}
+
+    def rank(item) -> int:
+        group = _group(item)
+        return 0 if group == KERNEL_GROUP else 1 if group in slow_files else 2
+
+    items.sort(key=rank)  # stable: the order within each rank, and within each file, is kept

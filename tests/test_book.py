@@ -3,7 +3,8 @@
 ``make book PROFILE=smoke`` runs in a copy of the committed tree (the project's .venv is linked
 in), so the test sees what a fresh clone would. The built book is then opened page by page in
 headless Chromium: every image must load, the results pages must hold tables, and no internal
-link may be broken. A screenshot of the results page is kept in the repository's ``_build/``.
+link may be broken. A screenshot of the results page is kept in the repository's ``_build/``,
+with the build's own log (``_build/smoke-book.log``: how long each step took).
 
 ``SAFECL_BOOK_HTML=<folder>`` runs the same checks on a book built already (the paper-scale
 book, say, with or without the authors' logs: ``SAFECL_BOOK_HTML=_build/html pytest
@@ -27,7 +28,7 @@ import pytest
 from safecl import reference
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]  # the build: minutes, more when loaded
 BUILT = os.environ.get("SAFECL_BOOK_HTML")
 """A book built already, checked in place of the smoke book this module builds."""
 
@@ -61,10 +62,24 @@ def built_book(tmp_path_factory) -> Path:
         env[reference.ENV_MIRROR] = str(logs)
     result = subprocess.run(["make", "book", "PROFILE=smoke"], cwd=checkout, capture_output=True,
                             text=True, timeout=1500, stdin=subprocess.DEVNULL, env=env)
+    (ROOT / "_build").mkdir(exist_ok=True)
+    (ROOT / "_build" / "smoke-book.log").write_text(result.stdout + result.stderr)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     index = checkout / "_build" / "html" / "index.html"
     assert index.exists() and str(index) in result.stdout
+    _seed_smoke_cache(checkout / "results" / "smoke", ROOT / "results" / "smoke")
     return checkout / "_build" / "html"
+
+
+def _seed_smoke_cache(trained: Path, cache: Path) -> None:
+    """Copy the smoke runs the build trained into the repository's own smoke results (a cache
+    keyed by each config's hash, ignored by git) where a run is missing there, so the notebooks'
+    nbval pass, which reads that folder next, does not train the same runs again."""
+    for status in trained.rglob("status.json"):
+        run = status.parent
+        target = cache / run.relative_to(trained)
+        if not target.exists():
+            shutil.copytree(run, target, ignore=shutil.ignore_patterns(".lock", "*.lock"))
 
 
 def test_pipeline_builds_every_chapter(built_book):
