@@ -23,9 +23,9 @@ book: setup
 # The tests that compare with the authors' published logs need a copy: fetched here (pinned,
 # checksummed, cached; a no-op when a copy exists), else those tests are skipped, as said.
 # tests/ runs on one pytest-xdist worker per core (tests/conftest.py keeps each test file on one
-# worker, and every test that starts a Jupyter kernel on the same one); the notebooks then run
-# under nbval in one process, cell after cell (nbval's cells are one kernel's sequence). Both
-# run, and the target fails if either failed.
+# worker, every test that starts a Jupyter kernel on the same one, and the longest first, which
+# --no-loadscope-reorder keeps); the notebooks then run under nbval in one process, cell after
+# cell (nbval's cells are one kernel's sequence). Both run, and the target fails if either failed.
 test: setup-test
 	@$(PY) -m safecl.cli reference fetch || echo "make test: no copy of the authors' published logs; the tests that compare with them will be skipped"
 	@status=0; \
