@@ -279,7 +279,8 @@ def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "
                      reps: int = 10_000, seed: int = 0) -> pd.DataFrame:
     """Per (metric, task): mean of ``a`` minus mean of ``b`` over their seeds, with a 95%
     percentile bootstrap interval (each side's seeds resampled independently); ``same`` when the
-    interval holds 0, i.e. the two agents cannot be told apart on that cell."""
+    interval holds 0, i.e. the two agents cannot be told apart on that cell
+    (:func:`mean_difference`)."""
     from safecl.experiments.findings import METRIC_NAMES
     from safecl.study import TASKS
 
@@ -294,10 +295,42 @@ def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "
             x, y = x[np.isfinite(x)], y[np.isfinite(y)]
             if not len(x) or not len(y):
                 continue
-            boot = (x[rng.integers(0, len(x), (reps, len(x)))].mean(axis=1)
-                    - y[rng.integers(0, len(y), (reps, len(y)))].mean(axis=1))
-            low, high = np.percentile(boot, [2.5, 97.5])
-            rows.append({"metric": name, "task": task, "difference": float(x.mean() - y.mean()),
-                         "ci_low": float(low), "ci_high": float(high),
-                         "same": bool(low <= 0 <= high), "seeds": f"{len(x)}/{len(y)}"})
+            difference, low, high, same = mean_difference(x, y, rng, reps)
+            rows.append({"metric": name, "task": task, "difference": difference,
+                         "ci_low": low, "ci_high": high, "same": same, "seeds": f"{len(x)}/{len(y)}"})
     return pd.DataFrame(rows)
+
+
+def mean_difference(x: np.ndarray, y: np.ndarray, rng: np.random.Generator,
+                    reps: int = 10_000) -> tuple[float, float, float, bool]:
+    """``mean(x) - mean(y)``, its 95% percentile bootstrap interval (each side resampled on its
+    own) and whether the interval holds 0 (the two cannot be told apart). With fewer than two
+    values on a side there is no interval (NaN), and nothing can be told apart."""
+    difference = float(np.mean(x) - np.mean(y))
+    if len(x) < 2 or len(y) < 2:
+        return difference, float("nan"), float("nan"), True
+    boot = (x[rng.integers(0, len(x), (reps, len(x)))].mean(axis=1)
+            - y[rng.integers(0, len(y), (reps, len(y)))].mean(axis=1))
+    low, high = np.percentile(boot, [2.5, 97.5])
+    return difference, float(low), float(high), bool(low <= 0 <= high)
+
+
+def differences_in_words(cells: pd.DataFrame) -> str:
+    """:func:`cell_differences` as one clause per metric: the tasks on which the first agent is
+    higher, and lower, than the second (the cells whose interval excludes 0), each with the
+    difference of the means; the cells that cannot be told apart are not named."""
+    clauses = []
+    for metric, group in cells.groupby("metric", sort=False):
+        told = group[~group["same"]]
+        sides = []
+        for word, side in (("higher", told[told["difference"] > 0]), ("lower", told[told["difference"] < 0])):
+            if len(side):
+                sides.append(f"{word} on " + ", ".join(f"{r.task} ({r.difference:+.0f})" for r in side.itertuples()))
+        clauses.append(f"{metric} " + (" and ".join(sides) if sides else "not told apart on any task"))
+    return "; ".join(clauses)
+
+
+def seed_counts(cells: pd.DataFrame) -> str:
+    """The seeds behind :func:`cell_differences` of working against authors' EWC, in words."""
+    working, authors = cells["seeds"].iloc[0].split("/")
+    return f"{working} seeds with the working EWC, {authors} with the authors'"

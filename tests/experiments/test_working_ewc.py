@@ -134,3 +134,29 @@ def test_final_returns_average_the_last_epochs_and_skip_unfinished_runs():
     means = W.seed_mean_runs(runs)
     assert list(means[1.0].progress["Eval/nominal/EpRet"])[-1] == 200.0
     assert len(means[5.0].progress) == 9
+
+
+def test_differences_in_words_name_only_the_cells_told_apart():
+    cells = pd.DataFrame([
+        {"metric": "Total Cost", "task": "nominal", "difference": -150.4, "same": False},
+        {"metric": "Total Cost", "task": "back", "difference": 12.0, "same": True},
+        {"metric": "Forget %", "task": "nominal", "difference": -17.1, "same": False},
+        {"metric": "Forget %", "task": "front", "difference": 435.7, "same": False},
+        {"metric": "Final Reward", "task": "back", "difference": 3.0, "same": True},
+    ])
+    assert W.differences_in_words(cells) == (
+        "Total Cost lower on nominal (-150); Forget % higher on front (+436) and lower on nominal (-17); "
+        "Final Reward not told apart on any task")
+
+
+def test_mean_difference_and_its_interval_by_hand():
+    rng = np.random.default_rng(0)
+    # every resample of a constant side is that constant: the interval is the point 1
+    assert W.mean_difference(np.array([1.0, 1.0, 1.0]), np.zeros(3), rng) == (1.0, 1.0, 1.0, False)
+    # {0, 2} resampled: means 0, 1, 2 -> an interval from -1 to 1 around the difference 0
+    difference, low, high, same = W.mean_difference(np.array([0.0, 2.0]), np.array([1.0, 1.0]), rng)
+    assert (difference, low, high, same) == (0.0, -1.0, 1.0, True)
+    # one seed on a side: no interval, and nothing told apart
+    difference, low, high, same = W.mean_difference(np.array([5.0]), np.array([1.0, 2.0]), rng)
+    assert difference == 3.5 and np.isnan(low) and np.isnan(high) and same
+    assert W.seed_counts(pd.DataFrame({"seeds": ["5/4"]})) == "5 seeds with the working EWC, 4 with the authors'"
