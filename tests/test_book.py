@@ -1,7 +1,11 @@
 """The book pipeline on a clean checkout, and a real-browser check of the built HTML book.
 
 ``make book PROFILE=smoke`` runs in a copy of the committed tree (the project's .venv is linked
-in), so the test sees what a fresh clone would. The built book is then opened page by page in
+in), so the test sees what a fresh clone would, with one exception: the finished runs of the
+repository's smoke cache (``results/smoke``, ignored by git and keyed by each config's hash) are
+copied in, and the runs the build trains are copied back, so that the build and the notebooks'
+nbval pass train each smoke run once per machine. A clean clone (CI's) has no cache: there the
+build trains every run, as a user's first ``make book PROFILE=smoke`` does. The built book is then opened page by page in
 headless Chromium: every image must load, the results pages must hold tables, and no internal
 link may be broken. A screenshot of the results page is kept in the repository's ``_build/``,
 with the build's own log (``_build/smoke-book.log``: how long each step took).
@@ -55,6 +59,7 @@ def built_book(tmp_path_factory) -> Path:
             shutil.copy2(ROOT / name, checkout / name)
     (checkout / ".venv").symlink_to(ROOT / ".venv")
     (checkout / "results" / "smoke").mkdir(parents=True, exist_ok=True)
+    _copy_finished_runs(ROOT / "results" / "smoke", checkout / "results" / "smoke")
     env = dict(os.environ)
     logs = _published_logs_or_none()
     if logs is not None:
@@ -67,19 +72,22 @@ def built_book(tmp_path_factory) -> Path:
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     index = checkout / "_build" / "html" / "index.html"
     assert index.exists() and str(index) in result.stdout
-    _seed_smoke_cache(checkout / "results" / "smoke", ROOT / "results" / "smoke")
+    _copy_finished_runs(checkout / "results" / "smoke", ROOT / "results" / "smoke")
     return checkout / "_build" / "html"
 
 
-def _seed_smoke_cache(trained: Path, cache: Path) -> None:
-    """Copy the smoke runs the build trained into the repository's own smoke results (a cache
-    keyed by each config's hash, ignored by git) where a run is missing there, so the notebooks'
-    nbval pass, which reads that folder next, does not train the same runs again."""
-    for status in trained.rglob("status.json"):
+def _copy_finished_runs(source: Path, target: Path) -> None:
+    """Copy each finished run folder of ``source`` to the same place under ``target`` where
+    ``target`` has no such folder (the smoke cache, in and out of the build's checkout)."""
+    from safecl.runfolder import run_status
+
+    if not source.is_dir():
+        return
+    for status in source.rglob("status.json"):
         run = status.parent
-        target = cache / run.relative_to(trained)
-        if not target.exists():
-            shutil.copytree(run, target, ignore=shutil.ignore_patterns(".lock", "*.lock"))
+        copy = target / run.relative_to(source)
+        if run_status(run)["state"] == "finished" and not copy.exists():
+            shutil.copytree(run, copy, ignore=shutil.ignore_patterns(".lock", ".grid.lock"))
 
 
 def test_pipeline_builds_every_chapter(built_book):
