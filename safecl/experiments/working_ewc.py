@@ -333,4 +333,4 @@ def differences_in_words(cells: pd.DataFrame) -> str:
 def seed_counts(cells: pd.DataFrame) -> str:
     """The seeds behind :func:`cell_differences` of working against authors' EWC, in words."""
     working, authors = cells["seeds"].iloc[0].split("/")
-    return f"{working} seeds with the working EWC, {authors} with the authors'"
+    return f"{working} seed{'s' * (working != '1')} with the working EWC, {authors} with the authors'"

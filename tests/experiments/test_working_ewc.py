@@ -160,3 +160,4 @@ def test_mean_difference_and_its_interval_by_hand():
     difference, low, high, same = W.mean_difference(np.array([5.0]), np.array([1.0, 2.0]), rng)
     assert difference == 3.5 and np.isnan(low) and np.isnan(high) and same
     assert W.seed_counts(pd.DataFrame({"seeds": ["5/4"]})) == "5 seeds with the working EWC, 4 with the authors'"
+    assert W.seed_counts(pd.DataFrame({"seeds": ["1/5"]})) == "1 seed with the working EWC, 5 with the authors'"
