@@ -57,7 +57,6 @@ def _group(item) -> str:
     return KERNEL_GROUP if path.name in KERNEL_TESTS else str(path)
 
 
-@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Groups for pytest-xdist's ``--dist loadgroup`` (``make test`` runs one worker per core
     over ``tests/``, with ``--no-loadscope-reorder``). Each test file stays on one worker, so
@@ -66,17 +65,17 @@ def pytest_collection_modifyitems(config, items):
     machine can draw the same ports and die. (The notebooks run under nbval in a pytest of their
     own, in one process: their cells are one kernel's sequence.)
 
-    ``tryfirst``: xdist reads the groups in its own hook, so they must be set before it runs.
     The groups are handed out in the order of ``items``, so the longest come first: the kernel
     group (the smoke book build), then the files holding slow tests, then the rest; otherwise
     the book build, handed out last, would finish alone.
     """
+    groups = {item.nodeid: _group(item) for item in items}
     for item in items:
-        item.add_marker(pytest.mark.xdist_group(_group(item)))
-    slow_files = {_group(item) for item in items if item.get_closest_marker("slow")}
+        item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
+    slow_files = {groups[item.nodeid] for item in items if item.get_closest_marker("slow")}
 
     def rank(item) -> int:
-        group = _group(item)
+        group = groups[item.nodeid]
         return 0 if group == KERNEL_GROUP else 1 if group in slow_files else 2
 
     items.sort(key=rank)  # stable: the order within each rank, and within each file, is kept

@@ -5,8 +5,8 @@ in), so the test sees what a fresh clone would, with one exception: the finished
 repository's smoke cache (``results/smoke``, ignored by git and keyed by each config's hash) are
 copied in, and the runs the build trains are copied back, so that the build and the notebooks'
 nbval pass train each smoke run once per machine. A clean clone (CI's) has no cache: there the
-build trains every run, as a user's first ``make book PROFILE=smoke`` does. The built book is then opened page by page in
-headless Chromium: every image must load, the results pages must hold tables, and no internal
+build trains every run, as a user's first ``make book PROFILE=smoke`` does. The built book is
+then opened page by page in headless Chromium: every image must load, the results pages must hold tables, and no internal
 link may be broken. A screenshot of the results page is kept in the repository's ``_build/``,
 with the build's own log (``_build/smoke-book.log``: how long each step took).
 
