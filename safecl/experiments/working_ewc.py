@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
+from safecl.algorithms import ALGORITHMS
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 from safecl.study import PAPER_LAMBDAS, ROBOTS
 
@@ -204,6 +205,13 @@ def seed_mean_runs(runs: Sequence[M.Run]) -> dict[float, M.Run]:
 # ---------------------------------------------------------------------------------------------
 
 AUTHORS_EWC, WORKING_EWC = "authors' EWC", "working EWC"
+
+
+def _greyed(colour: str, weight: float = 0.55) -> str:
+    """``colour`` (``#rrggbb``) mixed with mid grey, ``weight`` of the grey."""
+    channels = (int(colour[i:i + 2], 16) for i in (1, 3, 5))
+    return "#" + "".join(f"{round((1 - weight) * c + weight * 0x80):02x}" for c in channels)
+
 ROWS: tuple[tuple[str, str, bool], ...] = (
     ("CPO", "cpo", False),
     (f"PPO+EWC, {AUTHORS_EWC}", "ppo-ewc", False),
@@ -217,6 +225,11 @@ ROWS: tuple[tuple[str, str, bool], ...] = (
 """The chapter's rows: (label, algorithm, from this study) in table order. The rows not from this
 study are the paper study's runs (CPO, and the EWC agents with the authors' live anchors)."""
 ROWS_LABELS: tuple[str, ...] = tuple(label for label, _, _ in ROWS)
+ROW_COLOURS: dict[str, str] = {
+    label: ALGORITHMS[algo].colour if not label.endswith(AUTHORS_EWC) else _greyed(ALGORITHMS[algo].colour)
+    for label, algo, _ in ROWS}
+"""Each row's colour in the chapter's figures: its algorithm's, greyed for the authors' EWC so
+that one algorithm's two EWC rows can be told apart."""
 NEW_ROWS: tuple[str, ...] = tuple(label for label, _, new in ROWS if new)
 """The rows this study trains."""
 
@@ -334,3 +347,20 @@ def seed_counts(cells: pd.DataFrame) -> str:
     """The seeds behind :func:`cell_differences` of working against authors' EWC, in words."""
     working, authors = cells["seeds"].iloc[0].split("/")
     return f"{working} seed{'s' * (working != '1')} with the working EWC, {authors} with the authors'"
+
+
+def plasticity_in_words(table: pd.DataFrame, agent: str, max_passes: int) -> str | None:
+    """The :func:`safecl.metrics.plasticity_table` rows of ``agent`` with the working EWC and with
+    the authors' in one sentence: the policy std at the first anchor and at the end, the update KL
+    and PPO's passes after the first task; None unless both rows are there."""
+    by = table.set_index("agent")
+    working, authors = f"{agent}, {WORKING_EWC}", f"{agent}, {AUTHORS_EWC}"
+    if working not in by.index or authors not in by.index:
+        return None
+    w, a = by.loc[working], by.loc[authors]
+    return (f"with the working EWC, {agent}'s policy std is {w.std_first_anchor:.2f} when the first anchor "
+            f"is set and {w.std_end:.2f} at the end (with the authors' EWC {a.std_first_anchor:.2f} and "
+            f"{a.std_end:.2f}); after its first task an update moves the policy by a mean KL of "
+            f"{w.kl_after:.4f} (authors' {a.kl_after:.4f}), and PPO makes {w.passes_after:.1f} of its "
+            f"at most {max_passes} passes an epoch (authors' {a.passes_after:.1f}): the KL early stop "
+            f"{'seldom' if w.passes_after > 0.9 * max_passes else 'still'} ends them")

@@ -17,7 +17,9 @@ reads the same whichever module holds ``xxx``:
 - :mod:`~safecl.metrics.tables`: the paper's tables in Markdown, HTML, LaTeX and text;
 - :mod:`~safecl.metrics.comparison`: this reproduction next to the paper's printed numbers;
 - :mod:`~safecl.metrics.curves` and :mod:`~safecl.metrics.lambda_study`: the numbers behind
-  the figures (curves over seeds, returns at the end of each visit, the lambda study's finals).
+  the figures (curves over seeds, returns at the end of each visit, the lambda study's finals);
+- :mod:`~safecl.metrics.plasticity`: how much an actor still moves after its first task (the
+  policy std and the update KL, where a working EWC penalty holds it).
 
 The log's column names live in :mod:`safecl.columns` (``from safecl import columns as C``).
 """
@@ -51,6 +53,7 @@ from safecl.metrics.per_task import (
     task_metrics,
     task_readings,
 )
+from safecl.metrics.plasticity import PLASTICITY_COLUMNS, plasticity, plasticity_table
 from safecl.metrics.published import (
     load_published_lambda_runs,
     load_published_runs,
@@ -109,4 +112,6 @@ __all__ = [
     # numbers behind the figures
     "eval_series", "lambda_final_returns", "nominal_revisit_returns", "resolve_schedule",
     "run_steps", "smoothed", "sorted_lambda_runs", "stack_runs",
+    # plasticity
+    "PLASTICITY_COLUMNS", "plasticity", "plasticity_table",
 ]

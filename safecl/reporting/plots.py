@@ -105,6 +105,7 @@ def plot_training_curves(
     legend: bool = True,
     title: str | None = None,
     reference: Mapping[str, Sequence[Any]] | None = None,
+    colors: Mapping[str, str] | None = None,
 ) -> Axes:
     """Return (``metric="return"``), cost (``"cost"``) or length (``"length"``) over steps.
 
@@ -125,6 +126,9 @@ def plot_training_curves(
     per agent its mean as a dashed line and its ± 1 std as a light band, in the agent's colour,
     from the column that holds the same quantity in their logs (:data:`~safecl.metrics.AUTHORS_COLUMN`:
     plot ours as ``Metrics/EpRetSafePO`` to compare like with like).
+
+    ``colors`` gives an agent of ``runs_by_agent`` a colour other than its :func:`agent_color`
+    (e.g. two rows of one algorithm, told apart by a setting).
     """
     named = {"return": C.RETURN, "cost": C.COST, "length": C.EP_LEN}
     if metric not in named and "/" not in str(metric):
@@ -158,7 +162,7 @@ def plot_training_curves(
             keep = np.isfinite(Y).all(axis=0)
             x, Y = x[keep], Y[:, keep]
         mean, std = Y.mean(axis=0), Y.std(axis=0)
-        color = agent_color(agent)
+        color = (colors or {}).get(agent) or agent_color(agent)
         label = f"{M.agent_label(agent)} (n={len(runs)})"
         (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.4, label=label, zorder=2,
                           marker="o" if sparse else None, ms=3)

@@ -161,3 +161,30 @@ def test_mean_difference_and_its_interval_by_hand():
     assert difference == 3.5 and np.isnan(low) and np.isnan(high) and same
     assert W.seed_counts(pd.DataFrame({"seeds": ["5/4"]})) == "5 seeds with the working EWC, 4 with the authors'"
     assert W.seed_counts(pd.DataFrame({"seeds": ["1/5"]})) == "1 seed with the working EWC, 5 with the authors'"
+
+
+def test_plasticity_in_words_puts_the_working_ewc_beside_the_authors():
+    table = pd.DataFrame([
+        {"agent": f"PPO+EWC, {W.AUTHORS_EWC}", "std_first_anchor": 0.47, "std_end": 0.12,
+         "kl_first_visit": 0.02, "kl_after": 0.0238, "passes_after": 9.25, "seeds": 5},
+        {"agent": f"PPO+EWC, {W.WORKING_EWC}", "std_first_anchor": 0.474, "std_end": 0.473,
+         "kl_first_visit": 0.02, "kl_after": 0.0077, "passes_after": 38.77, "seeds": 5},
+    ])
+    assert W.plasticity_in_words(table, "PPO+EWC", 40) == (
+        "with the working EWC, PPO+EWC's policy std is 0.47 when the first anchor is set and 0.47 at "
+        "the end (with the authors' EWC 0.47 and 0.12); after its first task an update moves the "
+        "policy by a mean KL of 0.0077 (authors' 0.0238), and PPO makes 38.8 of its at most 40 passes "
+        "an epoch (authors' 9.2): the KL early stop seldom ends them")
+    assert W.plasticity_in_words(table.iloc[:1], "PPO+EWC", 40) is None
+    assert W.plasticity_in_words(table, "Safe EWC", 40) is None
+
+
+def test_every_row_has_its_own_colour_and_the_working_ewc_its_algorithms():
+    from safecl.algorithms import ALGORITHMS
+
+    assert set(W.ROW_COLOURS) == set(W.ROWS_LABELS)
+    assert len(set(W.ROW_COLOURS.values())) == len(W.ROWS)
+    for label, algo, _ in W.ROWS:
+        if not label.endswith(W.AUTHORS_EWC):
+            assert W.ROW_COLOURS[label] == ALGORITHMS[algo].colour
+    assert W._greyed("#000000") == "#464646" and W._greyed("#ffffff", weight=1.0) == "#808080"

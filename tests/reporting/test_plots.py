@@ -141,6 +141,16 @@ def test_our_format_figures(tmp_path):
         plots.plot_training_curves({"cpo": [_our_run(1.0)]}, metric="speed")
 
 
+def test_training_curves_take_a_colour_per_label_over_the_agents_own():
+    runs = [_our_run(1.0, s) for s in range(2)]
+    fig, ax = plt.subplots()
+    plots.plot_training_curves({"PPO+EWC, one": runs, "PPO+EWC": runs}, ax=ax,
+                               colors={"PPO+EWC, one": "#123456"})
+    by_label = {line.get_label(): line.get_color() for line in ax.lines}
+    assert by_label["PPO+EWC, one (n=2)"] == "#123456"
+    assert by_label["PPO+EWC (n=2)"] == ALGORITHMS["ppo-ewc"].colour
+
+
 def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(cheetah):
     # "Ours": the authors' runs relabelled as our SafePO column, shifted by +1000 so the two
     # means are told apart; the reference is read from the authors' Metrics/EpRet.
