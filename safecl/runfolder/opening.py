@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable
 
 from safecl.config import TrainConfig
-from safecl.identity import SPEED_FIELDS, config_hash
+from safecl.identity import LOGGING_FIELDS, SPEED_FIELDS, config_hash
 from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT, read_checkpoint, upgrade_legacy_checkpoint
 from safecl.runfolder.contents import clear_run_folder, clear_run_skeleton
 from safecl.runfolder.documents import read_run_config, read_status, write_status
@@ -101,7 +101,8 @@ def _verify(cfg: TrainConfig, out: Path) -> _Found:
         raise RunFolderError(f"{out} is not empty and holds no run (no config.json); choose another --out")
     existing = read_run_config(out)
     diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
-    if any(k not in SPEED_FIELDS for k in diff):  # speed fields may differ (same maths)
+    # speed fields may differ (same maths), and so may the logging ones (outputs added)
+    if any(k not in SPEED_FIELDS and k not in LOGGING_FIELDS for k in diff):
         raise RunFolderError(
             f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it")
     total, key = cfg.total_epochs, config_hash(cfg)

@@ -50,3 +50,14 @@ def test_resumed_run_continues_its_curves_without_gaps_or_repeats(tmp_path):
     np.testing.assert_allclose([v for _, v in events], df[C.RETURN], rtol=1e-6)
     # evaluation columns appear only where they were computed
     assert [s for s, _ in _scalars(out, "Eval/back/EpRet")] == [800, 1600, 2400]
+
+
+def test_a_run_started_without_tensorboard_resumes_with_it(tmp_path):
+    """tensorboard adds outputs, not maths: switching it on for a resume is not another run."""
+    cfg = profile_config("smoke", algo="ppo")
+    out = tmp_path / "run"
+    train(cfg, out, progress_bar=False, stop_after_epochs=2)
+    assert train(cfg.replace(tensorboard=True), out, resume=True, progress_bar=False).finished
+    df = pd.read_csv(out / "progress.csv")
+    # the events are rebuilt from progress.csv: the epochs before the resume are there too
+    assert [s for s, _ in _scalars(out, C.RETURN)] == df[C.TOTAL_STEPS].tolist()
