@@ -21,6 +21,12 @@ import numpy as np
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
+SHADOW_MAP_SIZE = 1024
+"""The side of the shadow map a video's frames are rendered with (MuJoCo's default is 4096).
+Rendered in software (OSMesa, or EGL without a GPU), a shadow map costs in proportion to its
+area, and a 4096 x 4096 one is far finer than a video frame can show: at video sizes, up to
+480 x 360, a 1024 map casts the same shadow (``tests/acting/test_video.py``)."""
+
 
 def check_video_path(path: str | Path) -> Path:
     """``path`` as a Path if it ends in .mp4 or .gif, else a ValueError naming the suffixes."""
@@ -48,6 +54,7 @@ class EpisodeRenderer:
         # The offscreen framebuffer must be at least the frame's size.
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.height)
+        self.model.vis.quality.shadowsize = min(self.model.vis.quality.shadowsize, SHADOW_MAP_SIZE)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance = placement["distance"]

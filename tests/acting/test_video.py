@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from safecl.envs import make_env
-from safecl.acting.video import EpisodeRenderer, caption, write_video
+from safecl.acting.video import SHADOW_MAP_SIZE, EpisodeRenderer, caption, write_video
 
 
 def test_renderer_follows_the_robot_and_frees_its_context():
@@ -22,6 +22,20 @@ def test_renderer_follows_the_robot_and_frees_its_context():
     assert first.shape == (64, 96, 3) and first.dtype == np.uint8
     assert first.std() > 5 and not np.array_equal(first, later)
     renderer.close()  # idempotent
+
+
+def test_a_coarser_shadow_map_casts_the_same_shadow():
+    env = make_env("ant")
+    env.reset(seed=0)
+    model = env.unwrapped.model
+    frames = []
+    for size in (4096, SHADOW_MAP_SIZE):
+        model.vis.quality.shadowsize = size
+        with EpisodeRenderer(env, 240, 180) as renderer:
+            assert model.vis.quality.shadowsize == min(size, SHADOW_MAP_SIZE)
+            frames.append(renderer.frame().astype(int))
+    env.close()
+    assert np.abs(frames[0] - frames[1]).mean() < 1.0  # grey levels of 255
 
 
 def test_caption_marks_alerts_in_red():
