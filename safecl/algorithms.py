@@ -111,3 +111,15 @@ def uses_ewc(name: str) -> bool:
 def uses_trust_region(name: str) -> bool:
     """Whether ``name`` updates its actor by one trust-region step per epoch."""
     return get_algorithm(name).trust_region
+
+
+def ewc_twin(name: str) -> str | None:
+    """The algorithm that is ``name`` with the EWC penalty attached, or taken off (``ppo`` and
+    ``ppo-ewc``, ``ppo-lag`` and ``ppo-lag-ewc``, ``cpo`` and ``cpo-ewc``): the same agent class
+    and facts but for ``uses_ewc``. None when there is none (Safe EWC's shaping is its own class).
+    Until EWC first consolidates, at the end of the first task visit, the two compute the same."""
+    a = get_algorithm(name)
+    same = ("agent", "fast_agent", "trust_region", "constrained")
+    twins = [b.name for b in ALGORITHMS.values()
+             if b.uses_ewc != a.uses_ewc and all(getattr(b, f) == getattr(a, f) for f in same)]
+    return twins[0] if len(twins) == 1 else None

@@ -188,6 +188,10 @@ class TrainConfig:
     """``True``: also write the scalars of ``progress.csv`` as TensorBoard events in the run
     folder's ``tensorboard/`` (step = total environment steps; needs the ``tensorboard``
     package, ``pip install safecl[tensorboard]``). See :mod:`safecl.training.tblog`."""
+    keep_checkpoint: int | None = None
+    """An epoch whose checkpoint is kept as ``checkpoints/epoch<k>.pt`` beside ``last.pt`` once
+    the run has moved past it: a point another config may be forked from
+    (:mod:`safecl.experiments.fork`), such as the last epoch before EWC first consolidates."""
 
     def __post_init__(self) -> None:
         if self.compute_backend is None:  # configs written before "plain" was a value
@@ -302,6 +306,11 @@ def validate(cfg: TrainConfig) -> None:
              "processes", f"must be None or an integer in 1..num_envs, got {cfg.processes!r}")
     _require(cfg.tensorboard is None or isinstance(cfg.tensorboard, bool), "tensorboard",
              f"must be true or false, got {cfg.tensorboard!r}")
+    _require(cfg.keep_checkpoint is None or (isinstance(cfg.keep_checkpoint, int)
+                                             and not isinstance(cfg.keep_checkpoint, bool)
+                                             and 1 <= cfg.keep_checkpoint <= cfg.total_epochs),
+             "keep_checkpoint",
+             f"must be None or an epoch in 1..{cfg.total_epochs}, got {cfg.keep_checkpoint!r}")
     _require(isinstance(cfg.eval_every, int) and cfg.eval_every >= 0, "eval_every", "must be >= 0")
     _require(
         cfg.steps_per_epoch % cfg.num_envs == 0,

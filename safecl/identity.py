@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 SPEED_FIELDS = ("compute_backend", "processes")
 """Fields that change how fast a run is computed, not its maths: not part of the cache key."""
 
-LOGGING_FIELDS = ("tensorboard",)
+LOGGING_FIELDS = ("tensorboard", "keep_checkpoint")
 """Fields that add outputs to a run folder without changing its results: not part of the key."""
 
 INERT_IN_FIRST_VISIT = ("ewc_anchor",)

@@ -75,3 +75,14 @@ def test_the_robots_declare_the_studys_robots_tasks_and_fault_models():
             assert spec.task_names(fault_model) == study.TASKS
     assert TaskSchedule.paper().sequence == study.PAPER_SEQUENCE == config.TrainConfig().tasks
     assert config.TrainConfig().epochs_per_task == study.PAPER_EPOCHS_PER_TASK
+
+
+def test_each_agent_with_ewc_has_its_twin_without_it_but_safe_ewc():
+    from safecl.algorithms import ewc_twin
+
+    pairs = {"ppo": "ppo-ewc", "ppo-lag": "ppo-lag-ewc", "cpo": "cpo-ewc"}
+    for without, with_ewc in pairs.items():
+        assert ewc_twin(without) == with_ewc and ewc_twin(with_ewc) == without
+    assert ewc_twin("safe-ewc") is None and ewc_twin("trpo") is None
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        ewc_twin("sac")

@@ -32,6 +32,9 @@ def test_defaults_are_the_paper_hyperparameters():
         ({"num_envs": 0}, "num_envs"),
         ({"steps_per_task": 30_000}, "steps_per_task"),
         ({"ewc_anchor": "detached"}, "ewc_anchor"),
+        ({"keep_checkpoint": 0}, "keep_checkpoint"),
+        ({"keep_checkpoint": 401}, "keep_checkpoint"),
+        ({"keep_checkpoint": True}, "keep_checkpoint"),
     ],
 )
 def test_bad_values_fail_naming_the_field(changes, field):

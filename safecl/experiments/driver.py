@@ -1,10 +1,11 @@
 """The grid driver loop, shared by every backend: which runs to start, when, and what they did.
 
 :func:`drive` skips the runs whose folders already hold a finished run (``cached``), starts the
-others up to a limit, collects each one as it ends and prints a status table now and then. Where
-a run executes is an :class:`Executor`'s business: worker processes on this machine
-(:mod:`safecl.experiments.local_backend`) or Ray tasks (:mod:`safecl.experiments.ray_backend`).
-This module imports neither.
+others up to a limit (a run declared a fork of another, ``RunSpec.fork_from``, is forked from it
+first where it can be: :func:`~safecl.experiments.fork.fork_spec`), collects each one as it ends
+and prints a status table now and then. Where a run executes is an :class:`Executor`'s
+business: worker processes on this machine (:mod:`safecl.experiments.local_backend`) or Ray
+tasks (:mod:`safecl.experiments.ray_backend`). This module imports neither.
 
 Ctrl-C or SIGTERM stops the grid cleanly: nothing new starts, and the executor is asked, on every
 pass of the loop until the last run has ended, to have its runs stop after their current epoch
@@ -22,6 +23,7 @@ from typing import Callable, Protocol, Sequence
 import pandas as pd
 
 from safecl import columns as C
+from safecl.experiments.fork import fork_spec
 from safecl.experiments.grid import RunSpec
 from safecl.runfolder import GRID_LOCK_NAME, FolderLock, SafeclError, is_finished_run, run_status
 
@@ -116,6 +118,9 @@ def drive(specs: Sequence[RunSpec], results: Path, executor: Executor, limit: in
         while pending or running:
             while pending and len(running) < limit and not interrupted["flag"]:
                 i = pending.pop(0)
+                forked = fork_spec(specs[i], results)
+                if forked and report is not None:
+                    report(forked)
                 executor.start(i, specs[i], specs[i].folder(results))
                 running.add(i)
             if interrupted["flag"]:

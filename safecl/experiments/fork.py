@@ -1,14 +1,19 @@
 """Fork an unfinished run into a run of another config, where the change cannot have mattered yet.
 
 Some fields cannot change anything a run computes before its first task visit ends. The EWC
-penalty is zero until the agent consolidates, at the last epoch of the first visit and after
-that epoch's update, so :attr:`~safecl.config.TrainConfig.ewc_anchor` changes nothing in epochs
-1 .. ``epochs_per_task``: a checkpoint taken up to there is also the checkpoint that a run with the
-other anchor would have written, bit for bit. :func:`fork_run` copies such a run into the folder
-of the other config (its own hash): the log up to the checkpoint, the checkpoint re-keyed to the
-new hash, the policy snapshots, and a ``config.json`` that records where the epochs came from
-(``forked_from``). Resuming the fork then trains on as the other config. The test
-``tests/experiments/test_fork.py`` holds a fork resumed against the same run trained from scratch.
+penalty is zero until the agent consolidates, at the last epoch ``E`` of the first visit and
+after that epoch's update, and it first pulls in epoch ``E + 1``; so the EWC anchor and lambda
+(:data:`FORKABLE_FIELDS`) change nothing in epochs 1 .. ``E``, and an agent with EWC computes
+what its twin without EWC computes (:func:`safecl.algorithms.ewc_twin`: PPO-Lag and PPO-Lag+EWC)
+until the first consolidation, in epochs 1 .. ``E - 1``. A checkpoint taken up to there is also
+the checkpoint the other config would have written, bit for bit. :func:`fork_run` copies such a
+run into the folder of the other config (its own hash): the log up to the checkpoint, the
+checkpoint re-keyed to the new hash with its EWC state made the other config's, the policy
+snapshots, and a ``config.json`` that records where the epochs came from (``forked_from``).
+Resuming the fork then trains on as the other config. The tests in
+``tests/experiments/test_fork.py`` hold forks resumed against the same runs trained from scratch.
+A finished run can be a source too, from a checkpoint it kept
+(:attr:`~safecl.config.TrainConfig.keep_checkpoint`).
 """
 
 from __future__ import annotations
@@ -17,12 +22,15 @@ import json
 import shutil
 from pathlib import Path
 
+from safecl.algorithms import ewc_twin, uses_ewc
 from safecl.config import TrainConfig
 from safecl.identity import INERT_IN_FIRST_VISIT, LOGGING_FIELDS, SPEED_FIELDS, config_hash
 from safecl.runfolder import (
     atomic_write_bytes,
     atomic_write_text,
+    SafeclError,
     encode_checkpoint,
+    kept_checkpoint_path,
     lock_run_folder,
     read_checkpoint,
     read_json_object,
@@ -34,12 +42,21 @@ from safecl.runfolder import (
 )
 
 
-def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
-    """Copy the unfinished run ``source`` into the new folder ``target`` as a run of ``cfg``.
+FORKABLE_FIELDS = (*INERT_IN_FIRST_VISIT, "ewc_lambda")
+"""The fields a fork may change up to the end of the first visit (epoch ``E``): the EWC penalty's
+settings, which act only through the penalty, first applied in epoch ``E + 1``."""
 
-    Refused, with nothing written, when ``cfg`` differs from the source's config in a field not
-    in :data:`~safecl.identity.INERT_IN_FIRST_VISIT` (speed and logging fields aside), when the
-    source's checkpoint lies past its first task visit, or when ``target`` exists.
+
+def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig,
+             checkpoint: str | Path | None = None) -> Path:
+    """Copy the run ``source`` at its checkpoint into the new folder ``target`` as a run of ``cfg``.
+
+    ``checkpoint``: the source's checkpoint to fork from, by default ``checkpoints/last.pt`` (a
+    kept one, :func:`~safecl.runfolder.kept_checkpoint_path`, for a source that went on). Refused,
+    with nothing written, when ``cfg`` differs from the source's config in a field other than
+    :data:`FORKABLE_FIELDS` and the algorithm's EWC twin (speed and logging fields aside), when
+    the checkpoint lies past the first task visit (past its epoch before the last when EWC is
+    added: the source has not consolidated), or when ``target`` exists.
     """
     source, target = Path(source), Path(target)
     old = read_run_config(source)
@@ -48,16 +65,24 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
     changed = sorted(k for k, v in cfg.to_dict().items() if k not in ignored and before[k] != v)
     if not changed:
         raise ValueError(f"{source} already is a run of this config: nothing to fork")
-    if not set(changed) <= set(INERT_IN_FIRST_VISIT):
-        raise ValueError(f"cannot fork {source}: {sorted(set(changed) - set(INERT_IN_FIRST_VISIT))} "
-                         f"change what its epochs computed (only {sorted(INERT_IN_FIRST_VISIT)} may differ)")
+    allowed = set(FORKABLE_FIELDS) | ({"algo"} if cfg.algo == ewc_twin(old.algo) else set())
+    if not set(changed) <= allowed:
+        raise ValueError(f"cannot fork {source}: {sorted(set(changed) - allowed)} change what its "
+                         f"epochs computed (only {sorted(FORKABLE_FIELDS)} may differ, and the "
+                         f"algorithm {old.algo!r} may become {ewc_twin(old.algo)!r})")
     if target.exists():
         raise FileExistsError(f"{target} exists; fork into a new folder")
+    adds_ewc = uses_ewc(cfg.algo) and not uses_ewc(old.algo)
+    last_epoch = old.epochs_per_task - (1 if adds_ewc else 0)
+    ckpt_path = Path(checkpoint) if checkpoint is not None else source / "checkpoints" / "last.pt"
     with lock_run_folder(source):
-        ckpt = read_checkpoint(source / "checkpoints" / "last.pt")
-        if ckpt.epoch > old.epochs_per_task:
-            raise ValueError(f"cannot fork {source}: its checkpoint is at epoch {ckpt.epoch}, past the "
-                             f"first task visit (epoch {old.epochs_per_task}), where {changed} start to matter")
+        ckpt = read_checkpoint(ckpt_path)
+        if ckpt.state.get("config_hash") != config_hash(old):
+            raise ValueError(f"cannot fork {source}: {ckpt_path} is not a checkpoint of this run")
+        if ckpt.epoch > last_epoch:
+            where = "the epoch before the first consolidation" if adds_ewc else "the first task visit"
+            raise ValueError(f"cannot fork {source}: its checkpoint is at epoch {ckpt.epoch}, past "
+                             f"{where} (epoch {last_epoch}), where {changed} start to matter")
         # A format-1 checkpoint holds no copy of the log: its rows come from progress.csv.
         lines, rows = split_log(ckpt.log_text) if ckpt.log_text is not None else read_log(source / "progress.csv")
         if rows < ckpt.epoch or (ckpt.log_text is not None and rows != ckpt.epoch):
@@ -76,8 +101,37 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig) -> Path:
         }
         atomic_write_text(staging / "config.json", json.dumps(document, indent=2))
         atomic_write_text(staging / "progress.csv", "".join(lines))
-        state = {**ckpt.state, "config_hash": config_hash(cfg), "progress_csv": "".join(lines)}
+        agent = {**ckpt.state["agent"], "ewc": _ewc_state(ckpt.state["agent"].get("ewc"), cfg)}
+        state = {**ckpt.state, "agent": agent, "config_hash": config_hash(cfg),
+                 "progress_csv": "".join(lines)}
         atomic_write_bytes(staging / "checkpoints" / "last.pt", encode_checkpoint(state))
         write_status(staging, "running", ckpt.epoch, cfg.total_epochs)
         staging.rename(target)
     return target
+
+
+def _ewc_state(old: dict | None, cfg: TrainConfig) -> dict | None:
+    """The agent's EWC state (:meth:`safecl.agents.ewc.EWC.state_dict`) as ``cfg`` has it: none
+    without EWC, else the source's memory (empty when it had no EWC) under ``cfg``'s lambda."""
+    if not uses_ewc(cfg.algo):
+        return None
+    return {"strength": float(cfg.ewc_lambda), "memory": old["memory"] if old else {}}
+
+
+def fork_spec(spec, results: str | Path) -> str | None:
+    """Before the grid starts ``spec`` (a :class:`~safecl.experiments.grid.RunSpec`) afresh: fork
+    it from ``spec.fork_from``'s kept checkpoint, where that exists. Returns a line saying what
+    was done (None when nothing was: a folder already there, no source or no kept checkpoint); a
+    fork refused leaves nothing behind, and the run starts from scratch."""
+    source = spec.fork_from
+    target = spec.folder(results)
+    if source is None or source.config.keep_checkpoint is None or target.exists():
+        return None
+    kept = kept_checkpoint_path(source.folder(results), source.config.keep_checkpoint)
+    if not kept.exists():
+        return None
+    try:
+        fork_run(source.folder(results), target, spec.config, kept)
+    except (ValueError, OSError, SafeclError) as exc:
+        return f"{spec.name}: not forked from {source.name} ({exc}); it starts from scratch"
+    return f"{spec.name}: forked from {source.name} at epoch {source.config.keep_checkpoint}"

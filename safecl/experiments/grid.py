@@ -36,6 +36,10 @@ class RunSpec:
     config: TrainConfig
     group: str = "study"
     """Top-level folder of the run in the results tree: ``study`` or ``lambda``."""
+    fork_from: RunSpec | None = None
+    """A run whose first epochs are this run's (:mod:`safecl.experiments.fork`): before this run
+    starts afresh, the grid forks it from the checkpoint that run kept
+    (``fork_from.config.keep_checkpoint``), where that checkpoint exists."""
 
     @property
     def hash(self) -> str:

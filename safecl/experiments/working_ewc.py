@@ -21,13 +21,14 @@ live-anchor agents are the paper study's own runs.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
 from safecl import metrics as M
-from safecl.algorithms import ALGORITHMS
+from safecl.algorithms import ALGORITHMS, ewc_twin, uses_ewc
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
 from safecl.study import PAPER_LAMBDAS, ROBOTS
 
@@ -57,6 +58,14 @@ AGENT_STAGES: tuple[tuple[str, bool], ...] = (
 """The agents of stages 2-4 in the order they run, each with whether it needs lambda*."""
 
 AGENTS: tuple[str, ...] = tuple(algo for algo, _ in AGENT_STAGES)
+
+FORKS: dict[str, str] = {algo: ewc_twin(algo) for i, algo in enumerate(AGENTS)
+                         if uses_ewc(algo) and ewc_twin(algo) in AGENTS[:i]}
+"""The agents whose runs start as forks of their twin without EWC, which an earlier stage runs
+(PPO-Lag+EWC from PPO-Lag): the two compute the same until EWC first consolidates, so the twin's
+runs keep their checkpoint of the epoch before (``keep_checkpoint``) and the EWC agent's runs
+take their first epochs from it (:mod:`safecl.experiments.fork`, held equal to runs from scratch
+by ``tests/experiments/test_fork.py``)."""
 
 
 def lambda_runs(profile: str, lambdas: Sequence[float] = LAMBDAS,
@@ -88,13 +97,24 @@ def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str
     for algo in algos:
         if algo not in AGENTS:
             raise ValueError(f"unknown agent {algo!r} of the {NAME} study; choose from {AGENTS}")
+    def stage(algo: str, robot: str) -> list[RunSpec]:
+        needs_lambda = dict(AGENT_STAGES)[algo]
+        extra = {"ewc_anchor": "frozen", "ewc_lambda": float(lambda_star)} if needs_lambda else {}
+        made = study_specs(profile, (robot,), (algo,), seeds, **{**extra, **overrides})
+        if algo in FORKS.values():  # a fork source: keep the checkpoint before the first consolidation
+            made = [replace(s, config=s.config.replace(keep_checkpoint=s.config.epochs_per_task - 1))
+                    for s in made]
+        if algo in FORKS:
+            sources = {s.config.seed: s for s in stage(FORKS[algo], robot)}
+            made = [replace(s, fork_from=sources[s.config.seed]) for s in made]
+        return made
+
     specs = []
     for algo, needs_lambda in AGENT_STAGES:
         if algo not in algos or (needs_lambda and lambda_star is None):
             continue
-        extra = {"ewc_anchor": "frozen", "ewc_lambda": float(lambda_star)} if needs_lambda else {}
         for robot in robots:
-            specs += study_specs(profile, (robot,), (algo,), seeds, **{**extra, **overrides})
+            specs += stage(algo, robot)
     return specs
 
 

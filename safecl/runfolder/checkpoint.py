@@ -57,6 +57,12 @@ def tensors_to_arrays(obj: Any) -> Any:
     return obj
 
 
+def kept_checkpoint_path(run_dir: str | Path, epoch: int) -> Path:
+    """Where a run keeps the checkpoint of ``epoch`` past later ones
+    (:attr:`~safecl.config.TrainConfig.keep_checkpoint`): ``checkpoints/epoch<k>.pt``."""
+    return Path(run_dir) / "checkpoints" / f"epoch{epoch:04d}.pt"
+
+
 def encode_checkpoint(state: dict) -> bytes:
     """Format 2: ``{"format", "sha256", "epoch", "config_hash", "payload"}``, payload the state."""
     inner = io.BytesIO()

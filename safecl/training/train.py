@@ -25,7 +25,8 @@ process). Either way a run is deterministic for its config and resumes exactly.
 
 A run folder holds ``config.json`` (the resolved config, package versions and git commit),
 ``progress.csv`` (one row per epoch, SafePO's column names where they mean the same), ``status.json``,
-``checkpoints/last.pt`` and ``policies/`` (small policy snapshots: one at the end of every task
+``checkpoints/last.pt`` (and ``checkpoints/epoch<k>.pt``, kept where the config's
+``keep_checkpoint`` asks) and ``policies/`` (small policy snapshots: one at the end of every task
 visit, ``visit<k>-<task>.pt``, and ``last.pt``; see :mod:`safecl.acting.policy`). A checkpoint holds
 everything the next epoch depends on, gathered by
 :class:`~safecl.training.state.TrainingState` (networks, optimisers,
@@ -62,6 +63,7 @@ from safecl.runfolder import (
     check_out_path,
     encode_checkpoint,
     is_finished_run,
+    kept_checkpoint_path,
     load_run_config,
     open_run,
     run_config_document,
@@ -289,6 +291,10 @@ class _Run:
         write_status(self.out, "finished" if self.state.epoch == cfg.total_epochs else "running",
                      self.state.epoch, cfg.total_epochs)
 
+    def keep_checkpoint(self) -> None:
+        """A copy of the checkpoint just written, kept past later ones (``cfg.keep_checkpoint``)."""
+        atomic_write_bytes(kept_checkpoint_path(self.out, self.state.epoch), self.ckpt_path.read_bytes())
+
     def close(self) -> None:
         self.envs.close()
         self.eval_env.close()
@@ -333,8 +339,11 @@ def _train_locked(
                 should_stop is not None and should_stop())
             if last_of_visit:
                 run.snapshot(snapshot_name(row[C.TASK_INDEX], row[C.TASK_NAME]))
-            if done or last_of_visit or stopping or row[C.EPOCH] % cfg.checkpoint_every == 0:
+            kept = row[C.EPOCH] == cfg.keep_checkpoint
+            if done or last_of_visit or stopping or kept or row[C.EPOCH] % cfg.checkpoint_every == 0:
                 run.checkpoint()
+            if kept:
+                run.keep_checkpoint()
             if on_epoch is not None:
                 on_epoch(row)
             if bar is not None:

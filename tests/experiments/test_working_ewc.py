@@ -188,3 +188,24 @@ def test_every_row_has_its_own_colour_and_the_working_ewc_its_algorithms():
         if not label.endswith(W.AUTHORS_EWC):
             assert W.ROW_COLOURS[label] == ALGORITHMS[algo].colour
     assert W._greyed("#000000") == "#464646" and W._greyed("#ffffff", weight=1.0) == "#808080"
+
+
+def test_the_grid_forks_ppo_lag_ewc_from_the_ppo_lag_run_whose_first_epochs_it_shares(tmp_path):
+    import json
+
+    from safecl.experiments.backends import run_grid
+
+    assert W.FORKS == {"ppo-lag-ewc": "ppo-lag"}
+    lag, ewc = W.agent_runs("smoke", ("halfcheetah",), ("ppo-lag", "ppo-lag-ewc"), (0,), lambda_star=5.0)
+    assert lag.config.keep_checkpoint == lag.config.epochs_per_task - 1 and ewc.fork_from == lag
+    assert lag.hash == config_hash(lag.config.replace(keep_checkpoint=None))  # outputs, not identity
+    lines = []
+    outcomes = run_grid([lag, ewc], tmp_path, max_parallel=1, report=lines.append)
+    assert [o.state for o in outcomes] == ["finished", "finished"]
+    assert f"{ewc.name}: forked from {lag.name} at epoch {lag.config.keep_checkpoint}" in lines
+    forked = json.loads((ewc.folder(tmp_path) / "config.json").read_text())["forked_from"]
+    assert forked["config_hash"] == lag.hash and forked["epoch"] == lag.config.keep_checkpoint
+    # a second grid finds both finished and forks nothing
+    lines.clear()
+    assert [o.state for o in run_grid([lag, ewc], tmp_path, report=lines.append)] == ["cached", "cached"]
+    assert not any("forked" in line for line in lines)
