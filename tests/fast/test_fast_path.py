@@ -358,11 +358,12 @@ def test_a_process_compiles_more_graphs_than_dynamos_default_without_falling_bac
 def test_the_new_config_fields_default_to_the_old_behaviour_and_hash():
     cfg = profile_config("smoke")
     assert cfg.compute_backend == "plain" and cfg.processes is None and cfg.tensorboard is None
-    assert cfg.extra_tasks is None
+    assert cfg.extra_tasks is None and cfg.keep_checkpoint is None
     # A config written before these fields existed reads back with their defaults, and its hash is
     # the one it had then: the hash of the fields it had, in config_hash's serialisation.
     before = {k: v for k, v in cfg.to_dict().items()
-              if k not in ("compute_backend", "processes", "tensorboard", "extra_tasks", "grad_clip")}
+              if k not in ("compute_backend", "processes", "tensorboard", "extra_tasks", "grad_clip",
+                           "keep_checkpoint")}
     assert TrainConfig.from_dict(before) == cfg
     text = json.dumps(before, sort_keys=True, separators=(",", ":"))
     assert config_hash(cfg) == hashlib.sha256(text.encode()).hexdigest()[:12]
