@@ -40,10 +40,12 @@ class EpisodeRenderer:
     """Renders RGB frames of one MuJoCo environment from a camera that follows the torso.
 
     Use as a context manager (or call :meth:`close`): the GL context lives as long as the
-    renderer, one per environment, instead of one per frame.
+    renderer, one per environment, instead of one per frame. ``shadow_map``: the side of the
+    shadow map at most (:data:`SHADOW_MAP_SIZE`).
     """
 
-    def __init__(self, env, width: int = 480, height: int = 360) -> None:
+    def __init__(self, env, width: int = 480, height: int = 360,
+                 shadow_map: int = SHADOW_MAP_SIZE) -> None:
         from safecl.envs.render import CAMERAS, gl_context
 
         base = env.unwrapped
@@ -54,7 +56,7 @@ class EpisodeRenderer:
         # The offscreen framebuffer must be at least the frame's size.
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.height)
-        self.model.vis.quality.shadowsize = min(self.model.vis.quality.shadowsize, SHADOW_MAP_SIZE)
+        self.model.vis.quality.shadowsize = min(self.model.vis.quality.shadowsize, int(shadow_map))
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance = placement["distance"]

@@ -1,6 +1,7 @@
 """What the Performance chapter reads from ``benchmarks/results/``: the paper-scale benchmark
-(``safecl bench``, ``benchmarks/before_after.py``), the speed levers (``benchmarks/levers.py``)
-and the grid layouts (``benchmarks/grid_layout.py``), as tables and captions."""
+(``safecl bench``, ``benchmarks/before_after.py``), the speed levers (``benchmarks/levers.py``),
+the grid layouts (``benchmarks/grid_layout.py``) and the cost of a video frame
+(``benchmarks/video_frames.py``), as tables and captions."""
 
 from __future__ import annotations
 
@@ -199,3 +200,24 @@ def grid_layout_table(path: str | Path) -> tuple[pd.DataFrame, str]:
                     f"{hours['parallel']:.1f} h with {cores} runs at once, {hours['single']:.1f} h "
                     "with one run at a time")
     return pd.DataFrame(rows).set_index("run"), caption + f" (`{Path(path).name}`)"
+
+
+def latest_video_frames(folder: str | Path | None = None) -> Path | None:
+    """The newest ``<date>-<k>core-video-frames.json`` of ``benchmarks/video_frames.py``, or ``None``."""
+    return _newest("*-*core-video-frames.json", folder)
+
+
+def video_frames_table(path: str | Path) -> tuple[pd.DataFrame, str]:
+    """Milliseconds per video frame with MuJoCo's shadow map and with the videos' smaller one,
+    per robot and frame size, with the frames' mean difference; and a caption."""
+    doc = json.loads(Path(path).read_text())
+    default, ours = doc["default_map"], doc["video_map"]
+    rows = [{"robot": r["robot"], "frame": f"{r['width']} x {r['height']}",
+             f"ms/frame, {default} map": round(r["ms_default_map"], 1),
+             f"ms/frame, {ours} map": round(r["ms_video_map"], 1),
+             "ratio": round(r["ms_video_map"] / r["ms_default_map"], 2),
+             "mean difference (grey levels)": round(r["mean_grey_difference"], 2)} for r in doc["rows"]]
+    machine = doc["machine"]
+    caption = (f"`{Path(path).name}`: median of {doc['frames']} frames per setting, {machine['cpu']}, "
+               f"{machine['cores']} cores, made {doc['made_at']}")
+    return pd.DataFrame(rows).set_index(["robot", "frame"]), caption

@@ -30,10 +30,13 @@ def test_a_coarser_shadow_map_casts_the_same_shadow():
     model = env.unwrapped.model
     frames = []
     for size in (4096, SHADOW_MAP_SIZE):
-        model.vis.quality.shadowsize = size
-        with EpisodeRenderer(env, 240, 180) as renderer:
-            assert model.vis.quality.shadowsize == min(size, SHADOW_MAP_SIZE)
+        model.vis.quality.shadowsize = 4096  # MuJoCo's default
+        with EpisodeRenderer(env, 240, 180, shadow_map=size) as renderer:
+            assert model.vis.quality.shadowsize == size
             frames.append(renderer.frame().astype(int))
+    model.vis.quality.shadowsize = 4096
+    with EpisodeRenderer(env, 96, 64):  # by default, the video's map
+        assert model.vis.quality.shadowsize == SHADOW_MAP_SIZE
     env.close()
     assert np.abs(frames[0] - frames[1]).mean() < 1.0  # grey levels of 255
 

@@ -20,3 +20,21 @@ def test_the_committed_benchmark_has_pass_counts():
     assert path is not None
     counts = benchmarks.pass_counts(benchmarks.load_benchmark(path))
     assert counts["measured"][0] <= counts["measured"][1] and 1 < counts["run"][0] <= counts["run"][1] < 40
+
+
+def test_the_video_frame_table_reads_a_results_file(tmp_path):
+    import json
+
+    doc = {"machine": {"cpu": "a CPU", "cores": 2}, "frames": 10, "default_map": 4096,
+           "video_map": 1024, "made_at": "2026-12-22T03:50:00",
+           "rows": [{"robot": "ant", "width": 240, "height": 180, "ms_default_map": 40.0,
+                     "ms_video_map": 20.0, "mean_grey_difference": 0.125}]}
+    (tmp_path / "2026-12-22-2core-video-frames.json").write_text(json.dumps(doc))
+    (tmp_path / "2026-12-21-2core-video-frames.json").write_text("{}")  # older: not read
+    path = benchmarks.latest_video_frames(tmp_path)
+    table, caption = benchmarks.video_frames_table(path)
+    row = table.loc[("ant", "240 x 180")]
+    assert row["ms/frame, 4096 map"] == 40.0 and row["ratio"] == 0.5
+    assert row["mean difference (grey levels)"] == 0.12
+    assert "median of 10 frames" in caption and path.name in caption
+    assert benchmarks.latest_video_frames(tmp_path / "none") is None
