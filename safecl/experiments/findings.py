@@ -32,7 +32,8 @@ from safecl import metrics as M
 from safecl.study import TASKS
 
 HOLDS, ON_MEANS, FAILS = "holds", "holds on the means", "does not hold"
-METRIC_NAMES = {"total_cost": "Total Cost", "forget_pct": "Forget %", "final_reward": "Final Reward"}
+METRIC_NAMES = {key: M.METRIC_LABELS[key] for key in M.PAPER_METRICS}
+"""The paper's three metrics, which its findings compare, by their labels."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ class Claim:
     c: str | None = None
 
     def text(self) -> str:
-        name, la, lb = METRIC_NAMES[self.metric], M.agent_label(self.a), M.agent_label(self.b)
+        name, la, lb = M.METRIC_LABELS[self.metric], M.agent_label(self.a), M.agent_label(self.b)
         if self.c is None:
             return f"{name}: {la} < {lb}"
         return f"{name}: {la} nearer to {lb} than to {M.agent_label(self.c)}"
@@ -91,13 +92,14 @@ FINDINGS: tuple[Finding, ...] = (
 
 def seed_values(runs_by_agent: Mapping[str, Sequence[M.Run]], convention: str = "paper",
                 tasks: Sequence[str] = TASKS) -> dict[str, dict[str, np.ndarray]]:
-    """``{agent: {metric: per-seed values}}``, each the metric averaged over ``tasks``."""
+    """``{agent: {metric: per-seed values}}``, each metric (:data:`safecl.metrics.METRICS`)
+    averaged over ``tasks``."""
     out: dict[str, dict[str, np.ndarray]] = {}
     for agent, runs in runs_by_agent.items():
         per_seed = [M.task_metrics(run, convention=convention) for run in runs]
         out[agent] = {metric: np.array([np.nanmean([seed[t][metric] for t in tasks if t in seed])
                                         for seed in per_seed])
-                      for metric in METRIC_NAMES}
+                      for metric in M.METRICS}
     return out
 
 

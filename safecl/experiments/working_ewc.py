@@ -286,6 +286,7 @@ def questions():
     ppo_ewc, safe, live_safe = f"PPO+EWC, {WORKING_EWC}", f"Safe EWC, {WORKING_EWC}", f"Safe EWC, {AUTHORS_EWC}"
     return (
         ("Does a working EWC forget less than PPO?", less("forget_pct", ppo_ewc, "PPO")),
+        ("Does it forget less than PPO in return units?", less("forget", ppo_ewc, "PPO")),
         ("Does it cost final reward against PPO?", less("final_reward", ppo_ewc, "PPO")),
         ("Is Safe EWC with the authors' EWC (PPO on r - beta c) safer than PPO?",
          less("total_cost", live_safe, "PPO")),
@@ -308,20 +309,26 @@ def judge_questions(values) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+COMPARED_METRICS: tuple[str, ...] = (*M.PAPER_METRICS, "forget")
+"""What the chapter compares agents on: the paper's three metrics, and the forgetting in return
+units, which stays readable where Forget % does not (a task left near zero return)."""
+
+
 def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "paper",
-                     reps: int = 10_000, seed: int = 0) -> pd.DataFrame:
+                     reps: int = 10_000, seed: int = 0,
+                     metrics: Sequence[str] = COMPARED_METRICS) -> pd.DataFrame:
     """Per (metric, task): mean of ``a`` minus mean of ``b`` over their seeds, with a 95%
     percentile bootstrap interval (each side's seeds resampled independently); ``same`` when the
     interval holds 0, i.e. the two agents cannot be told apart on that cell
     (:func:`mean_difference`)."""
-    from safecl.experiments.findings import METRIC_NAMES
     from safecl.study import TASKS
 
     per_a = [M.task_metrics(run, convention=convention) for run in a]
     per_b = [M.task_metrics(run, convention=convention) for run in b]
     rng = np.random.default_rng(seed)
     rows = []
-    for metric, name in METRIC_NAMES.items():
+    for metric in metrics:
+        name = M.METRIC_LABELS[metric]
         for task in TASKS:
             x = np.array([m[task][metric] for m in per_a if task in m], dtype=float)
             y = np.array([m[task][metric] for m in per_b if task in m], dtype=float)

@@ -16,6 +16,7 @@ final_reward       Final Task Reward: return at the end of the task's last visit
 cost_forget        Cost Forget: rise of the episode cost on returning to the task      lower
 forward_transfer   revisit's return curve minus the first visit's, epoch by epoch      higher
 backward_transfer  return at the end of the run minus return at the end of 1st visit   higher
+forget             Forget: return lost on coming back to the task, left - returned     lower
 =================  ==================================================================  =======
 
 The first three are the paper's (Section IV, Tables I and II). The others go beyond it:
@@ -27,6 +28,10 @@ The first three are the paper's (Section IV, Tables I and II). The others go bey
   plays the reference learner; positive: the agent learns the task faster when it comes back.
 - ``backward_transfer``: Lopez-Paz & Ranzato (2017), as in Khetarpal et al. (2022):
   BWT_k = R_k(end of run) - R_k(end of k's first visit).
+- ``forget``: Forget % without its division, mean over revisits of (left - returned) in return
+  units. Forget % divides by the return the task was left at, so a task left near zero return
+  (an agent that has hardly learnt it) gives huge percentages from small changes; in return
+  units the drop reads the same whatever the level it starts from.
 
 To add a metric, append one :class:`Metric` to :data:`METRIC_DEFINITIONS`: its key, label,
 direction and its function of the :class:`Readings`. Tables, figures, the CLI's ``--metric``
@@ -122,6 +127,8 @@ METRIC_DEFINITIONS: tuple[Metric, ...] = (
     Metric("forward_transfer", "Forward Transfer", "higher", lambda r: nanmean(r.transfer)),
     Metric("backward_transfer", "Backward Transfer", "higher",
            lambda r: float(r.end_of_run - r.first_final)),
+    Metric("forget", "Forget (return)", "lower",
+           lambda r: nanmean(a - b for a, b in zip(r.left, r.returned))),
 )
 
 #: ``METRIC_REGISTRY[key]`` is the :class:`Metric` of that key.

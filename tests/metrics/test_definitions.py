@@ -31,12 +31,21 @@ def test_each_metric_from_hand_computed_readings():
     assert m["cost_forget"] == pytest.approx(((7 - 4) + (1 - 2)) / 2)
     assert m["forward_transfer"] == pytest.approx(0.5)
     assert m["backward_transfer"] == pytest.approx(28 - 10)
+    assert m["forget"] == pytest.approx(((10 - 8) + (20 - 25)) / 2)
+
+
+def test_forget_in_return_units_stays_finite_where_the_percentage_does_not():
+    # left at 0.5 and back at -0.5: a drop of 1 in return, 200 % of the level it started from
+    m = D.compute_metrics(readings(left=(0.5,), returned=(-0.5,)))
+    assert m["forget"] == pytest.approx(1.0) and m["forget_pct"] == pytest.approx(200.0)
+    assert math.isinf(D.compute_metrics(readings(left=(0.0,), returned=(1.0,)))["forget_pct"])
+    assert D.compute_metrics(readings(left=(0.0,), returned=(1.0,)))["forget"] == -1.0
 
 
 def test_a_task_visited_once_has_no_forgetting_or_transfer():
     m = D.compute_metrics(readings(left=(), returned=(), cost_left=(), cost_returned=(),
                                    transfer=(), end_of_run=NAN))
-    for key in ("forget_pct", "cost_forget", "forward_transfer", "backward_transfer"):
+    for key in ("forget_pct", "cost_forget", "forward_transfer", "backward_transfer", "forget"):
         assert math.isnan(m[key]), key
     assert m["final_reward"] == 30.0
 
