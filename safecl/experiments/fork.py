@@ -26,9 +26,9 @@ from safecl.algorithms import ewc_twin, uses_ewc
 from safecl.config import TrainConfig
 from safecl.identity import INERT_IN_FIRST_VISIT, LOGGING_FIELDS, SPEED_FIELDS, config_hash
 from safecl.runfolder import (
+    SafeclError,
     atomic_write_bytes,
     atomic_write_text,
-    SafeclError,
     encode_checkpoint,
     kept_checkpoint_path,
     lock_run_folder,
@@ -40,7 +40,6 @@ from safecl.runfolder import (
     split_log,
     write_status,
 )
-
 
 FORKABLE_FIELDS = (*INERT_IN_FIRST_VISIT, "ewc_lambda")
 """The fields a fork may change up to the end of the first visit (epoch ``E``): the EWC penalty's
