@@ -35,8 +35,7 @@ FRAME_SIZES = ((240, 180), (480, 360))
 def time_frames(robot: str, size: tuple[int, int], shadow_map: int, frames: int) -> tuple[float, np.ndarray]:
     """Milliseconds per frame (median of ``frames`` after one warm-up) and the last frame."""
     env = make_env(robot)
-    env.reset(seed=0)
-    env.unwrapped.model.vis.quality.shadowsize = shadow_map
+    env.reset(seed=0)  # the model's own map is MuJoCo's default, the renderer caps it at shadow_map
     try:
         with EpisodeRenderer(env, *size, shadow_map=shadow_map) as renderer:
             frame = renderer.frame()
