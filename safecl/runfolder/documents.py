@@ -38,7 +38,9 @@ def read_status(run_dir: str | Path) -> dict[str, Any]:
 def run_status(run_dir: str | Path) -> dict[str, Any]:
     """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder.
 
-    A ``status.json`` that cannot be read raises :class:`~safecl.runfolder.CorruptFileError`.
+    ``running`` means started and not finished: trained now, or stopped (SIGTERM, a crash) with a
+    checkpoint at ``epoch`` to resume from; the file cannot tell which (``safecl grid --status``
+    calls both "partial"). A ``status.json`` that cannot be read raises :class:`~safecl.runfolder.CorruptFileError`.
     """
     return read_status(run_dir)
 
