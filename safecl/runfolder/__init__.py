@@ -39,7 +39,6 @@ from safecl.runfolder.documents import (
     is_run_document,
     load_run_config,
     read_run_config,
-    read_status,
     run_config_document,
     run_status,
     write_status,
@@ -79,7 +78,7 @@ __all__ = [
     "config_from_document", "describe_os_error", "encode_checkpoint", "is_finished_run",
     "is_run_document", "is_run_skeleton", "kept_checkpoint_path", "load_run_config",
     "lock_run_folder", "open_run",
-    "read_checkpoint", "read_json_object", "read_log", "read_run_config", "read_status",
+    "read_checkpoint", "read_json_object", "read_log", "read_run_config",
     "run_config_document", "run_status", "split_log", "tensors_to_arrays",
     "upgrade_legacy_checkpoint", "write_status",
 ]

@@ -24,8 +24,14 @@ from safecl.runfolder.errors import CorruptFileError
 from safecl.runfolder.files import atomic_write_text, read_json_object
 
 
-def read_status(run_dir: str | Path) -> dict[str, Any]:
-    """``status.json`` of a run folder, ``{"state": "missing", "epoch": 0}`` when absent."""
+def run_status(run_dir: str | Path) -> dict[str, Any]:
+    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder.
+
+    ``running`` means started and not finished: trained now, or stopped (SIGTERM, a crash) with a
+    checkpoint at ``epoch`` to resume from; the file cannot tell which (``safecl grid --status``
+    calls both "partial"). Absent, it reads ``{"state": "missing", "epoch": 0}``; one that cannot be
+    read raises :class:`~safecl.runfolder.CorruptFileError`.
+    """
     path = Path(run_dir) / "status.json"
     if not path.exists():
         return {"state": "missing", "epoch": 0}
@@ -33,16 +39,6 @@ def read_status(run_dir: str | Path) -> dict[str, Any]:
     if doc.get("state") not in ("running", "finished", "failed") or not isinstance(doc.get("epoch"), int):
         raise CorruptFileError(path, "is not a run status (needs a state and an integer epoch)")
     return doc
-
-
-def run_status(run_dir: str | Path) -> dict[str, Any]:
-    """``{"state": "finished"|"running"|"failed"|"missing", "epoch": k, ...}`` of a run folder.
-
-    ``running`` means started and not finished: trained now, or stopped (SIGTERM, a crash) with a
-    checkpoint at ``epoch`` to resume from; the file cannot tell which (``safecl grid --status``
-    calls both "partial"). A ``status.json`` that cannot be read raises :class:`~safecl.runfolder.CorruptFileError`.
-    """
-    return read_status(run_dir)
 
 
 def config_from_document(doc: dict, path: Path) -> TrainConfig:

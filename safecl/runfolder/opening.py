@@ -32,7 +32,7 @@ from safecl.config import TrainConfig
 from safecl.identity import LOGGING_FIELDS, SPEED_FIELDS, config_hash
 from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT, read_checkpoint, upgrade_legacy_checkpoint
 from safecl.runfolder.contents import clear_run_folder, clear_run_skeleton
-from safecl.runfolder.documents import read_run_config, read_status, write_status
+from safecl.runfolder.documents import read_run_config, run_status, write_status
 from safecl.runfolder.errors import CorruptFileError, RunFolderError, _note
 from safecl.runfolder.files import LOCK_NAME, atomic_write_text
 from safecl.runfolder.progress import read_log
@@ -116,7 +116,7 @@ def _verify(cfg: TrainConfig, out: Path) -> _Found:
         raise CorruptFileError(ckpt_path, f"is at epoch {ckpt.epoch}, outside 1..{total}",
                                "start again with --overwrite")
     try:
-        status = read_status(out)
+        status = run_status(out)
     except CorruptFileError as exc:
         if ckpt is None:
             raise
@@ -195,7 +195,7 @@ def is_finished_run(run_dir: str | Path) -> bool:
     repairs it or says what is wrong.
     """
     try:
-        status = read_status(run_dir)
+        status = run_status(run_dir)
     except (CorruptFileError, OSError):
         return False
     if status["state"] != "finished":
