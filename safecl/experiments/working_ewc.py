@@ -27,6 +27,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from safecl import columns as C
 from safecl import metrics as M
 from safecl.algorithms import ALGORITHMS, ewc_twin, uses_ewc
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
@@ -355,6 +356,21 @@ def mean_difference(x: np.ndarray, y: np.ndarray, rng: np.random.Generator,
     return difference, float(low), float(high), bool(low <= 0 <= high)
 
 
+def first_epochs_agree(a: Sequence[M.Run], b: Sequence[M.Run]) -> tuple[int, int]:
+    """Of the seeds both ``a`` and ``b`` ran, in how many the two runs log the same return in
+    their first epoch: (agreeing, shared seeds). That epoch's episodes are collected before any
+    update, from the same weights and environment seeds, so a difference there is float rounding
+    in the simulation and the acting (which is not the same on every CPU), not the algorithm.
+    Seeds whose first epoch finished no episode (a NaN return) are left out."""
+    first = {}
+    for runs, side in ((a, 0), (b, 1)):
+        for run in runs:
+            if len(run.progress):
+                first.setdefault(run.config.get("seed"), [None, None])[side] = float(run.progress[C.RETURN].iloc[0])
+    shared = [pair for pair in first.values() if None not in pair and np.isfinite(pair).all()]
+    return sum(x == y for x, y in shared), len(shared)
+
+
 def differences_in_words(cells: pd.DataFrame) -> str:
     """:func:`cell_differences` as one clause per metric: the tasks on which the first agent is
     higher, and lower, than the second (the cells whose interval excludes 0), each with the
@@ -368,6 +384,15 @@ def differences_in_words(cells: pd.DataFrame) -> str:
                 sides.append(f"{word} on " + ", ".join(f"{r.task} ({r.difference:+.0f})" for r in side.itertuples()))
         clauses.append(f"{metric} " + (" and ".join(sides) if sides else "not told apart on any task"))
     return "; ".join(clauses)
+
+
+def control_in_words(cells: pd.DataFrame) -> str:
+    """:func:`cell_differences` of the authors' PPO+EWC against PPO (the control, predicted the
+    same) in words: the seeds, how many cells cannot be told apart, and the others."""
+    live, ppo = cells["seeds"].iloc[0].split("/")
+    return (f"{live} seeds of the authors' PPO+EWC, {ppo} of PPO; {int(cells['same'].sum())} of "
+            f"{len(cells)} cells cannot be told apart; the authors' PPO+EWC minus PPO where the 95% "
+            f"interval excludes 0: {differences_in_words(cells)}")
 
 
 def seed_counts(cells: pd.DataFrame) -> str:

@@ -149,6 +149,18 @@ def test_differences_in_words_name_only_the_cells_told_apart():
         "Final Reward not told apart on any task")
 
 
+def test_control_in_words_counts_the_cells_and_names_those_told_apart():
+    cells = pd.DataFrame([
+        {"metric": "Total Cost", "task": "nominal", "difference": 812.0, "same": False, "seeds": "5/2"},
+        {"metric": "Total Cost", "task": "back", "difference": -3.0, "same": True, "seeds": "5/2"},
+        {"metric": "Final Reward", "task": "back", "difference": 40.0, "same": True, "seeds": "5/2"},
+    ])
+    assert W.control_in_words(cells) == (
+        "5 seeds of the authors' PPO+EWC, 2 of PPO; 2 of 3 cells cannot be told apart; the authors' "
+        "PPO+EWC minus PPO where the 95% interval excludes 0: Total Cost higher on nominal (+812); "
+        "Final Reward not told apart on any task")
+
+
 def test_mean_difference_and_its_interval_by_hand():
     rng = np.random.default_rng(0)
     # every resample of a constant side is that constant: the interval is the point 1
@@ -209,3 +221,15 @@ def test_the_grid_forks_ppo_lag_ewc_from_the_ppo_lag_run_whose_first_epochs_it_s
     lines.clear()
     assert [o.state for o in run_grid([lag, ewc], tmp_path, report=lines.append)] == ["cached", "cached"]
     assert not any("forked" in line for line in lines)
+
+
+def test_first_epochs_agree_counts_the_shared_seeds_whose_first_return_is_the_same():
+    def run(seed, first, *rest):
+        df = pd.DataFrame({C.RETURN: [first, *rest]})
+        return M.Run(progress=df, config={"seed": seed})
+
+    a = [run(0, -638.79, 5.0), run(1, -600.0, 7.0), run(2, float("nan")), run(3, 1.0)]
+    b = [run(0, -647.35, 5.0), run(1, -600.0, 9.0), run(2, float("nan")), run(4, 1.0)]
+    # seed 0 parts in its first epoch, seed 1 later; seed 2 logged no episode, 3 and 4 are unpaired
+    assert W.first_epochs_agree(a, b) == (1, 2)
+    assert W.first_epochs_agree(a, []) == (0, 0)
