@@ -37,6 +37,8 @@ from safecl.runfolder import (
     read_log,
     read_run_config,
     run_config_document,
+    run_sittings,
+    sittings_before,
     split_log,
     write_status,
 )
@@ -104,7 +106,8 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig,
         state = {**ckpt.state, "agent": agent, "config_hash": config_hash(cfg),
                  "progress_csv": "".join(lines)}
         atomic_write_bytes(staging / "checkpoints" / "last.pt", encode_checkpoint(state))
-        write_status(staging, "running", ckpt.epoch, cfg.total_epochs)
+        write_status(staging, "running", ckpt.epoch, cfg.total_epochs,
+                     sittings_before(run_sittings(source), ckpt.epoch))
         staging.rename(target)
     return target
 

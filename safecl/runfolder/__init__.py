@@ -15,7 +15,8 @@ it:
   nothing else;
 - :mod:`.progress`: ``progress.csv`` (:class:`ProgressLog`) and how much of a log is sound;
 - :mod:`.documents`: ``config.json`` (:func:`run_config_document`) and ``status.json``
-  (:func:`write_status`, :func:`run_status`);
+  (:func:`write_status`, :func:`run_status`, and the machines a run trained on, one
+  :func:`new_sitting` per start or resume: :func:`run_sittings`);
 - :mod:`.errors`: the failures, each one line on the command line.
 
 Every public name is importable from ``safecl.runfolder`` itself; the submodules are how the code
@@ -38,9 +39,13 @@ from safecl.runfolder.documents import (
     config_from_document,
     is_run_document,
     load_run_config,
+    new_sitting,
     read_run_config,
     run_config_document,
+    run_sittings,
     run_status,
+    sittings_before,
+    this_machine,
     write_status,
 )
 from safecl.runfolder.errors import (
@@ -77,8 +82,8 @@ __all__ = [
     "atomic_write_text", "check_out_path", "clear_run_folder", "clear_run_skeleton",
     "config_from_document", "describe_os_error", "encode_checkpoint", "is_finished_run",
     "is_run_document", "is_run_skeleton", "kept_checkpoint_path", "load_run_config",
-    "lock_run_folder", "open_run",
+    "lock_run_folder", "new_sitting", "open_run",
     "read_checkpoint", "read_json_object", "read_log", "read_run_config",
-    "run_config_document", "run_status", "split_log", "tensors_to_arrays",
-    "upgrade_legacy_checkpoint", "write_status",
+    "run_config_document", "run_sittings", "run_status", "sittings_before", "split_log",
+    "tensors_to_arrays", "this_machine", "upgrade_legacy_checkpoint", "write_status",
 ]

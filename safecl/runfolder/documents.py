@@ -1,5 +1,5 @@
 """A run folder's two documents: ``config.json`` (the run's config and where it ran) and
-``status.json`` (how far it got).
+``status.json`` (how far it got, and on which machines).
 
 ``config.json`` stores the config's hash beside its fields, so a file edited by hand is refused
 (:func:`read_run_config`); :func:`load_run_config` reads it without that check.
@@ -8,8 +8,10 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 import subprocess
+from datetime import datetime, timezone
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -112,7 +114,53 @@ def is_run_document(path: Path) -> bool:
     return "config_hash" in doc
 
 
-def write_status(out: Path, state: str, epoch: int, total_epochs: int) -> None:
-    """Replace ``status.json``: the run's state, the epoch it reached and the checkpoint format."""
-    atomic_write_text(out / "status.json", json.dumps(
-        {"state": state, "epoch": epoch, "total_epochs": total_epochs, "format": CHECKPOINT_FORMAT}))
+def this_machine() -> dict[str, Any]:
+    """The machine this process trains on: its CPU model, cores, OS and torch's threads.
+
+    Recorded per sitting because float rounding differs between CPUs (and between the kernels
+    torch picks for them), and in MuJoCo's contact dynamics a rounding difference can grow into
+    different episodes: the same config trained on two machines gives two trajectories.
+    """
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            cpu = next((line.split(":", 1)[1].strip() for line in info if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(),
+            "torch_threads": torch.get_num_threads()}
+
+
+def new_sitting(from_epoch: int) -> dict[str, Any]:
+    """One sitting of a run: the epoch it starts from, when, on what machine and at what commit.
+    A sitting's epochs are ``from_epoch`` up to the next sitting's ``from_epoch``."""
+    return {"from_epoch": from_epoch, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "machine": this_machine(), "git_commit": _git_commit()}
+
+
+def run_sittings(run_dir: str | Path) -> list[dict[str, Any]]:
+    """The sittings ``status.json`` records, oldest first (none for a run from before they were
+    recorded, or with no readable status)."""
+    try:
+        sittings = run_status(run_dir).get("sittings", [])
+    except (CorruptFileError, OSError):
+        return []
+    return list(sittings) if isinstance(sittings, list) else []
+
+
+def sittings_before(sittings: list[dict[str, Any]], epoch: int) -> list[dict[str, Any]]:
+    """The sittings that trained some of epochs 1..``epoch``: those that started before it (a
+    sitting that started at or after a checkpoint being resumed left nothing that survives)."""
+    return [s for s in sittings if isinstance(s, dict) and s.get("from_epoch", 0) < epoch]
+
+
+def write_status(out: Path, state: str, epoch: int, total_epochs: int,
+                 sittings: list[dict[str, Any]] | None = None) -> None:
+    """Replace ``status.json``: the run's state, the epoch it reached, the checkpoint format and
+    the run's sittings (:func:`new_sitting`; None keeps those the file records)."""
+    if sittings is None:
+        sittings = run_sittings(out)
+    doc = {"state": state, "epoch": epoch, "total_epochs": total_epochs, "format": CHECKPOINT_FORMAT}
+    if sittings:
+        doc["sittings"] = sittings
+    atomic_write_text(out / "status.json", json.dumps(doc))

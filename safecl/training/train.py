@@ -66,8 +66,11 @@ from safecl.runfolder import (
     kept_checkpoint_path,
     load_run_config,
     open_run,
+    new_sitting,
     run_config_document,
+    run_sittings,
     run_status,
+    sittings_before,
     write_status,
 )
 from safecl.training.rollout import Collector, EpisodeTracker
@@ -201,6 +204,8 @@ class _Run:
         self.state = TrainingState(self.collector, epoch=0, task=cfg.tasks[0])
         if opened.state is not None:
             self.state.restore(opened.state)
+        # the machines the kept epochs trained on, and this one (written with each checkpoint)
+        self.sittings = [*sittings_before(run_sittings(out), self.state.epoch), new_sitting(self.state.epoch)]
         self.log = ProgressLog(out / "progress.csv", opened.log_lines)
         self.log.rewrite()
         self.ckpt_path = out / "checkpoints" / "last.pt"
@@ -289,7 +294,7 @@ class _Run:
         atomic_write_bytes(self.ckpt_path, encode_checkpoint(self.state.to_checkpoint(self.key, self.log.text())))
         self.snapshot("last")
         write_status(self.out, "finished" if self.state.epoch == cfg.total_epochs else "running",
-                     self.state.epoch, cfg.total_epochs)
+                     self.state.epoch, cfg.total_epochs, self.sittings)
 
     def keep_checkpoint(self) -> None:
         """A copy of the checkpoint just written, kept past later ones (``cfg.keep_checkpoint``)."""

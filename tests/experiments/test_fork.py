@@ -11,7 +11,7 @@ import torch
 from safecl.config import profile_config
 from safecl.identity import config_hash
 from safecl.experiments.fork import fork_run
-from safecl.runfolder import kept_checkpoint_path, read_checkpoint, read_run_config
+from safecl.runfolder import kept_checkpoint_path, read_checkpoint, read_run_config, run_sittings
 from safecl.training.train import train
 
 TIMING = "Time/"
@@ -43,7 +43,9 @@ def test_a_fork_resumed_is_the_run_trained_from_scratch(runs):
     doc = json.loads((fork / "config.json").read_text())
     assert doc["forked_from"]["config_hash"] == config_hash(frozen)
     assert doc["forked_from"]["epoch"] == 2 and doc["forked_from"]["fields"] == ["ewc_anchor"]
+    assert run_sittings(fork) == run_sittings(base / "frozen")  # its first epochs' machine
     train(live, fork, resume=True, progress_bar=False)
+    assert [s["from_epoch"] for s in run_sittings(fork)] == [0, 2]
     assert _rows(fork) == _rows(base / "live")
     ours = read_checkpoint(fork / "checkpoints" / "last.pt").state["agent"]["model"]
     scratch = read_checkpoint(base / "live" / "checkpoints" / "last.pt").state["agent"]["model"]

@@ -16,7 +16,7 @@ import torch
 
 from safecl import columns as C
 from safecl.config import profile_config
-from safecl.runfolder import RunFolderError, read_checkpoint
+from safecl.runfolder import RunFolderError, read_checkpoint, run_sittings
 from safecl.training.train import NonFiniteLossError, train
 
 # The authors' SafePO log format, spelled out: a rename in safecl.columns must fail this test.
@@ -108,6 +108,11 @@ def test_interrupted_run_resumes_to_the_same_log(smoke_run, tmp_path):
         train(cfg, partial, progress_bar=False)
     assert train(cfg, partial, resume=True, progress_bar=False).finished
     pd.testing.assert_frame_equal(deterministic_part(out), deterministic_part(partial))
+    # each sitting is recorded with the machine it ran on, from the epoch it started at
+    sittings = run_sittings(partial)
+    assert [s["from_epoch"] for s in sittings] == [0, 3]
+    assert all(s["machine"]["cpu"] and s["machine"]["torch_threads"] == cfg.torch_threads for s in sittings)
+    assert [s["from_epoch"] for s in run_sittings(out)] == [0]
 
 
 @pytest.mark.slow
