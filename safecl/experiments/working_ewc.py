@@ -416,3 +416,28 @@ def plasticity_in_words(table: pd.DataFrame, agent: str, max_passes: int) -> str
             f"{w.kl_after:.4f} (authors' {a.kl_after:.4f}), and PPO makes {w.passes_after:.1f} of its "
             f"at most {max_passes} passes an epoch (authors' {a.passes_after:.1f}): the KL early stop "
             f"{'seldom' if w.passes_after > 0.9 * max_passes else 'still'} ends them")
+
+
+def reach_in_words(table: pd.DataFrame, agent: str, lambdas: Sequence[float], lambda_star: float,
+                   tasks: int) -> str | None:
+    """What the penalty forbids the log-std (:func:`safecl.metrics.log_std_reach`), in one sentence:
+    the move of the log-std of ``agent`` with the authors' EWC after its first task (the log of its
+    mean std's ratio, a :func:`safecl.metrics.plasticity_table` row), the largest lambda that still
+    allows it with one anchor, and the reach at lambda* with one anchor and with ``tasks``; None
+    without the authors' row or where its std did not shrink."""
+    by = table.set_index("agent")
+    authors = f"{agent}, {AUTHORS_EWC}"
+    if authors not in by.index:
+        return None
+    move = float(np.log(by.loc[authors, "std_first_anchor"] / by.loc[authors, "std_end"]))
+    if not move > 0:
+        return None
+    largest = M.strength_for_reach(move)
+    allowed = [lam for lam in lambdas if lam <= largest]
+    where = ("no lambda of the grid allows it" if not allowed else
+             f"of the grid, only lambda = {', '.join(f'{lam:g}' for lam in allowed)} allow{'s' if len(allowed) == 1 else ''} it")
+    return (f"the authors' {agent} moves its log-std by {move:.2f} after its first task (the log of its "
+            f"mean std's ratio); a working penalty forbids that move at any lambda above "
+            f"{largest:.2f} ({where}): at lambda* = {lambda_star:g} the log-std cannot settle further than "
+            f"{M.log_std_reach(lambda_star):.3f} from one anchor, {M.log_std_reach(lambda_star, tasks):.3f} "
+            f"once each of the {tasks} tasks has one")

@@ -53,7 +53,13 @@ from safecl.metrics.per_task import (
     task_metrics,
     task_readings,
 )
-from safecl.metrics.plasticity import PLASTICITY_COLUMNS, plasticity, plasticity_table
+from safecl.metrics.plasticity import (
+    PLASTICITY_COLUMNS,
+    log_std_reach,
+    plasticity,
+    plasticity_table,
+    strength_for_reach,
+)
 from safecl.metrics.published import (
     load_published_lambda_runs,
     load_published_runs,
@@ -113,5 +119,5 @@ __all__ = [
     "eval_series", "lambda_final_returns", "nominal_revisit_returns", "resolve_schedule",
     "run_steps", "smoothed", "sorted_lambda_runs", "stack_runs",
     # plasticity
-    "PLASTICITY_COLUMNS", "plasticity", "plasticity_table",
+    "PLASTICITY_COLUMNS", "log_std_reach", "plasticity", "plasticity_table", "strength_for_reach",
 ]

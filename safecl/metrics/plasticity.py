@@ -13,11 +13,14 @@ hardly leave that anchor, and two logged quantities show it without any new inst
   hitting its KL early stop (``Train/StopIter`` reaches the most passes allowed).
 
 :func:`plasticity` reads them for one run, before and after the end of its first task visit;
-:func:`plasticity_table` summarises runs grouped by agent over their seeds.
+:func:`plasticity_table` summarises runs grouped by agent over their seeds. :func:`log_std_reach`
+is the bound the penalty puts on the log-std, from the two gradients alone, and
+:func:`strength_for_reach` its inverse: the largest lambda that still allows a given move.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -74,3 +77,29 @@ def plasticity_table(runs_by_label: Mapping[str, Sequence[Run]]) -> pd.DataFrame
                                         else float("nan") for k in PLASTICITY_COLUMNS},
                      "seeds": len(runs)})
     return pd.DataFrame(rows, columns=["agent", *PLASTICITY_COLUMNS, "seeds"])
+
+
+def log_std_reach(strength: float, anchors: int = 1) -> float:
+    """The farthest the log-std of an action dimension can settle from its anchors' mean under a
+    frozen EWC penalty of strength lambda with ``anchors`` tasks in memory: sqrt(2) / (4 lambda K).
+
+    Every PPO update starts at ratio 1, where the surrogate -mean(rho A)'s gradient on the log-std
+    of dimension j is -mean(A (z_j^2 - 1)), z = (a - mu) / sigma. The advantages are normalised
+    (mean 0, population std 1), so by Cauchy-Schwarz its size is at most sqrt(mean (z_j^2 - 1)^2),
+    which tends to sqrt(E[z^4] - 2 E[z^2] + 1) = sqrt(2). The penalty lambda sum_k F_k (theta -
+    theta*_k)^2 has F_k = 2 on a log-std whatever the policy, so its gradient there is
+    4 lambda K (theta - m), m the mean of the K anchors. Where 4 lambda K |theta - m| > sqrt(2) the
+    sum of the two pulls the log-std back, whatever the advantages: it cannot stay further away.
+    The bound is what the penalty forbids, not what PPO does: its own pull is usually far weaker.
+    """
+    if strength <= 0 or anchors < 1:
+        raise ValueError(f"log_std_reach needs lambda > 0 and at least one anchor (got {strength}, {anchors})")
+    return math.sqrt(2) / (4 * strength * anchors)
+
+
+def strength_for_reach(move: float, anchors: int = 1) -> float:
+    """The largest lambda at which a log-std may still settle ``move`` away from its ``anchors``'
+    mean: the inverse of :func:`log_std_reach`, sqrt(2) / (4 K move)."""
+    if move <= 0 or anchors < 1:
+        raise ValueError(f"strength_for_reach needs a move > 0 and at least one anchor (got {move}, {anchors})")
+    return math.sqrt(2) / (4 * move * anchors)

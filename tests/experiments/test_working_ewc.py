@@ -191,6 +191,20 @@ def test_plasticity_in_words_puts_the_working_ewc_beside_the_authors():
     assert W.plasticity_in_words(table, "Safe EWC", 40) is None
 
 
+def test_reach_in_words_says_which_lambdas_allow_the_authors_move_of_the_log_std():
+    table = pd.DataFrame([{"agent": f"PPO+EWC, {W.AUTHORS_EWC}", "std_first_anchor": 0.47, "std_end": 0.12}])
+    # move ln(0.47 / 0.12) = 1.365; sqrt(2) / (4 * 1.365) = 0.259; reach at 5: 0.0707, 0.0236 with 3
+    assert W.reach_in_words(table, "PPO+EWC", (0.5, 1.0, 5.0), 5.0, 3) == (
+        "the authors' PPO+EWC moves its log-std by 1.37 after its first task (the log of its mean "
+        "std's ratio); a working penalty forbids that move at any lambda above 0.26 (no lambda of the "
+        "grid allows it): at lambda* = 5 the log-std cannot settle further than 0.071 from one anchor, "
+        "0.024 once each of the 3 tasks has one")
+    assert "(of the grid, only lambda = 0.01, 0.1 allow it)" in W.reach_in_words(table, "PPO+EWC", (0.01, 0.1, 1.0), 0.1, 3)
+    assert W.reach_in_words(table, "Safe EWC", (0.5,), 5.0, 3) is None
+    wider = table.assign(std_end=0.5)  # a std that grew: no move for the bound to forbid
+    assert W.reach_in_words(wider, "PPO+EWC", (0.5,), 5.0, 3) is None
+
+
 def test_every_row_has_its_own_colour_and_the_working_ewc_its_algorithms():
     from safecl.algorithms import ALGORITHMS
 

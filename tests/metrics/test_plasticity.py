@@ -1,5 +1,6 @@
 """Plasticity from a log: the policy std at the first anchor and at the end, the update KL and
-PPO's passes before and after the first task visit, against values computed by hand."""
+PPO's passes before and after the first task visit, against values computed by hand; and the
+bound the penalty puts on the log-std, by hand and against the real surrogate and penalty."""
 
 from __future__ import annotations
 
@@ -7,9 +8,13 @@ import math
 
 import pandas as pd
 import pytest
+import torch
 
 from safecl import columns as C
-from safecl.metrics import Run, plasticity, plasticity_table
+from safecl.agents.buffer import standardize
+from safecl.agents.ewc import EWC
+from safecl.agents.networks import GaussianActor
+from safecl.metrics import Run, log_std_reach, plasticity, plasticity_table, strength_for_reach
 
 
 def _run(std, kl, passes, per_task=2, seed=0):
@@ -55,3 +60,41 @@ def test_the_table_averages_each_label_over_its_runs_in_the_order_given():
     assert row["kl_after"] == pytest.approx(0.03) and row["passes_after"] == pytest.approx(3.0)
     assert row["seeds"] == 2
     assert math.isnan(table.set_index("agent").loc["stiff", "kl_after"])
+
+
+def test_the_log_std_reach_against_values_by_hand():
+    assert log_std_reach(5.0) == pytest.approx(math.sqrt(2) / 20)  # 0.0707
+    assert log_std_reach(0.5, anchors=3) == pytest.approx(math.sqrt(2) / 6)
+    assert strength_for_reach(1.37) == pytest.approx(0.2581, abs=1e-4)
+    assert strength_for_reach(log_std_reach(2.5, anchors=2), anchors=2) == pytest.approx(2.5)
+    with pytest.raises(ValueError, match="lambda > 0"):
+        log_std_reach(0.0)
+    with pytest.raises(ValueError, match="move > 0"):
+        strength_for_reach(-1.0)
+
+
+@pytest.mark.parametrize("beyond, pulled_back", [(1.05, True), (0.95, False)])
+def test_past_the_reach_the_penalty_wins_against_the_worst_advantages(beyond, pulled_back):
+    """The real surrogate at ratio 1 and the real penalty, with the advantages that push the
+    log-std hardest away from its anchor (normalised like a batch's): past the reach the summed
+    gradient still pulls back; just inside it, those advantages can hold it away."""
+    torch.manual_seed(0)
+    strength, n = 5.0, 200_000
+    actor = GaussianActor(obs_dim=3, act_dim=1, hidden_sizes=(8,))
+    obs = torch.randn(n, 3)
+    with torch.no_grad():
+        anchor = actor.log_std.detach().clone()
+        actor.log_std += beyond * log_std_reach(strength)  # moved away, upwards
+        z = torch.randn(n, 1)
+        act = actor.mean(obs) + actor.log_std.exp() * z
+        logp_old = actor.log_prob(obs, act)
+    fisher = {name: torch.zeros_like(p) for name, p in actor.named_parameters()}
+    fisher["log_std"] = torch.full_like(actor.log_std, 2.0)  # a Gaussian's log-std, whatever the policy
+    ewc = EWC(strength, anchor="frozen")
+    ewc.memory["nominal"] = {"fisher": fisher, "params": {**{k: p.detach().clone() for k, p in actor.named_parameters()},
+                                                           "log_std": anchor}}
+    adv = standardize((z**2 - 1).squeeze(-1))  # the advantages that reward a wider policy most
+    ratio = torch.exp(actor.log_prob(obs, act) - logp_old)
+    loss = -(ratio * adv).mean() + ewc.penalty(actor)
+    loss.backward()
+    assert (actor.log_std.grad.item() > 0) == pulled_back  # descent lowers it back towards the anchor
