@@ -139,8 +139,9 @@ def new_sitting(from_epoch: int) -> dict[str, Any]:
 
 
 def run_sittings(run_dir: str | Path) -> list[dict[str, Any]]:
-    """The sittings ``status.json`` records, oldest first (none for a run from before they were
-    recorded, or with no readable status)."""
+    """The sittings ``status.json`` records, oldest first: none for a run from before they were
+    recorded (8f211eb) or with no readable status; a run started before then and resumed after
+    lists only the later sittings, the first from the epoch it resumed at."""
     try:
         sittings = run_status(run_dir).get("sittings", [])
     except (CorruptFileError, OSError):
