@@ -429,7 +429,7 @@ def reach_in_words(table: pd.DataFrame, agent: str, lambdas: Sequence[float], la
     authors = f"{agent}, {AUTHORS_EWC}"
     if authors not in by.index:
         return None
-    move = float(np.log(by.loc[authors, "std_first_anchor"] / by.loc[authors, "std_end"]))
+    move = float(M.log_std_move(by.loc[[authors]]).iloc[0])
     if not move > 0:
         return None
     largest = M.strength_for_reach(move)

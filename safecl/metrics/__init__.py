@@ -55,6 +55,7 @@ from safecl.metrics.per_task import (
 )
 from safecl.metrics.plasticity import (
     PLASTICITY_COLUMNS,
+    log_std_move,
     log_std_reach,
     plasticity,
     plasticity_table,
@@ -119,5 +120,5 @@ __all__ = [
     "eval_series", "lambda_final_returns", "nominal_revisit_returns", "resolve_schedule",
     "run_steps", "smoothed", "sorted_lambda_runs", "stack_runs",
     # plasticity
-    "PLASTICITY_COLUMNS", "log_std_reach", "plasticity", "plasticity_table", "strength_for_reach",
+    "PLASTICITY_COLUMNS", "log_std_move", "log_std_reach", "plasticity", "plasticity_table", "strength_for_reach",
 ]

@@ -15,7 +15,8 @@ hardly leave that anchor, and two logged quantities show it without any new inst
 :func:`plasticity` reads them for one run, before and after the end of its first task visit;
 :func:`plasticity_table` summarises runs grouped by agent over their seeds. :func:`log_std_reach`
 is the bound the penalty puts on the log-std, from the two gradients alone, and
-:func:`strength_for_reach` its inverse: the largest lambda that still allows a given move.
+:func:`strength_for_reach` its inverse: the largest lambda that still allows a given move;
+:func:`log_std_move` the move a table's rows made.
 """
 
 from __future__ import annotations
@@ -94,7 +95,7 @@ def log_std_reach(strength: float, anchors: int = 1) -> float:
     """
     if strength <= 0 or anchors < 1:
         raise ValueError(f"log_std_reach needs lambda > 0 and at least one anchor (got {strength}, {anchors})")
-    return math.sqrt(2) / (4 * strength * anchors)
+    return _balance(strength, anchors)
 
 
 def strength_for_reach(move: float, anchors: int = 1) -> float:
@@ -102,4 +103,15 @@ def strength_for_reach(move: float, anchors: int = 1) -> float:
     mean: the inverse of :func:`log_std_reach`, sqrt(2) / (4 K move)."""
     if move <= 0 or anchors < 1:
         raise ValueError(f"strength_for_reach needs a move > 0 and at least one anchor (got {move}, {anchors})")
-    return math.sqrt(2) / (4 * move * anchors)
+    return _balance(move, anchors)
+
+
+def _balance(x: float, anchors: int) -> float:
+    """sqrt(2) = 4 lambda K move, solved for lambda or for the move (the other given as ``x``)."""
+    return math.sqrt(2) / (4 * x * anchors)
+
+
+def log_std_move(table: pd.DataFrame) -> pd.Series:
+    """How far the log-std moved after the first task, per :func:`plasticity_table` row: the log
+    of the ratio of the mean std at the first anchor to that at the end (positive: it shrank)."""
+    return np.log(table["std_first_anchor"] / table["std_end"])
