@@ -14,7 +14,9 @@ A claim's statistic ``s`` is negative when the claim holds (``mean_a - mean_b``,
 over seeds: every agent's seeds are resampled with replacement (independently, fixed generator)
 and ``s`` recomputed. The verdict is ``holds`` when the 95% interval of ``s`` lies below 0,
 ``holds on the means`` when ``s < 0`` but the interval reaches 0 (too few seeds, or too much
-spread, to be sure), and ``does not hold`` when ``s >= 0``. A finding holds when each of its
+spread, to be sure), and ``does not hold`` when ``s >= 0``. An agent with a single seed gets no
+verdict (``one seed``): resampling one value gives it no spread, so the interval would show only
+the other agents' and claim a certainty the runs do not have. A finding holds when each of its
 claims holds at least on the means; the same claims are applied to the authors' published logs,
 so a verdict can be read against theirs.
 """
@@ -32,6 +34,8 @@ from safecl import metrics as M
 from safecl.study import TASKS
 
 HOLDS, ON_MEANS, FAILS = "holds", "holds on the means", "does not hold"
+ONE_SEED = "one seed: no verdict"
+"""The verdict where an agent of the claim has a single seed (no spread to resample)."""
 METRIC_NAMES = {key: M.METRIC_LABELS[key] for key in M.PAPER_METRICS}
 """The paper's three metrics, which its findings compare, by their labels."""
 
@@ -112,6 +116,8 @@ def judge(claim: Claim, values: Mapping[str, Mapping[str, np.ndarray]], n_boot: 
     if any(len(x) == 0 for x in samples.values()):
         return {"statistic": math.nan, "ci_low": math.nan, "ci_high": math.nan, "verdict": "no runs"}
     s = claim.statistic({agent: float(x.mean()) for agent, x in samples.items()})
+    if any(len(x) < 2 for x in samples.values()):
+        return {"statistic": float(s), "ci_low": math.nan, "ci_high": math.nan, "verdict": ONE_SEED}
     rng = np.random.default_rng(seed)
     boot_means = {agent: x[rng.integers(0, len(x), size=(n_boot, len(x)))].mean(axis=1)
                   for agent, x in samples.items()}
@@ -131,13 +137,19 @@ def claims_table(ours: Mapping[str, Mapping[str, np.ndarray]],
             mine = judge(claim, ours)
             row = {"finding": finding.statement, "claim": claim.text(),
                    "ours": _means(claim, ours), "statistic": mine["statistic"],
-                   "95% CI": f"[{mine['ci_low']:.3g}, {mine['ci_high']:.3g}]",
+                   "95% CI": interval_text(mine),
                    "seeds": _seeds(claim, ours), "verdict": mine["verdict"]}
             if authors is not None:
                 theirs = judge(claim, authors)
                 row.update({"authors": _means(claim, authors), "authors' verdict": theirs["verdict"]})
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def interval_text(judged: Mapping[str, float]) -> str:
+    """``judge``'s 95% interval as the tables print it; ``-`` where there is none."""
+    lo, hi = judged["ci_low"], judged["ci_high"]
+    return "-" if math.isnan(lo) or math.isnan(hi) else f"[{lo:.3g}, {hi:.3g}]"
 
 
 def verdicts(table: pd.DataFrame, column: str = "verdict") -> pd.DataFrame:
@@ -151,6 +163,8 @@ def verdicts(table: pd.DataFrame, column: str = "verdict") -> pd.DataFrame:
         found = list(part[column])
         if "no runs" in found:
             verdict = "not measured (runs missing)"
+        elif ONE_SEED in found:
+            verdict = "not judged (an agent has one seed)"
         elif all(v == HOLDS for v in found):
             verdict = HOLDS
         elif all(v in (HOLDS, ON_MEANS) for v in found):

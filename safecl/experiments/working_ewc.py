@@ -299,13 +299,13 @@ def questions():
 def judge_questions(values) -> pd.DataFrame:
     """Each question's claim judged on ``values`` (:func:`safecl.experiments.findings.seed_values`
     of the rows), one row per question."""
-    from safecl.experiments.findings import judge
+    from safecl.experiments.findings import interval_text, judge
 
     rows = []
     for question, claim in questions():
         verdict = judge(claim, values)
         rows.append({"question": question, "claim": claim.text(), "statistic": verdict["statistic"],
-                     "95% CI": f"[{verdict['ci_low']:.3g}, {verdict['ci_high']:.3g}]",
+                     "95% CI": interval_text(verdict),
                      "verdict": verdict["verdict"]})
     return pd.DataFrame(rows)
 

@@ -34,9 +34,23 @@ def test_nearer_compares_distances_to_the_two_other_agents():
                    ppo_ewc={"total_cost": [9000.0]})
     # |300 - 600| - |300 - 9000| = 300 - 8700
     assert F.judge(claim, vals)["statistic"] == pytest.approx(-8400.0)
-    far = _values(safe_ewc={"total_cost": [8000.0]}, cpo={"total_cost": [600.0]},
-                  ppo_ewc={"total_cost": [9000.0]})
+    far = _values(safe_ewc={"total_cost": [8000.0, 8010.0]}, cpo={"total_cost": [600.0, 610.0]},
+                  ppo_ewc={"total_cost": [9000.0, 9010.0]})
     assert F.judge(claim, far)["verdict"] == F.FAILS
+
+
+def test_an_agent_with_one_seed_gets_its_statistic_but_no_interval_or_verdict():
+    # One seed resamples to itself: the interval would show the other agent's spread only.
+    claim = F.less("total_cost", "cpo", "ppo-ewc")
+    one = _values(cpo={"total_cost": [1.0]}, ppo_ewc={"total_cost": [10, 11, 12]})
+    r = F.judge(claim, one)
+    assert r["statistic"] == pytest.approx(1 - 11) and r["verdict"] == F.ONE_SEED
+    assert np.isnan(r["ci_low"]) and np.isnan(r["ci_high"])
+    good = _values(cpo={"total_cost": [600, 610], "forget_pct": [70, 80]},
+                   ppo_ewc={"total_cost": [9000, 9100], "forget_pct": [40, 45]},
+                   safe_ewc={"total_cost": [350], "forget_pct": [30]})
+    v = F.verdicts(F.claims_table(good))
+    assert list(v["verdict"]) == ["not judged (an agent has one seed)"] * 3
 
 
 def test_a_finding_holds_only_when_every_claim_does():
