@@ -31,6 +31,7 @@ from safecl import columns as C
 from safecl import metrics as M
 from safecl.algorithms import ALGORITHMS, ewc_twin, uses_ewc
 from safecl.experiments.grid import RunSpec, lambda_specs, study_specs
+from safecl.reporting.permutation import max_t_test
 from safecl.study import PAPER_LAMBDAS, ROBOTS
 
 NAME = "working-ewc"
@@ -321,13 +322,16 @@ def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "
     """Per (metric, task): mean of ``a`` minus mean of ``b`` over their seeds, with a 95%
     percentile bootstrap interval (each side's seeds resampled independently); ``same`` when the
     interval holds 0, i.e. the two agents cannot be told apart on that cell
-    (:func:`mean_difference`)."""
+    (:func:`mean_difference`). Column ``p (max-T)`` is each cell's p-value adjusted for the whole
+    table (:func:`safecl.reporting.permutation.max_t_test` over the runs' cells), so that the
+    table can be read as one test of "the two agents are the same"; ``attrs["permutation"]``
+    holds the test's result."""
     from safecl.study import TASKS
 
     per_a = [M.task_metrics(run, convention=convention) for run in a]
     per_b = [M.task_metrics(run, convention=convention) for run in b]
     rng = np.random.default_rng(seed)
-    rows = []
+    rows, cells = [], []
     for metric in metrics:
         name = M.METRIC_LABELS[metric]
         for task in TASKS:
@@ -339,7 +343,15 @@ def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "
             difference, low, high, same = mean_difference(x, y, rng, reps)
             rows.append({"metric": name, "task": task, "difference": difference,
                          "ci_low": low, "ci_high": high, "same": same, "seeds": f"{len(x)}/{len(y)}"})
-    return pd.DataFrame(rows)
+            cells.append((metric, task))
+    table = pd.DataFrame(rows)
+    if cells:
+        def matrix(per_run):
+            return np.array([[m.get(task, {}).get(metric, np.nan) for metric, task in cells] for m in per_run])
+        tested = max_t_test(matrix(per_a), matrix(per_b), seed=seed)
+        table["p (max-T)"] = tested.adjusted
+        table.attrs["permutation"] = tested
+    return table
 
 
 def mean_difference(x: np.ndarray, y: np.ndarray, rng: np.random.Generator,
@@ -390,9 +402,26 @@ def control_in_words(cells: pd.DataFrame) -> str:
     """:func:`cell_differences` of the authors' PPO+EWC against PPO (the control, predicted the
     same) in words: the seeds, how many cells cannot be told apart, and the others."""
     live, ppo = cells["seeds"].iloc[0].split("/")
-    return (f"{live} seeds of the authors' PPO+EWC, {ppo} of PPO; {int(cells['same'].sum())} of "
-            f"{len(cells)} cells cannot be told apart; the authors' PPO+EWC minus PPO where the 95% "
-            f"interval excludes 0: {differences_in_words(cells)}")
+    words = (f"{live} seeds of the authors' PPO+EWC, {ppo} of PPO; {int(cells['same'].sum())} of "
+             f"{len(cells)} cells cannot be told apart; the authors' PPO+EWC minus PPO where the 95% "
+             f"interval excludes 0: {differences_in_words(cells)}")
+    tested = cells.attrs.get("permutation")
+    return words if tested is None else f"{words}; {family_in_words(tested, cells)}"
+
+
+def family_in_words(tested, cells: pd.DataFrame) -> str:
+    """The max-T permutation test of a :func:`cell_differences` table in words: a 95% interval
+    excludes 0 by chance in about one cell in twenty, so the table is read as one test."""
+    if not np.isfinite(tested.p_value):
+        return "no cell has a value in every run, so the table cannot be tested as a whole"
+    used = int(np.isfinite(cells["p (max-T)"]).sum())
+    splits = f"all {tested.splits}" if tested.exact else f"{tested.splits - 1} random"
+    told = int((cells["p (max-T)"] < 0.05).sum())
+    verdict = ("the runs are consistent with one agent" if tested.p_value >= 0.05 else
+               f"they differ, on {told} cell{'s' * (told != 1)} after the adjustment")
+    return (f"as one test of the whole table (by chance a 95% interval excludes 0 in about one cell "
+            f"in twenty), the largest standardised difference over its {used} cells, against {splits} "
+            f"splits of the runs in two, gives p = {tested.p_value:.2f}: {verdict}")
 
 
 def seed_counts(cells: pd.DataFrame) -> str:

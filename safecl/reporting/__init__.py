@@ -7,6 +7,8 @@
   where an epoch's time goes (performance);
 - :mod:`safecl.reporting.stats`: comparing agents over few runs (bootstrap intervals, robust
   aggregates);
+- :mod:`safecl.reporting.permutation`: whether two sets of runs are one distribution, all the
+  cells of a table tested at once (max-T permutation test);
 - :mod:`safecl.reporting.bench`: training throughput against the physics limit (``safecl bench``).
 - :mod:`safecl.reporting.memory`: the peak memory of a process and its descendants (the
   benchmark's memory figures).

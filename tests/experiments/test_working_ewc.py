@@ -161,6 +161,34 @@ def test_control_in_words_counts_the_cells_and_names_those_told_apart():
         "Final Reward not told apart on any task")
 
 
+def _table_run(total_cost: float, final_reward: float, seed: int) -> M.Run:
+    """A run whose per-task metrics are fixed (the metrics are stubbed below)."""
+    return M.Run(progress=pd.DataFrame(), config={"seed": seed, "tc": total_cost, "fr": final_reward},
+                 name=f"seed {seed}")
+
+
+def test_cell_differences_test_the_table_as_one_by_permutation(monkeypatch):
+    def metrics(run, convention="paper"):
+        return {t: {"total_cost": run.config["tc"] + i, "final_reward": run.config["fr"]}
+                for i, t in enumerate(("nominal", "back", "front"))}
+    monkeypatch.setattr(M, "task_metrics", metrics)
+    a = [_table_run(100.0 + s, 10.0 + s, s) for s in range(5)]
+    same = W.cell_differences(a, [_table_run(101.0 + s, 14.0 - s, s) for s in range(5)],
+                              metrics=("total_cost", "final_reward"))
+    assert len(same) == 6 and same.attrs["permutation"].exact and same.attrs["permutation"].splits == 252
+    assert same.attrs["permutation"].p_value > 0.2  # a shift of 1 on a spread of 1.6
+    words = W.family_in_words(same.attrs["permutation"], same)
+    assert "over its 6 cells, against all 252 splits" in words and "consistent with one agent" in words
+    apart = W.cell_differences(a, [_table_run(900.0 + s, 12.0 - s, s) for s in range(5)],
+                               metrics=("total_cost", "final_reward"))
+    # Total Cost is separated on every task: the two extreme splits of 252
+    assert list(apart["p (max-T)"][:3]) == pytest.approx([2 / 252] * 3)
+    assert apart.attrs["permutation"].p_value == pytest.approx(2 / 252)
+    assert W.family_in_words(apart.attrs["permutation"], apart).endswith(
+        "gives p = 0.01: they differ, on 3 cells after the adjustment")
+    assert W.control_in_words(apart).endswith(W.family_in_words(apart.attrs["permutation"], apart))
+
+
 def test_mean_difference_and_its_interval_by_hand():
     rng = np.random.default_rng(0)
     # every resample of a constant side is that constant: the interval is the point 1
