@@ -2,7 +2,7 @@
 
 The runs and rows are :mod:`safecl.experiments.working_ewc`; this module compares them:
 
-- :func:`questions`, three questions the paper could not answer, as claims judged like the
+- :func:`questions`, the questions the paper could not answer, as claims judged like the
   paper's findings (:mod:`safecl.experiments.findings`);
 - :func:`cell_differences`, two agents compared cell by cell (metric x task) with bootstrap
   intervals, and the whole table tested at once (:mod:`safecl.reporting.permutation`): how the
@@ -28,8 +28,11 @@ from safecl.study import TASKS
 
 
 def questions():
-    """The three questions the paper could not answer, as claims on the chapter's rows
-    (:class:`safecl.experiments.findings.Claim`; a claim holds when its statistic is below 0)."""
+    """The questions the paper could not answer, as claims on the chapter's rows
+    (:class:`safecl.experiments.findings.Claim`; a claim holds when its statistic is below 0):
+    does a working EWC forget less than PPO (in Forget % and in return units), what does it cost
+    in final reward, and does Safe EWC's safety come from the reward shaping alone (the authors'
+    Safe EWC, PPO on r - beta c, against PPO; the working EWC against the shaping)."""
     ppo_ewc, safe, live_safe = f"PPO+EWC, {WORKING_EWC}", f"Safe EWC, {WORKING_EWC}", f"Safe EWC, {AUTHORS_EWC}"
     return (
         ("Does a working EWC forget less than PPO?", less("forget_pct", ppo_ewc, "PPO")),
