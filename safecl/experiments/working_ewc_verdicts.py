@@ -72,27 +72,28 @@ def cell_differences(a: Sequence[M.Run], b: Sequence[M.Run], convention: str = "
     table (:func:`safecl.reporting.permutation.max_t_test` over the runs' cells), so that the
     table can be read as one test of "the two agents are the same"; ``attrs["permutation"]``
     holds the test's result."""
-    per_a = [M.task_metrics(run, convention=convention) for run in a]
-    per_b = [M.task_metrics(run, convention=convention) for run in b]
+    cells = [(metric, task) for metric in metrics for task in TASKS]
+
+    def matrix(runs: Sequence[M.Run]) -> np.ndarray:  # (runs, cells), NaN where a run has no value
+        per_run = [M.task_metrics(run, convention=convention) for run in runs]
+        return np.array([[m.get(task, {}).get(metric, np.nan) for metric, task in cells] for m in per_run],
+                        dtype=float).reshape(len(per_run), len(cells))
+
+    runs_a, runs_b = matrix(a), matrix(b)
     rng = np.random.default_rng(seed)
-    rows, cells = [], []
-    for metric in metrics:
-        name = M.METRIC_LABELS[metric]
-        for task in TASKS:
-            x = np.array([m[task][metric] for m in per_a if task in m], dtype=float)
-            y = np.array([m[task][metric] for m in per_b if task in m], dtype=float)
-            x, y = x[np.isfinite(x)], y[np.isfinite(y)]
-            if not len(x) or not len(y):
-                continue
-            difference, low, high, same = mean_difference(x, y, rng, reps)
-            rows.append({"metric": name, "task": task, "difference": difference,
-                         "ci_low": low, "ci_high": high, "same": same, "seeds": f"{len(x)}/{len(y)}"})
-            cells.append((metric, task))
+    rows, kept = [], []
+    for j, (metric, task) in enumerate(cells):
+        x, y = runs_a[:, j], runs_b[:, j]
+        x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+        if not len(x) or not len(y):
+            continue
+        difference, low, high, same = mean_difference(x, y, rng, reps)
+        rows.append({"metric": M.METRIC_LABELS[metric], "task": task, "difference": difference,
+                     "ci_low": low, "ci_high": high, "same": same, "seeds": f"{len(x)}/{len(y)}"})
+        kept.append(j)
     table = pd.DataFrame(rows)
-    if cells:
-        def matrix(per_run):
-            return np.array([[m.get(task, {}).get(metric, np.nan) for metric, task in cells] for m in per_run])
-        tested = max_t_test(matrix(per_a), matrix(per_b), seed=seed)
+    if kept:
+        tested = max_t_test(runs_a[:, kept], runs_b[:, kept], seed=seed)
         table["p (max-T)"] = tested.adjusted
         table.attrs["permutation"] = tested
     return table

@@ -64,7 +64,7 @@ def max_t_test(x: np.ndarray, y: np.ndarray, max_splits: int = 200_000, seed: in
     if not usable.any():
         return MaxTResult(math.nan, adjusted, 0, True)
     values = pooled[:, usable]
-    scale = values.std(axis=0, ddof=1) if len(values) > 1 else np.zeros(values.shape[1])
+    scale = values.std(axis=0, ddof=1)  # n + m >= 2 runs
     scale = np.where(scale > 0, scale, np.inf)  # no spread: t = 0 under every split
 
     total = math.comb(n + m, n)
@@ -75,16 +75,12 @@ def max_t_test(x: np.ndarray, y: np.ndarray, max_splits: int = 200_000, seed: in
         rng = np.random.default_rng(seed)
         sampled = np.argsort(rng.random((max_splits, n + m)), axis=1)[:, :n]
         groups = np.vstack([np.arange(n)[None, :], sampled])
+    # Either way the first split is the observed one (runs 0..n-1 are x), so it counts itself.
     sums = values.sum(axis=0)
     in_a = values[groups].sum(axis=1)  # (splits, cells)
     t = np.abs(in_a / n - (sums - in_a) / m) / scale
-    largest = t.max(axis=1)
-    observed = np.abs(values[:n].mean(axis=0) - values[n:].mean(axis=0)) / scale
+    observed, largest = t[0], t.max(axis=1)
     # A small tolerance, so that float noise does not decide whether a split ties the observed one.
     reaches = largest[:, None] >= observed[None, :] - 1e-12 * np.maximum(1.0, observed[None, :])
-    if exact:
-        adjusted[usable] = reaches.mean(axis=0)
-    else:
-        adjusted[usable] = (reaches[1:].sum(axis=0) + 1) / (len(groups))
-    p_value = float(np.nanmin(adjusted[usable])) if np.isfinite(adjusted[usable]).any() else math.nan
-    return MaxTResult(p_value, adjusted, int(len(groups)), exact)
+    adjusted[usable] = reaches.mean(axis=0)
+    return MaxTResult(float(adjusted[usable].min()), adjusted, int(len(groups)), exact)
