@@ -19,7 +19,6 @@ from pathlib import Path
 import pytest
 
 from safecl.identity import config_hash
-from safecl.experiments.grid import lambda_specs, study_specs
 from safecl.runfolder import CorruptFileError, read_json_object, read_run_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,18 +65,15 @@ def test_every_committed_run_hashes_to_the_hash_it_records_and_is_named_after():
 
 @pytest.mark.parametrize("profile", ["quick", "paper"])
 def test_every_committed_grid_run_is_a_run_of_its_profiles_grid(profile):
-    """The grid as the code defines it now names the committed folders: the study and the lambda
-    study of ``profile``, the working-EWC study's runs and the EWC frontier's (a changed profile would leave the book
-    without its runs)."""
+    """The registered studies as the code defines them now name the committed folders (a changed
+    profile would leave the book without its runs)."""
     base = RESULTS / profile
     committed = {r for r in _runs() if base in r.parents}
     if not committed:
         pytest.skip(f"no committed runs under results/{profile}")
-    from safecl.experiments import ewc_frontier as F
-    from safecl.experiments import working_ewc as W
+    from safecl.studies import STUDIES
 
-    specs = (study_specs(profile) + lambda_specs(profile) + W.lambda_runs(profile) + W.agent_runs(profile)
-             + F.frontier_runs(profile))
+    specs = [spec for study in STUDIES.values() for spec in study.runs(profile, base)]
     expected = {s.folder(base) for s in specs}
     stray = sorted(str(r.relative_to(ROOT)) for r in committed - expected)
     assert not stray, f"committed runs that no spec of the {profile} grid names: {stray}"

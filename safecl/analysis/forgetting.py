@@ -160,19 +160,13 @@ def cached_decomposition(results: str | Path, run_dir: str | Path, compute: bool
     return frame
 
 
-def study_runs(profile: str) -> list:
-    """The finished-or-not run specs whose decompositions the chapters read: every row of the
-    working-EWC chapter on both robots (the paper study's agents among them), the lambda
-    study's runs and the EWC frontier's, each once."""
-    from safecl.experiments import ewc_frontier as F
-    from safecl.experiments import working_ewc as W
-    from safecl.study import ROBOTS
+def study_runs(profile: str, results) -> list:
+    """The finished-or-not run specs whose decompositions the chapters read: the studies of the
+    registry (:mod:`safecl.studies`: the paper's, the working-EWC study's and the EWC frontier's,
+    as they stand in ``results``), each run once."""
+    from safecl.studies import STUDIES
 
-    specs = list(W.lambda_runs(profile)) + F.frontier_runs(profile)
-    for robot in ROBOTS:
-        for row in W.row_specs(profile, robot).values():
-            specs += row
-    unique = {spec.hash + str(spec.config.seed): spec for spec in specs}
+    unique = {spec.hash: spec for study in STUDIES.values() for spec in study.runs(profile, results)}
     return list(unique.values())
 
 
@@ -194,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--results", default=None, help="results folder (default results/<profile>)")
     args = parser.parse_args(argv)
     results = Path(args.results or f"results/{args.profile}")
-    todo = [spec.folder(results) for spec in study_runs(args.profile)]
+    todo = [spec.folder(results) for spec in study_runs(args.profile, results)]
     todo = [f for f in todo if f.is_dir() and run_status(f).get("state") == "finished"
             and not derived_path(results, f).exists()]
     for folder in tqdm(todo, unit="run", desc="forgetting"):

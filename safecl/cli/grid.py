@@ -28,15 +28,16 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
         ),
         epilog="Example: safecl grid --profile quick --robots halfcheetah --algos cpo,safe-ewc --seeds 0-1",
     )
-    p.add_argument("--study", choices=("paper", "working-ewc", "ewc-frontier"), default="paper",
-                   help="paper (default): the paper's agents and its lambda study; working-ewc: the "
-                   "same protocol with an EWC that trains (frozen anchors): the lambda study again "
-                   "over seeds 0-2, then PPO+EWC and Safe EWC at the chosen lambda*, PPO, PPO-Lag "
-                   "and PPO-Lag+EWC, each in the folder of its config beside the paper study's runs "
-                   "(which it reuses, never changes); ewc-frontier: the lambda study's protocol "
-                   "for EWC across its whole range (lambda 0 to 1000, the normaliser running or "
-                   "anchored, the log-std penalised or free), seeds 0-2, the new points forked "
-                   "from lambda 0's epoch 49")
+    from safecl.studies import STUDIES
+
+    studies = "; ".join(f"{name}: {', '.join(f'{st.name} ({st.what})' for st in study.stages)}"
+                        for name, study in STUDIES.items())
+    p.add_argument("--study", choices=tuple(STUDIES), default="paper",
+                   help="the registered study to train, stage by stage (a stage that needs a "
+                   "study's choice, such as the working-EWC agents' lambda*, is trained once the "
+                   "stage before has made it: RESULTS/choices/<study>.json). The studies and "
+                   f"their stages: {studies}. Every run lives in the folder of its config, so "
+                   "studies that share a run share its folder")
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--robots", default=",".join(ROBOTS), help="comma list (default: all)")
     p.add_argument("--algos", default=None,
@@ -93,101 +94,108 @@ def _run_grid(args: argparse.Namespace) -> None:
     sweep_key, sweep = parse_sweep(args.sweep) if args.sweep else (None, ((None, None),))
     if sweep_key is not None and sweep_key in overrides:
         raise UsageError(f"--sweep {sweep_key} and --set {sweep_key}: give the field one way")
-    if args.study != "paper" and sweep_key is not None:
-        raise UsageError(f"--sweep applies to the paper study; the {args.study} study is fixed")
-    if args.study == "working-ewc":
-        specs = _working_ewc_specs(args, algos, seeds, overrides)
-    elif args.study == "ewc-frontier":
-        specs = _frontier_specs(args, seeds, overrides)
-    else:
-        specs = _paper_specs(args, algos, seeds, overrides, sweep_key, sweep)
     results = args.results or f"results/{args.profile}"
     if not results.strip():
         raise UsageError("--results is empty; give the results folder a name")
+    from safecl.studies import get_study
+
+    study = get_study(args.study)
+    stages, selection = _selection(study, args, algos, seeds, overrides, sweep_key)
     if args.status:
+        specs = [spec for text, value in sweep
+                 for spec in _named(study.runs(args.profile, results, stages,
+                                               **_with(selection, sweep_key, value)), sweep_key, text)]
+        specs = study.order(specs) if study.order else specs
         import pandas as pd
 
         table, summary = grid_status(specs, results, max_parallel)
         with pd.option_context("display.max_rows", None, "display.width", 160):
             print(table.drop(columns=["robot", "algo"]).to_string(index=False, float_format="{:.1f}".format, na_rep="-"))
         print(summary)
-        if args.study == "working-ewc":
-            print(_lambda_note(algos, args.profile))
+        if study.rule is not None:
+            print(_choice_note(study, args.profile, results))
         return
-    print(f"{len(specs)} runs of profile {args.profile!r} in {results} ({args.backend} backend, "
+    print(f"study {study.name!r}, profile {args.profile!r}, in {results} ({args.backend} backend, "
           f"{max_parallel} at once, {processes} process{'es' if processes > 1 else ''} each)")
-    if args.study == "working-ewc":
-        print(_lambda_note(algos, args.profile))
-    outcomes = run_grid(specs, results, backend=args.backend, max_parallel=max_parallel,
-                        address=args.address, report_every=args.report_every)
+    if study.rule is not None:
+        print(_choice_note(study, args.profile, results))
+
+    outcomes = []
+    for text, value in sweep:
+        def run(specs, text=text):
+            named = _named(specs, sweep_key, text)
+            print(f"{len(named)} runs")
+            return run_grid(named, results, backend=args.backend, max_parallel=max_parallel,
+                            address=args.address, report_every=args.report_every)
+        outcomes += study.train(args.profile, results, run, stages,
+                                **_with(selection, sweep_key, value))
+    if study.rule is not None and study.recorded_choice(results) is not None:
+        print(_choice_note(study, args.profile, results))
     print(summarize(outcomes))
     if any(o.state in ("failed", "busy") for o in outcomes):
         raise SystemExit(1)
 
 
-def _paper_specs(args, algos, seeds, overrides, sweep_key, sweep) -> list:
-    """The paper study's runs (and its lambda study's), once per value of a sweep."""
-    from safecl.experiments.grid import lambda_specs, run_order, study_specs, swept
-
-    specs = []
-    for text, value in sweep:
-        values = overrides if sweep_key is None else {**overrides, sweep_key: value}
-        some = []
-        if args.lambda_study != "only":
-            some += study_specs(args.profile, comma_list(args.robots), algos, seeds, **values)
-        if args.lambda_study != "no":
-            fixed = sorted({"robot", "algo", "seed", "tasks", "ewc_lambda", "eval_every"} & set(values))
-            if fixed:
-                how = "--sweep" if fixed == [sweep_key] else "--set"
-                raise UsageError(f"{how} {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
-            some += lambda_specs(args.profile, **values)
-        specs += some if sweep_key is None else swept(some, sweep_key, text)
-    return run_order(specs)
+LAMBDA_STUDY_FIXED = ("robot", "algo", "seed", "tasks", "ewc_lambda", "eval_every")
+"""Config fields the paper's lambda stage sets itself."""
 
 
-def _working_ewc_specs(args, algos, seeds, overrides) -> list:
-    """The working-ewc study's runs in its order: the lambda study, then the agents' stages."""
-    from safecl.experiments import working_ewc as W
-
-    for field in ("ewc_anchor", "ewc_lambda", "algo", "seed", "tasks", "eval_every"):
-        if field in overrides:
-            raise UsageError(f"--set {field}: fixed by the working-ewc study")
-    specs = []
-    if args.lambda_study != "no":
-        specs += W.lambda_runs(args.profile, **overrides)
-    if args.lambda_study != "only":
-        try:
-            specs += W.agent_runs(args.profile, comma_list(args.robots), algos or W.AGENTS, seeds,
-                                  **overrides)
-        except ValueError as error:
-            raise UsageError(str(error)) from None
-    return specs
-
-
-def _frontier_specs(args, seeds, overrides) -> list:
-    """The ewc-frontier study's runs in its order (its robot, agent and points are fixed)."""
-    from safecl.experiments import ewc_frontier as F
-
-    fixed = ("ewc_anchor", "ewc_lambda", "algo", "seed", "tasks", "eval_every", "robot",
-             "obs_normalizer", "ewc_params")
-    for field in fixed:
-        if field in overrides:
-            raise UsageError(f"--set {field}: fixed by the ewc-frontier study")
-    if args.algos is not None or args.lambda_study != "yes":
-        raise UsageError("--algos and --lambda-study do not apply to the ewc-frontier study "
+def _selection(study, args, algos, seeds, overrides, sweep_key) -> tuple[tuple[str, ...], dict]:
+    """The stages (from ``--lambda-study``) and the keyword selection the study's stages take,
+    with one-line errors for options the study does not take."""
+    if study.name != "paper" and sweep_key is not None:
+        raise UsageError(f"--sweep applies to the paper study; the {study.name} study is fixed")
+    for name in study.fixed_fields:
+        if name in overrides:
+            raise UsageError(f"--set {name}: fixed by the {study.name} study")
+    has_lambda = "lambda" in study.stage_names
+    if not has_lambda and (args.algos is not None or args.lambda_study != "yes"):
+        raise UsageError(f"--algos and --lambda-study do not apply to the {study.name} study "
                          "(PPO+EWC on HalfCheetah, nominal then back)")
-    return F.frontier_runs(args.profile, seeds, **overrides)
+    if args.lambda_study == "only":
+        stages = ("lambda",)
+    elif args.lambda_study == "no":
+        stages = tuple(n for n in study.stage_names if n != "lambda")
+    else:
+        stages = study.stage_names
+    if study.name == "paper" and "lambda" in stages:
+        fixed = sorted(set(LAMBDA_STUDY_FIXED) & (set(overrides) | {sweep_key}))
+        if fixed:
+            how = "--sweep" if fixed == [sweep_key] else "--set"
+            raise UsageError(f"{how} {', '.join(fixed)}: fixed by the lambda study; add --lambda-study no")
+    selection = dict(overrides)
+    if "robots" in study.selection:
+        selection["robots"] = comma_list(args.robots)
+    if "algos" in study.selection and algos is not None:
+        selection["algos"] = algos
+    if "seeds" in study.selection and seeds is not None:
+        selection["seeds"] = seeds
+    try:  # an unknown agent or robot fails here, before anything runs
+        study.runs(args.profile, args.results or f"results/{args.profile}", stages, **selection)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    return stages, selection
 
 
-def _lambda_note(algos, profile: str) -> str:
-    from safecl.experiments import working_ewc as W
+def _with(selection: dict, key, value) -> dict:
+    return selection if key is None else {**selection, key: value}
 
-    waiting = W.waiting_for_lambda(algos or W.AGENTS, profile=profile)
-    if not waiting:
-        return f"lambda* = {W.LAMBDA_STAR:g} (safecl.experiments.working_ewc.LAMBDA_STAR)"
-    if profile != "paper":
-        return (f"{', '.join(waiting)}: the {profile} profile's lambda* comes from its own lambda "
-                "runs; the working_ewc chapter of its book trains them (make book PROFILE="
-                f"{profile})")
-    return (f"lambda* is not chosen yet: {', '.join(waiting)} wait for the lambda study's runs "
-            "(safecl.experiments.working_ewc.LAMBDA_STAR)")
+
+def _named(specs, key, text) -> list:
+    from safecl.experiments.grid import swept
+
+    return list(specs) if key is None else swept(specs, key, text)
+
+
+def _choice_note(study, profile: str, results: str) -> str:
+    """One line: the study's choice as recorded, or what waits for it."""
+    from safecl.studies import choice_path
+
+    choice = study.recorded_choice(results)
+    where = choice_path(results, study.name)
+    if choice is not None:
+        return f"{study.name}: the rule's choice is {choice.value} ({where})"
+    waiting = [stage.name for stage in study.stages[study.stage_names.index(study.rule.stage) + 1:]]
+    return (f"{study.name}: no choice yet: the rule waits for every run of the "
+            f"{study.rule.stage} stage" + (f", and the {', '.join(waiting)} stage's runs that "
+            "need the choice wait for it" if waiting else "") + f" ({where} once made)")

@@ -1,7 +1,10 @@
 """The book pipeline behind ``make book``: train what is missing, execute the notebooks, build.
 
-1. every run of the profile's study and lambda study that is not finished is trained (the run
-   cache of :mod:`safecl.experiments.grid`: finished runs are reused, half-done ones resumed);
+1. every run of the studies the chapters read (:func:`~safecl.experiments.chapters.book_studies`,
+   from the registry :mod:`safecl.studies`) that is not finished is trained, study by study and
+   stage by stage, each study's choice written between its stages (the run cache of
+   :mod:`safecl.experiments.grid`: finished runs are reused, half-done ones resumed), so that
+   no notebook trains anything;
    the authors' published logs, the first paper's and the follow-up study's, are located, or
    fetched into the cache when missing (:mod:`safecl.reference`; offline, the chapters say how
    to get them);
@@ -27,10 +30,8 @@ from typing import Any
 
 from safecl.config import PROFILES
 from safecl.experiments import parameters as P
-from safecl.experiments import ewc_frontier, working_ewc
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
-from safecl.experiments.chapters import NotebookJob, notebook_jobs, takes
-from safecl.experiments.grid import study_specs
+from safecl.experiments.chapters import NotebookJob, book_studies, notebook_jobs, takes
 from safecl.paths import project_root
 
 
@@ -43,7 +44,7 @@ def _library_fingerprint(root: Path) -> str:
 
 
 def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, library: str,
-             published: bool = False, followup: bool = False) -> str:
+             published: bool = False, followup: bool = False, profile: str = "paper") -> str:
     digest = hashlib.sha256()
     digest.update((root / "notebooks" / f"{job.source}.ipynb").read_bytes())
     found = {"parameters": parameters, "title": job.title, "published_logs": published}
@@ -51,10 +52,15 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
         found["followup_logs"] = followup
     digest.update(json.dumps(found, sort_keys=True).encode())
     digest.update(library.encode())
-    for spec in job.reads:
+    for spec in job.reads(profile, results):
         progress = spec.folder(results) / "progress.csv"
         digest.update(spec.hash.encode())
         digest.update(progress.read_bytes() if progress.exists() else b"missing")
+    from safecl.studies import choice_path
+
+    for name in job.studies:  # a study's choice is an input of the chapters that read it
+        choice = choice_path(results, name)
+        digest.update(choice.read_bytes() if choice.exists() else b"no choice")
     for pattern in job.read_globs:
         for path in sorted(root.glob(pattern)):
             digest.update(path.relative_to(root).as_posix().encode())
@@ -140,7 +146,7 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
                                       **job.parameters}
         if published is None:
             published = reference is not None
-        key = _job_key(job, root, parameters, results, library, published, followup)
+        key = _job_key(job, root, parameters, results, library, published, followup, profile)
         target = out_dir / f"{job.output}.ipynb"
         if keys.get(job.output) == key and target.exists():
             log(f"book: {job.output} unchanged, not executed again")
@@ -223,17 +229,24 @@ def build_book(profile: str = "paper", results: str | Path | None = None,
     start = time.perf_counter()
     published = _published_logs(reference, log)
     followup_logs = _published_logs(None, log, source="followup")
-    specs = study_specs(profile) + working_ewc.lambda_runs(profile) + working_ewc.agent_runs(profile)
-    known = {spec.hash for spec in specs}
-    specs += [spec for spec in ewc_frontier.frontier_runs(profile) if spec.hash not in known]
-    log(f"book: profile {profile!r}, {len(specs)} runs in {results}")
+    from safecl.studies import get_study
+
+    studies = [get_study(name) for name in book_studies(profile)]
+    count = len({spec.hash for study in studies for spec in study.runs(profile, results)})
+    log(f"book: profile {profile!r}, studies {', '.join(s.name for s in studies)}: {count} runs "
+        f"in {results}")
     if train:
-        outcomes = run_grid(specs, results, backend=backend, max_parallel=max_parallel,
+        def run(specs):
+            return run_grid(specs, results, backend=backend, max_parallel=max_parallel,
                             address=address, report=log, report_every=60.0)
+
+        outcomes = [o for study in studies for o in study.train(profile, results, run)]
         log(f"book: runs: {summarize(outcomes)}")
         if any(o.state != "finished" and o.state != "cached" for o in outcomes):
             raise RuntimeError("not every run finished; rerun `make book` to continue")
     else:
+        for study in studies:  # a study whose runs are all there records its choice
+            study.derive(profile, results)
         log(f"book: nothing trained (profile {profile!r}); the chapters show the finished runs "
             "and name the others")
     execute_notebooks(profile, results, Path(reference) if reference else None, root, log=log,

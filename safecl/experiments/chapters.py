@@ -15,8 +15,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
-from safecl.experiments import ewc_frontier, followup, working_ewc
-from safecl.experiments.grid import RunSpec, study_specs
+from safecl.experiments.grid import RunSpec
 from safecl.experiments.parameters import (
     FOLLOWUP_DIR, MAX_PARALLEL, MEDIA_DIR, PROFILE, REFERENCE_DIR, RESULTS_DIR, ROBOT, TRAIN_MISSING,
     Parameter,
@@ -35,10 +34,22 @@ class NotebookJob:
     source: str
     output: str
     parameters: dict = field(default_factory=dict)
-    reads: tuple[RunSpec, ...] = ()
+    studies: tuple[str, ...] = ()
+    """The studies whose runs the execution reads (:data:`safecl.studies.STUDIES`; a study's
+    ``reads`` come with it), of the robot in ``parameters`` when it names one."""
     title: str | None = None
     read_globs: tuple[str, ...] = ()
     """Further input files, as globs relative to the repository root."""
+
+    def reads(self, profile: str, results) -> tuple[RunSpec, ...]:
+        """The runs it reads in ``results``: its studies' (as they stand: a stage waiting for
+        a choice has none yet)."""
+        from safecl.studies import get_study
+
+        robot = self.parameters.get("robot")
+        specs = [spec for name in with_reads(self.studies)
+                 for spec in get_study(name).runs(profile, results)]
+        return tuple(s for s in specs if robot is None or s.config.robot == robot)
 
 
 @dataclass(frozen=True)
@@ -51,18 +62,18 @@ class Chapter:
     jobs: Callable[[str], tuple[NotebookJob, ...]]
 
 
-def _study(profile: str, *robots: str) -> tuple[RunSpec, ...]:
-    return tuple(study_specs(profile, robots=robots or ROBOTS))
+def with_reads(names) -> tuple[str, ...]:
+    """``names`` and the studies they read (:attr:`Study.reads <safecl.studies.Study.reads>`),
+    each once, in the registry's order."""
+    from safecl.studies import STUDIES
 
-
-def _followup_runs(profile: str) -> tuple[RunSpec, ...]:
-    return tuple(s for robot in ROBOTS for specs in followup.our_specs(profile, robot).values()
-                 for s in specs)
-
-
-def _working_ewc_runs(profile: str) -> tuple[RunSpec, ...]:
-    return tuple(working_ewc.lambda_runs(profile)) + tuple(
-        s for robot in ROBOTS for specs in working_ewc.row_specs(profile, robot).values() for s in specs)
+    wanted, queue = set(), list(names)
+    while queue:
+        name = queue.pop()
+        if name not in wanted:
+            wanted.add(name)
+            queue += STUDIES[name].reads
+    return tuple(name for name in STUDIES if name in wanted)
 
 
 CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
@@ -77,9 +88,9 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
         Parameter("seeds", list, None, "the seeds to show (default: the profile's)"),
         MAX_PARALLEL, TRAIN_MISSING),
         lambda profile: (
-            NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"},
-                        _study(profile, "halfcheetah"), title="Results: HalfCheetah"),
-            NotebookJob("results", "results_ant", {"robot": "ant"}, _study(profile, "ant"),
+            NotebookJob("results", "results_halfcheetah", {"robot": "halfcheetah"}, ("paper",),
+                        title="Results: HalfCheetah"),
+            NotebookJob("results", "results_ant", {"robot": "ant"}, ("paper",),
                         title="Results: Ant"))),
     Chapter("watch", (
         PROFILE, RESULTS_DIR,
@@ -87,19 +98,17 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
         Parameter("steps", int, None, "steps per clip (default: one episode)"),
         MEDIA_DIR),
         lambda profile: (NotebookJob(
-            "watch", "watch", {}, _study(profile),
+            "watch", "watch", {}, ("paper",),
             read_globs=(f"results/{profile}/study/*/*/seed0-*/policies/last.pt",)),)),
     Chapter("lambda_study", (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
-            lambda profile: (NotebookJob("lambda_study", "lambda_study", {},
-                                         tuple(working_ewc.lambda_runs(profile))),)),
+            lambda profile: (NotebookJob("lambda_study", "lambda_study", {}, ("working-ewc",)),)),
     Chapter("working_ewc", (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
-            lambda profile: (NotebookJob("working_ewc", "working_ewc", {},
-                                         _working_ewc_runs(profile)),)),
+            lambda profile: (NotebookJob("working_ewc", "working_ewc", {}, ("working-ewc",)),)),
     Chapter("followup", (PROFILE, RESULTS_DIR, REFERENCE_DIR, FOLLOWUP_DIR, MAX_PARALLEL, TRAIN_MISSING),
-            lambda profile: (NotebookJob("followup", "followup", {}, _followup_runs(profile)),)),
+            lambda profile: (NotebookJob("followup", "followup", {}, ("working-ewc",)),)),
     Chapter("ewc_frontier", (PROFILE, RESULTS_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob(
-                "ewc_frontier", "ewc_frontier", {}, tuple(ewc_frontier.frontier_runs(profile)),
+                "ewc_frontier", "ewc_frontier", {}, ("ewc-frontier",),
                 read_globs=(f"results/{profile}/derived/forgetting/lambda/*/*/*.csv",)),)),
     Chapter("performance", (
         PROFILE, RESULTS_DIR,
@@ -107,7 +116,7 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
         TRAIN_MISSING,
         Parameter("benchmark_file", str, None, "a benchmark JSON to show (default: the newest committed)")),
         lambda profile: (NotebookJob(
-            "performance", "performance", {}, _study(profile),
+            "performance", "performance", {}, ("paper",),
             read_globs=("benchmarks/results/*core.json", "benchmarks/results/*core-levers.json",
                         "benchmarks/results/*core-grid-layout*.json",
                         "results/paper/*/*/*/*/progress.csv",
@@ -131,6 +140,12 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
 def notebook_jobs(profile: str) -> list[NotebookJob]:
     """Every execution the book makes for ``profile``, chapter by chapter."""
     return [job for chapter in CHAPTERS.values() for job in chapter.jobs(profile)]
+
+
+def book_studies(profile: str) -> tuple[str, ...]:
+    """The studies the book trains for ``profile``: every chapter's, with the studies they
+    read, in the registry's order."""
+    return with_reads([name for job in notebook_jobs(profile) for name in job.studies])
 
 
 def defaults(notebook: str) -> dict[str, Any]:

@@ -84,14 +84,6 @@ def our_specs(profile: str, robot: str) -> dict[str, list[RunSpec]]:
     return {algo: study_specs(profile, (robot,), (algo,)) for algo in OUR_LABELS}
 
 
-def trained_by_the_book(profile: str) -> set[str]:
-    """The hashes of the runs ``make book`` trains for ``profile`` (the study and the working-EWC
-    agents): the chapter trains none but those."""
-    from safecl.experiments import working_ewc
-
-    return {s.hash for s in study_specs(profile) + working_ewc.agent_runs(profile)}
-
-
 # --- their logs against each other ---------------------------------------------------------------
 
 

@@ -18,7 +18,7 @@ from safecl import metrics as M
 from safecl.algorithms import uses_ewc
 from safecl.config import TrainConfig
 from safecl.experiments.backends import run_grid, summarize
-from safecl.experiments.grid import RunSpec, study_specs
+from safecl.experiments.grid import RunSpec
 from safecl.paths import project_root
 
 
@@ -203,11 +203,6 @@ def study_metrics(runs_by_algo: dict[str, list[M.Run]], robot: str, convention: 
     aggregated = {algo: M.evaluate_runs(runs, convention=convention, ddof=ddof)
                   for algo, runs in runs_by_algo.items()}
     return M.tidy(aggregated, robot=robot)
-
-
-def main_study(profile: str, robot: str, algos: Sequence[str] | None = None,
-               seeds: Sequence[int] | None = None, **overrides: Any) -> list[RunSpec]:
-    return study_specs(profile, robots=(robot,), algos=algos, seeds=seeds, **overrides)
 
 
 def phase_timings(runs_by_algo: dict[str, list[M.Run]]) -> pd.DataFrame:

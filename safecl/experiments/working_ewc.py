@@ -8,7 +8,9 @@ penalty pulls the actor towards its past solutions as Kirkpatrick et al. (2017) 
 1. **lambda again.** The paper's lambda study (HalfCheetah, nominal then back, 1M steps each,
    evaluated on both tasks every epoch) over :data:`LAMBDAS` for seeds :data:`LAMBDA_SEEDS`,
    lambda* chosen by :func:`choose_lambda` (the rule, written before the new seeds ran).
-2. **PPO+EWC and Safe EWC** with frozen anchors at lambda* (:data:`LAMBDA_STAR`).
+2. **PPO+EWC and Safe EWC** with frozen anchors at lambda*, which the study writes into its
+   results folder once its lambda runs have finished (:func:`decide_lambda`, read back by the
+   registry, :mod:`safecl.studies`).
 3. **PPO** without EWC, the control.
 4. **PPO-Lagrangian**, the standard safe-RL baseline, then **PPO-Lag+EWC** at lambda*.
 
@@ -46,12 +48,6 @@ LAMBDA_SEEDS: dict[str, tuple[int, ...]] = {"smoke": (0,), "quick": (0,), "paper
 """Seeds of the lambda study per profile: at paper scale three (the paper ran seed 0 only); the
 small profiles keep their one seed, so their books train nothing new."""
 
-LAMBDA_STAR: float | None = 5.0
-"""lambda*, the rule's choice from the committed lambda runs (None until they are all finished;
-``tests/experiments/test_working_ewc.py`` holds it equal to what :func:`choose_lambda` picks).
-Recorded from the 18 runs of seeds 0-2: the Working EWC chapter shows the scores and how close
-the runner-up is."""
-
 FINAL_EPOCHS = 5
 """The last epochs of the back visit whose evaluation returns are averaged into a run's final
 return on each task (one epoch's 3 deterministic episodes are noisy)."""
@@ -83,21 +79,13 @@ def lambda_runs(profile: str, lambdas: Sequence[float] = LAMBDAS,
     return specs
 
 
-def recorded_lambda_star(profile: str) -> float | None:
-    """lambda* as recorded for ``profile``: :data:`LAMBDA_STAR` at paper scale; None for the small
-    profiles, whose chapter applies the rule to their own lambda runs."""
-    return LAMBDA_STAR if profile == "paper" else None
-
-
 def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str] = AGENTS,
-               seeds: Sequence[int] | None = None, lambda_star: float | None | type(...) = ...,
+               seeds: Sequence[int] | None = None, lambda_star: float | None = None,
                **overrides) -> list[RunSpec]:
     """Stages 2-4: the agents' runs on the paper's sequence (the profile's seeds by default),
     stage by stage and, within a stage, robot by robot. The EWC agents take frozen anchors at
     ``lambda_star``; while it is None they are left out (they cannot run before stage 1 has
-    chosen it). ``lambda_star`` defaults to :func:`recorded_lambda_star`."""
-    if lambda_star is ...:
-        lambda_star = recorded_lambda_star(profile)
+    chosen it)."""
     for algo in algos:
         if algo not in AGENTS:
             raise ValueError(f"unknown agent {algo!r} of the {NAME} study; choose from {AGENTS}")
@@ -122,11 +110,8 @@ def agent_runs(profile: str, robots: Sequence[str] = ROBOTS, algos: Sequence[str
     return specs
 
 
-def waiting_for_lambda(algos: Sequence[str] = AGENTS, lambda_star: float | None | type(...) = ...,
-                       profile: str = "paper") -> tuple[str, ...]:
+def waiting_for_lambda(algos: Sequence[str] = AGENTS, lambda_star: float | None = None) -> tuple[str, ...]:
     """The agents of ``algos`` that wait for lambda* (none once it is chosen)."""
-    if lambda_star is ...:
-        lambda_star = recorded_lambda_star(profile)
     return () if lambda_star is not None else tuple(a for a, needs in AGENT_STAGES if needs and a in algos)
 
 
@@ -184,6 +169,19 @@ def choose_lambda(finals: pd.DataFrame) -> dict:
             "margin_ci": interval, "at_edge": best in (scores.index.min(), scores.index.max()),
             "scores": scores}
 
+
+
+def decide_lambda(specs: Sequence[RunSpec], results) -> tuple[float, dict] | None:
+    """The study's rule on the finished lambda runs of ``specs``: ``(lambda*, details)``, the
+    details being :func:`choose_lambda`'s (its score table, the margin to the runner-up) and
+    the rule's inputs (``finals``: :func:`final_returns`); None while fewer than two lambdas
+    have a complete run."""
+    finals = final_returns([M.load_run(s.folder(results), name=s.name) for s in specs])
+    if finals["lambda"].nunique() < 2:
+        return None
+    chosen = choose_lambda(finals)
+    details = {key: chosen[key] for key in ("runner_up", "margin", "margin_ci", "at_edge", "scores")}
+    return chosen["lambda_star"], {**details, "finals": finals}
 
 
 def final_returns(runs: Sequence[M.Run]) -> pd.DataFrame:
@@ -244,7 +242,7 @@ NEW_ROWS: tuple[str, ...] = tuple(label for label, _, new in ROWS if new)
 """The rows this study trains."""
 
 
-def row_specs(profile: str, robot: str, lambda_star: float | None | type(...) = ...,
+def row_specs(profile: str, robot: str, lambda_star: float | None = None,
               seeds: Sequence[int] | None = None) -> dict[str, list[RunSpec]]:
     """``{row label: specs}`` of one robot (rows waiting for lambda* have no specs)."""
     from safecl.experiments.grid import DEFAULT_SEEDS

@@ -74,18 +74,20 @@ def test_agent_runs_live_beside_the_paper_study_and_wait_for_lambda_star(tmp_pat
         W.agent_runs("paper", algos=("cpo",))
 
 
-def test_lambda_star_is_what_the_rule_picks_from_the_committed_runs():
-    from safecl.experiments import report
+def test_the_committed_lambda_star_is_what_the_rule_picks_from_the_committed_runs():
+    """results/paper/choices/working-ewc.json holds the rule's choice from the committed lambda
+    runs, its inputs and its details; the value is pinned, since the book's prose reads it."""
+    from safecl.studies import get_study
 
-    specs = W.lambda_runs("paper")
-    loaded = report.load_runs(specs, project_root() / "results" / "paper", finished_only=True)
-    runs = W.final_returns([run for group in loaded.values() for run in group])
-    if len(runs) < len(specs):
-        assert W.LAMBDA_STAR is None, "lambda* is set before every lambda run has finished"
+    study, results = get_study("working-ewc"), project_root() / "results" / "paper"
+    made, complete = study.decide("paper", results)
+    recorded = study.recorded_choice(results)
+    if not complete:
+        assert recorded is None, "lambda* is recorded before every lambda run has finished"
         return
-    choice = W.choose_lambda(runs)
-    assert not choice["at_edge"], "lambda* lies at an end of the grid: extend W.LAMBDAS"
-    assert W.LAMBDA_STAR == choice["lambda_star"]
+    assert not made.details["at_edge"], "lambda* lies at an end of the grid: extend W.LAMBDAS"
+    assert recorded == made
+    assert recorded.value == 5.0 and len(recorded.runs) == len(W.lambda_runs("paper"))
 
 
 def test_grid_cli_runs_the_study_in_order_and_reports_what_waits(tmp_path, capsys):
@@ -97,7 +99,7 @@ def test_grid_cli_runs_the_study_in_order_and_reports_what_waits(tmp_path, capsy
     out = capsys.readouterr().out
     lines = [line.split()[0] for line in out.splitlines() if "missing" in line]
     assert lines[0] == "lambda/0.5" and lines[-2:] == ["halfcheetah/ppo/seed0", "halfcheetah/ppo-lag/seed0"]
-    assert "ppo-ewc, safe-ewc, ppo-lag-ewc: the smoke profile's lambda* comes from its own" in out
+    assert "working-ewc: no choice yet: the rule waits for every run of the lambda stage, and the agents" in out
     assert not any(tmp_path.iterdir())  # --status ran nothing
     for bad, message in ((["--set", "ewc_lambda=3"], "fixed by the working-ewc study"),
                          (["--sweep", "cost_limit=10,25"], "--sweep applies to the paper study"),
