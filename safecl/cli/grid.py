@@ -112,6 +112,9 @@ def _run_grid(args: argparse.Namespace) -> None:
         with pd.option_context("display.max_rows", None, "display.width", 160):
             print(table.drop(columns=["robot", "algo"]).to_string(index=False, float_format="{:.1f}".format, na_rep="-"))
         print(summary)
+        from safecl.studies.progress import study_progress
+
+        print(f"the {study.name} study as a whole: {study_progress(study, args.profile, results).line()}")
         if study.rule is not None:
             print(_choice_note(study, args.profile, results))
         return

@@ -122,10 +122,13 @@ MAX_NAMED = 8
 """The most not-started runs a chapter names one by one; past it, the first few and a count."""
 
 
-def study_progress(specs: Sequence[RunSpec], results: str | Path, max_named: int = MAX_NAMED) -> str:
+def study_progress(specs: Sequence[RunSpec], results: str | Path, max_named: int = MAX_NAMED,
+                   count: bool = True) -> str:
     """Markdown: how many of ``specs`` are finished, and which are partial (with their epochs)
     or missing, so a chapter built from an unfinished study names what it lacks (the partial
-    ones always; of the missing ones the first ``max_named`` and how many more)."""
+    ones always; of the missing ones the first ``max_named`` and how many more). Without
+    ``count``, only the names (beside a count given already:
+    :meth:`safecl.studies.StudyRuns.progress`)."""
     from safecl.runfolder import run_status
 
     finished, partial, missing = [], [], []
@@ -137,7 +140,7 @@ def study_progress(specs: Sequence[RunSpec], results: str | Path, max_named: int
             partial.append(f"{spec.name} ({status['epoch']}/{spec.config.total_epochs} epochs)")
         else:
             missing.append(spec.name)
-    text = f"**{len(finished)} of {len(specs)} runs finished.**"
+    text = f"**{len(finished)} of {len(specs)} runs finished.**" if count else ""
     if partial:
         text += f" Not finished yet, left out of the tables and figures: {', '.join(partial)}."
     if missing:
@@ -147,7 +150,7 @@ def study_progress(specs: Sequence[RunSpec], results: str | Path, max_named: int
         text += f" Not started: {len(missing)} run{'s' if len(missing) != 1 else ''}{listed}."
     if len(finished) < len(specs):
         text += " (`safecl grid --status` shows the same; `safecl grid` carries the study on.)"
-    return text
+    return text.strip()
 
 
 def seeds_used(runs: dict[str, list[M.Run]]) -> str:

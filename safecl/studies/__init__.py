@@ -4,7 +4,8 @@
   :meth:`~Study.open` for a chapter), :class:`StudyRuns`;
 - :mod:`.choices`: a study's choice written into its results folder
   (``<results>/choices/<study>.json``), e.g. the working-EWC study's lambda*;
-- :mod:`.registry`: :data:`STUDIES`, every study by name.
+- :mod:`.registry`: :data:`STUDIES`, every study by name;
+- :mod:`.progress`: how far a study is, the one count every reader shows.
 
 The grid's ``--study``, the book's runs, the chapters and the tests read the registry; a notebook
 names its study and gets its runs from :func:`open_study`, building no run spec itself.

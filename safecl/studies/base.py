@@ -207,6 +207,13 @@ class StudyRuns:
         return [s for specs in self.stages.values() for s in specs
                 if not (s.hash in seen or seen.add(s.hash))]
 
+    def progress(self):
+        """How far the study is (:func:`safecl.studies.progress.study_progress`): the count
+        ``safecl grid --status`` and the first page show too."""
+        from safecl.studies.progress import study_progress
+
+        return study_progress(self.study, self.profile, self.results)
+
     @property
     def choice_value(self) -> Any:
         """The recorded choice's value (None while it is not recorded)."""

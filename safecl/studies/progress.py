@@ -1,0 +1,90 @@
+"""How far a study is: :func:`study_progress`, the one count the grid, the chapters and the first
+page all show.
+
+A study's runs are those its stages list now (:meth:`Study.runs <safecl.studies.base.Study.runs>`):
+a stage that waits for the study's choice lists none until it is made, and the count says so.
+Run-hours are the wall seconds the runs' logs record (``Time/Total`` summed); a run forked from
+another run of the same study counts only the epochs it trained itself, its first ones being its
+source's, counted there.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from safecl import columns as C
+from safecl.studies.base import Study
+
+
+def logged_seconds(folder: Path, counted: frozenset[str] = frozenset()) -> float:
+    """The wall seconds a run's epochs took, its log's ``Time/Total`` summed (0 without a log);
+    for a fork of a run whose hash is in ``counted``, only after the epoch it copied
+    (``forked_from`` in its ``config.json``)."""
+    try:
+        log = pd.read_csv(folder / "progress.csv", usecols=[C.EPOCH, C.TIME_TOTAL])
+    except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
+        return 0.0
+    copied = 0
+    config = folder / "config.json"
+    if config.exists():
+        source = json.loads(config.read_text()).get("forked_from") or {}
+        if source.get("config_hash") in counted:
+            copied = int(source.get("epoch", 0))
+    return float(log.loc[log[C.EPOCH] > copied, C.TIME_TOTAL].sum())
+
+
+@dataclass(frozen=True)
+class StudyProgress:
+    """A study's runs counted by state, and the run-hours they took."""
+
+    study: str
+    title: str
+    total: int
+    finished: int
+    partial: int
+    waiting: tuple[str, ...]
+    """The stages that list no run yet because they wait for the study's choice."""
+    run_hours: float
+
+    @property
+    def missing(self) -> int:
+        return self.total - self.finished - self.partial
+
+    @property
+    def complete(self) -> bool:
+        return self.finished == self.total and not self.waiting
+
+    def line(self) -> str:
+        """One line: ``"41 of 81 runs finished (2 partial, 38 not started); 63.2 run-hours"``."""
+        rest = [f"{n} {what}" for n, what in ((self.partial, "partial"), (self.missing, "not started")) if n]
+        text = f"{self.finished} of {self.total} runs finished" + (f" ({', '.join(rest)})" if rest else "")
+        if self.waiting:
+            text += f"; the {', '.join(self.waiting)} stage waits for the study's choice"
+        return text + f"; {self.run_hours:.1f} run-hours"
+
+    def banner(self) -> str:
+        """Markdown: a warning that the study is unfinished (empty when it is complete)."""
+        if self.complete:
+            return ""
+        return (":::{warning}\n" f"**{self.title} is unfinished**: {self.line()}. What follows is "
+                "computed from the finished runs only, and may change as the others finish.\n:::")
+
+
+def study_progress(study: Study, profile: str, results: str | Path) -> StudyProgress:
+    """The count of ``study``'s runs in ``results`` (every stage's, each run once)."""
+    from safecl.runfolder import run_status
+
+    results = Path(results)
+    stages = study.stage_runs(profile, results)
+    specs = list({spec.hash: spec for runs in stages.values() for spec in runs}.values())
+    counted = frozenset(spec.hash for spec in specs)
+    states = [run_status(spec.folder(results))["state"] for spec in specs]
+    seconds = sum(logged_seconds(spec.folder(results), counted) for spec in specs)
+    waiting = tuple(name for name, specs in stages.items() if not specs and study.rule is not None
+                    and study.stage_names.index(name) > study.stage_names.index(study.rule.stage))
+    return StudyProgress(study.name, study.title, len(states), states.count("finished"),
+                         sum(s in ("running", "failed") for s in states), waiting, seconds / 3600)
