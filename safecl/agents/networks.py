@@ -17,6 +17,27 @@ from torch import nn
 from safecl.config import INITS
 
 
+class NonFiniteActorError(FloatingPointError):
+    """The actor's mean or standard deviation is NaN, infinite or (the std) zero: the networks
+    blew up. The training loop stops the run with it and keeps the last good checkpoint."""
+
+
+def gaussian(mean: torch.Tensor, std: torch.Tensor) -> torch.distributions.Normal:
+    """N(mean, std^2), after checking that ``mean`` is finite and ``std`` finite and positive
+    (:class:`NonFiniteActorError` otherwise).
+
+    The check replaces ``torch.distributions``' own argument validation (off here), whose
+    ``ValueError`` says no more than "invalid values" over a whole tensor dump; it is made the
+    way that validation makes it (``torch._is_all_true``), so it also works under
+    ``torch.func.vmap`` (the EWC Fisher's per-sample gradients).
+    """
+    if not torch._is_all_true(torch.isfinite(mean)):
+        raise NonFiniteActorError("the actor's mean is not finite")
+    if not torch._is_all_true(torch.isfinite(std) & (std > 0)):
+        raise NonFiniteActorError("the actor's standard deviation is not finite and positive")
+    return torch.distributions.Normal(mean, std, validate_args=False)
+
+
 def mlp(sizes: Sequence[int], output_gain: float, init: str = "torch-default") -> nn.Sequential:
     """A tanh MLP of the given layer sizes (no activation after the last layer).
 
@@ -52,7 +73,8 @@ class GaussianActor(nn.Module):
         self.log_std = nn.Parameter(torch.zeros(act_dim))
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(self.mean(obs), self.log_std.exp())
+        """pi(.|s) (:func:`gaussian`: :class:`NonFiniteActorError` if the networks blew up)."""
+        return gaussian(self.mean(obs), self.log_std.exp())
 
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """log pi(a|s), summed over action dimensions."""
@@ -104,7 +126,7 @@ class ActorCritic(nn.Module):
         else:
             noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
             act = mean + std * noise
-        logp = torch.distributions.Normal(mean, std).log_prob(act).sum(-1)
+        logp = gaussian(mean, std).log_prob(act).sum(-1)
         return act, logp, self.reward_critic(obs), self.cost_critic(obs)
 
     @torch.no_grad()
