@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
-POLICY_DIR = "policies"
+from safecl.runfolder.files import CONFIG_NAME, POLICY_DIR
 LAST = "last"
 SNAPSHOT_FORMAT = 1
 _NAME_RE = re.compile(r"^visit(?P<index>\d+)-(?P<task>.+)$")
@@ -239,7 +239,7 @@ def load_policy(run_dir: str | Path, checkpoint: str = LAST, *, deterministic: b
         if not run_dir.is_dir():
             raise PolicyNotFoundError(f"run folder {run_dir} does not exist")
         names = list_policies(run_dir)
-        if not names and not (run_dir / "config.json").is_file():
+        if not names and not (run_dir / CONFIG_NAME).is_file():
             raise PolicyNotFoundError(f"{run_dir} is not a run folder (it has no config.json): "
                                       "give the folder that safecl train or safecl grid wrote")
         if not names:

@@ -83,7 +83,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
     from pathlib import Path
 
     from safecl.config import parse_override, profile_config
-    from safecl.runfolder import is_run_skeleton
+    from safecl.runfolder import RunFolder, is_run_skeleton
     from safecl.training.train import train
 
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -95,7 +95,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
     if args.resume and args.overwrite:
         raise UsageError("--resume and --overwrite contradict each other; choose one")
     out = Path(args.out)
-    if args.resume and not (out / "config.json").exists() and not is_run_skeleton(out):
+    if args.resume and not RunFolder(out).config_path.exists() and not is_run_skeleton(out):
         what = "does not exist" if not out.exists() else "holds no run (no config.json)"
         raise UsageError(f"--resume: {out} {what}, so there is nothing to resume; drop --resume to "
                          "start a new run there")
@@ -104,7 +104,7 @@ def _run_train(args: argparse.Namespace) -> int | None:
                        progress_bar=not args.no_progress, stop_after_epochs=args.stop_after_epochs,
                        should_stop=stop)
     state = "finished" if result.finished else "stopped"
-    print(f"{state} after {result.epochs}/{cfg.total_epochs} epochs: {result.run_dir / 'progress.csv'}")
+    print(f"{state} after {result.epochs}/{cfg.total_epochs} epochs: {RunFolder(result.run_dir).progress_path}")
     if stop.signum is not None and not result.finished:
         print(f"safecl train: stopped by {signal.Signals(stop.signum).name}; the checkpoint is saved, "
               "--resume continues", file=sys.stderr)

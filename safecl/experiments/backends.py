@@ -32,8 +32,7 @@ from safecl import columns as C
 from safecl.experiments.driver import RunOutcome, format_status_table, live_row, lock_results
 from safecl.experiments.grid import RunSpec
 from safecl.experiments.local_backend import run_local
-from safecl.runfolder import SafeclError
-from safecl.runfolder import run_status
+from safecl.runfolder import RunFolder, SafeclError
 
 BACKENDS = ("local", "ray")
 __all__ = ["BACKENDS", "RunOutcome", "default_layout", "format_status_table", "grid_status",
@@ -62,8 +61,8 @@ def default_layout(cores: int, max_parallel: int | None = None, processes: int |
 def _seconds_per_epoch(folder: Path, last: int = 20) -> float:
     """Mean wall seconds of the run's last ``last`` epochs (``Time/Total``); NaN if none."""
     try:
-        df = pd.read_csv(folder / "progress.csv", usecols=[C.TIME_TOTAL])
-    except (FileNotFoundError, ValueError, KeyError, OSError, pd.errors.EmptyDataError):
+        df = RunFolder(folder).progress([C.TIME_TOTAL])
+    except (SafeclError, OSError):
         return float("nan")
     return float(df[C.TIME_TOTAL].tail(last).mean()) if len(df) else float("nan")
 
@@ -82,7 +81,7 @@ def grid_status(specs: Sequence[RunSpec], results: str | Path, parallel: int) ->
     for spec in specs:
         folder = spec.folder(results)
         try:
-            status = run_status(folder)
+            status = RunFolder(folder).status()
         except (SafeclError, OSError):
             status = {"state": "unreadable", "epoch": 0}
         epoch = int(status.get("epoch", 0) or 0)

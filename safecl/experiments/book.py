@@ -32,6 +32,7 @@ from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.chapters import NotebookJob, notebook_jobs, takes
 from safecl.experiments.grid import study_specs
 from safecl.paths import project_root
+from safecl.runfolder import PROGRESS_NAME
 
 
 def _library_fingerprint(root: Path) -> str:
@@ -52,7 +53,7 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
     digest.update(json.dumps(found, sort_keys=True).encode())
     digest.update(library.encode())
     for spec in job.reads:
-        progress = spec.folder(results) / "progress.csv"
+        progress = spec.folder(results) / PROGRESS_NAME
         digest.update(spec.hash.encode())
         digest.update(progress.read_bytes() if progress.exists() else b"missing")
     for pattern in job.read_globs:

@@ -25,7 +25,7 @@ import pandas as pd
 from safecl import columns as C
 from safecl.experiments.fork import fork_spec
 from safecl.experiments.grid import RunSpec
-from safecl.runfolder import GRID_LOCK_NAME, FolderLock, SafeclError, is_finished_run, run_status
+from safecl.runfolder import GRID_LOCK_NAME, FolderLock, RunFolder, SafeclError
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -63,22 +63,21 @@ def lock_results(results: Path) -> FolderLock:
 
 def live_row(spec: RunSpec, folder: Path, state: str) -> dict:
     """State, epoch, steps/s and ETA of one run, read from its folder."""
-    cfg = spec.config
+    cfg, run = spec.config, RunFolder(folder)
     try:
-        epoch = run_status(folder).get("epoch", 0)
+        epoch = run.status().get("epoch", 0)
     except (SafeclError, OSError):
         epoch = 0
     sps, eta = float("nan"), float("nan")
-    progress = folder / "progress.csv"
-    if progress.exists():
+    if run.progress_path.exists():
         try:
-            df = pd.read_csv(progress, usecols=[C.EPOCH, C.TIME_TOTAL])
+            df = run.progress([C.EPOCH, C.TIME_TOTAL])
             if len(df):
                 epoch = int(df[C.EPOCH].iloc[-1])
                 per_epoch = df[C.TIME_TOTAL].tail(5).mean()
                 sps = cfg.steps_per_epoch / per_epoch
                 eta = per_epoch * (cfg.total_epochs - epoch)
-        except (ValueError, KeyError, OSError, pd.errors.EmptyDataError):
+        except (SafeclError, ValueError, OSError):  # a log being written, or damaged: no rate
             pass
     return {"run": spec.name, "state": state, "epoch": f"{epoch}/{cfg.total_epochs}",
             "steps/s": round(sps) if sps == sps else "", "ETA s": round(eta) if eta == eta else ""}
@@ -101,7 +100,7 @@ def drive(specs: Sequence[RunSpec], results: Path, executor: Executor, limit: in
     pending: list[int] = []
     for i, spec in enumerate(specs):
         folder = spec.folder(results)
-        if is_finished_run(folder):
+        if RunFolder(folder).is_finished():
             outcomes[i] = RunOutcome(spec, folder, "cached")
         else:
             pending.append(i)

@@ -31,6 +31,7 @@ from safecl.identity import (
     CHANGE_THE_FIRST_CONSOLIDATION, INERT_IN_FIRST_VISIT, LOGGING_FIELDS, SPEED_FIELDS, config_hash,
 )
 from safecl.runfolder import (
+    RunFolder,
     SafeclError,
     atomic_write_bytes,
     atomic_write_text,
@@ -38,8 +39,6 @@ from safecl.runfolder import (
     kept_checkpoint_path,
     lock_run_folder,
     read_checkpoint,
-    read_json_object,
-    read_log,
     read_run_config,
     run_config_document,
     run_sittings,
@@ -66,6 +65,7 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig,
     """
     source, target = Path(source), Path(target)
     old = read_run_config(source)
+    origin, staging = RunFolder(source), RunFolder(target.with_name(target.name + ".tmp"))
     ignored = {*SPEED_FIELDS, *LOGGING_FIELDS}
     before = old.to_dict()
     changed = sorted(k for k, v in cfg.to_dict().items() if k not in ignored and before[k] != v)
@@ -81,7 +81,7 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig,
     adds_ewc = uses_ewc(cfg.algo) and not uses_ewc(old.algo)
     before_consolidation = adds_ewc or bool(set(changed) & set(CHANGE_THE_FIRST_CONSOLIDATION))
     last_epoch = old.epochs_per_task - (1 if before_consolidation else 0)
-    ckpt_path = Path(checkpoint) if checkpoint is not None else source / "checkpoints" / "last.pt"
+    ckpt_path = Path(checkpoint) if checkpoint is not None else origin.checkpoint_path
     with lock_run_folder(source):
         ckpt = read_checkpoint(ckpt_path)
         if ckpt.state.get("config_hash") != config_hash(old):
@@ -96,30 +96,29 @@ def fork_run(source: str | Path, target: str | Path, cfg: TrainConfig,
             raise ValueError(f"cannot fork {source}: its checkpoint is at epoch {ckpt.epoch}, past "
                              f"{where} (epoch {last_epoch}), where {changed} start to matter")
         # A format-1 checkpoint holds no copy of the log: its rows come from progress.csv.
-        lines, rows = split_log(ckpt.log_text) if ckpt.log_text is not None else read_log(source / "progress.csv")
+        lines, rows = split_log(ckpt.log_text) if ckpt.log_text is not None else origin.log()
         if rows < ckpt.epoch or (ckpt.log_text is not None and rows != ckpt.epoch):
             raise ValueError(f"cannot fork {source}: its log holds {rows} rows for epoch {ckpt.epoch}")
         lines = lines[: ckpt.epoch + 1]
-        staging = target.with_name(target.name + ".tmp")
-        if staging.exists():
-            shutil.rmtree(staging)
-        (staging / "checkpoints").mkdir(parents=True)
-        if (source / "policies").is_dir():
-            shutil.copytree(source / "policies", staging / "policies")
+        if staging.path.exists():
+            shutil.rmtree(staging.path)
+        staging.checkpoints_dir.mkdir(parents=True)
+        if origin.policies_dir.is_dir():
+            shutil.copytree(origin.policies_dir, staging.policies_dir)
         document = run_config_document(cfg)
         document["forked_from"] = {
             "config_hash": config_hash(old), "epoch": ckpt.epoch, "fields": changed,
-            "git_commit": read_json_object(source / "config.json").get("git_commit"),
+            "git_commit": origin.document().get("git_commit"),
         }
-        atomic_write_text(staging / "config.json", json.dumps(document, indent=2))
-        atomic_write_text(staging / "progress.csv", "".join(lines))
+        atomic_write_text(staging.config_path, json.dumps(document, indent=2))
+        atomic_write_text(staging.progress_path, "".join(lines))
         agent = {**ckpt.state["agent"], "ewc": _ewc_state(ckpt.state["agent"].get("ewc"), cfg)}
         state = {**ckpt.state, "agent": agent, "config_hash": config_hash(cfg),
                  "progress_csv": "".join(lines)}
-        atomic_write_bytes(staging / "checkpoints" / "last.pt", encode_checkpoint(state))
-        write_status(staging, "running", ckpt.epoch, cfg.total_epochs,
+        atomic_write_bytes(staging.checkpoint_path, encode_checkpoint(state))
+        write_status(staging.path, "running", ckpt.epoch, cfg.total_epochs,
                      sittings_before(run_sittings(source), ckpt.epoch))
-        staging.rename(target)
+        staging.path.rename(target)
     return target
 
 

@@ -6,7 +6,6 @@ Notebooks hold narrative and parameters; every computation they show goes throug
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -20,6 +19,7 @@ from safecl.config import TrainConfig
 from safecl.experiments.backends import run_grid, summarize
 from safecl.experiments.grid import RunSpec, study_specs
 from safecl.paths import project_root
+from safecl.runfolder import RunFolder, SafeclError
 
 
 def default_results_dir(profile: str) -> Path:
@@ -105,16 +105,14 @@ def load_runs(specs: Sequence[RunSpec], results: str | Path,
               finished_only: bool = False) -> dict[str, list[M.Run]]:
     """``{algo: [Run per seed]}`` of the runs of ``specs`` that have a log; with
     ``finished_only``, only the finished ones (the metrics need every task visit)."""
-    from safecl.runfolder import run_status
-
     runs: dict[str, list[M.Run]] = {}
     for spec in specs:
-        folder = spec.folder(results)
-        if not (folder / "progress.csv").exists():
+        folder = RunFolder(spec.folder(results))
+        if not folder.progress_path.exists():
             continue
-        if finished_only and run_status(folder)["state"] != "finished":
+        if finished_only and folder.status()["state"] != "finished":
             continue
-        runs.setdefault(spec.config.algo, []).append(M.load_run(folder, name=spec.name))
+        runs.setdefault(spec.config.algo, []).append(M.load_run(folder.path, name=spec.name))
     return runs
 
 
@@ -247,8 +245,8 @@ def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
 def logged_seconds(run_dir: str | Path) -> float:
     """The wall seconds a run's epochs took, the sum of its log's ``Time/Total`` (0 if none)."""
     try:
-        return float(pd.read_csv(Path(run_dir) / "progress.csv", usecols=[C.TIME_TOTAL])[C.TIME_TOTAL].sum())
-    except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
+        return float(RunFolder(run_dir).progress([C.TIME_TOTAL])[C.TIME_TOTAL].sum())
+    except (SafeclError, OSError):
         return 0.0
 
 
@@ -256,14 +254,13 @@ def run_times(results: str | Path, group: str = "study") -> pd.DataFrame:
     """The committed runs of a results folder by robot and algorithm: how many finished runs,
     their wall time each by their own epoch clocks (``Time/Total`` summed; min and max over
     runs) and their folder size (mean), read from the folders under ``<results>/<group>``."""
-    from safecl.runfolder import is_finished_run
-
     rows = []
     for folder in sorted(Path(results, group).glob("*/*/seed*-*")):
-        if not is_finished_run(folder):
+        run = RunFolder(folder)
+        if not run.is_finished():
             continue
         size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
-        frozen = json.loads((folder / "config.json").read_text()).get("ewc_anchor") == "frozen"
+        frozen = run.document().get("ewc_anchor") == "frozen"
         algo = folder.parts[-2] + (" (working EWC)" if frozen and uses_ewc(folder.parts[-2]) else "")
         rows.append({"robot": folder.parts[-3], "algo": algo,
                      "minutes": logged_seconds(folder) / 60, "MB": size / 1e6})

@@ -87,10 +87,10 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
     the first task visit the fields of :data:`~safecl.identity.INERT_IN_FIRST_VISIT` (the EWC
     anchors) are not compared: they cannot have changed those epochs.
     """
-    from safecl.runfolder import read_run_config
+    from safecl.runfolder import PROGRESS_NAME, read_run_config
 
     runs: dict[tuple[str, str], list[M.Run]] = {}
-    for progress in sorted(Path(folder).glob("**/progress.csv")):
+    for progress in sorted(Path(folder).glob(f"**/{PROGRESS_NAME}")):
         try:
             cfg = read_run_config(progress.parent)
         except (OSError, ValueError):
@@ -250,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     for index, cfg in enumerate(configs, 1):
         folder = run_folder(out, cfg)
-        done = run_status(folder)["epoch"] if (folder / "status.json").exists() else 0
+        done = run_status(folder)["epoch"]  # 0 without a status.json
         label = f"[{index}/{len(configs)}] {cfg.robot} {cfg.algo} seed {cfg.seed}"
         if done >= args.epochs:
             print(f"{label}: {done} epochs already in {folder}", flush=True)

@@ -20,7 +20,6 @@ checks on a log (required columns, numbers, shaping undone) happen once, here.
 from __future__ import annotations
 
 import hashlib
-import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +44,7 @@ from safecl.columns import (
     TRAIN_PREFIX,
 )
 from safecl.metrics.labels import agent_key
+from safecl.runfolder import PROGRESS_NAME, RunFolder, read_progress_frame
 
 AUTHORS_COLUMN = {RETURN_SAFEPO: RETURN, COST_SAFEPO: COST}
 """Our column -> the authors' column holding the same quantity: their ``Metrics/EpRet`` is what
@@ -190,7 +190,7 @@ def infer_from_name(name: str) -> tuple[str | None, str | None, int | None]:
 def _progress_file(path: str | Path) -> Path:
     p = Path(path)
     if p.is_dir():
-        f = p / "progress.csv"
+        f = RunFolder(p).progress_path
         if not f.is_file():
             raise FileNotFoundError(f"{p} is a folder without a progress.csv")
         return f
@@ -253,16 +253,12 @@ def read_progress(path: str | Path, shaped_cost_weight: float = 0.0) -> pd.DataF
     unshape them is an error.
 
     Raises FileNotFoundError for a missing path and ValueError for a file that is empty, is not
-    CSV, or lacks ``Metrics/EpRet`` / ``Metrics/EpCost`` (the message names the column).
+    CSV (:class:`~safecl.runfolder.CorruptFileError`, from
+    :func:`~safecl.runfolder.read_progress_frame`), or lacks ``Metrics/EpRet`` /
+    ``Metrics/EpCost`` (the message names the column).
     """
     f = _progress_file(path)
-    try:
-        df = pd.read_csv(f)
-    except pd.errors.EmptyDataError:
-        raise ValueError(f"{f} is empty: not a progress log") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{f} is not a CSV progress log ({exc})") from None
-    df = check_progress(df, source=str(f))
+    df = check_progress(read_progress_frame(f), source=str(f))
     return _apply_shaping(df, shaped_cost_weight, str(f))
 
 
@@ -274,17 +270,11 @@ def load_run(path: str | Path, shaped_cost_weight: float = 0.0, name: str | None
     """
     p = Path(path)
     progress = read_progress(p, shaped_cost_weight=shaped_cost_weight)
-    cfg_path = p / "config.json" if p.is_dir() else p.parent / "config.json"
-    config: dict = {}
-    if cfg_path.is_file() and (p.is_dir() or p.name == "progress.csv"):
-        try:
-            config = json.loads(cfg_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{cfg_path} is not valid JSON ({exc})") from None
-        if not isinstance(config, dict):
-            raise ValueError(f"{cfg_path} does not hold a JSON object")
+    in_folder = p.is_dir() or p.name == PROGRESS_NAME
+    folder = RunFolder(p if p.is_dir() else p.parent)
+    config = folder.document() if in_folder and folder.config_path.is_file() else {}
     if name is None:
-        name = p.name if p.is_dir() else (p.parent.name if p.name == "progress.csv" else p.stem)
+        name = folder.path.name if in_folder else p.stem
     return Run(progress=progress, config=config, name=name, path=p)
 
 
@@ -344,10 +334,10 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
     stands for every run folder below it (e.g. ``results/quick/study/halfcheetah``)."""
     found: list[Path] = []
     for item in map(Path, paths):
-        if item.is_file() or (item / "progress.csv").is_file():
+        if item.is_file() or RunFolder(item).progress_path.is_file():
             found.append(item)
         elif item.is_dir():
-            below = sorted(p.parent for p in item.rglob("progress.csv"))
+            below = sorted(p.parent for p in item.rglob(PROGRESS_NAME))
             if not below:
                 raise FileNotFoundError(f"{item} holds no progress.csv")
             found += below

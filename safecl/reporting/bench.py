@@ -146,7 +146,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     from safecl.agents.buffer import RolloutBatch
     from safecl.agents.normalization import RunningMeanStd
     from safecl.envs import make_env
-    from safecl.runfolder import read_checkpoint, tensors_to_arrays
+    from safecl.runfolder import RunFolder, tensors_to_arrays
     from safecl.training.train_eval import evaluate
 
     eval_env = make_env(cfg.robot, task=cfg.tasks[0], fault_model=cfg.fault_model,
@@ -154,7 +154,7 @@ def _time_fisher_and_eval(cfg: TrainConfig, run_dir: Path) -> tuple[float, float
     obs_dim = eval_env.observation_space.shape[0]
     act_dim = eval_env.action_space.shape[0]
     agent = make_agent(cfg.replace(processes=None), obs_dim, act_dim)  # no helper process
-    state = read_checkpoint(run_dir / "checkpoints" / "last.pt").state
+    state = RunFolder(run_dir).checkpoint().state
     agent.model.load_state_dict(state["agent"]["model"])
     normalizer = RunningMeanStd((obs_dim,))
     normalizer.load_state_dict(tensors_to_arrays(state["normalizer"]))

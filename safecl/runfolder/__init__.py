@@ -17,7 +17,9 @@ it:
 - :mod:`.documents`: ``config.json`` (:func:`run_config_document`) and ``status.json``
   (:func:`write_status`, :func:`run_status`, and the machines a run trained on, one
   :func:`new_sitting` per start or resume: :func:`run_sittings`);
-- :mod:`.errors`: the failures, each one line on the command line.
+- :mod:`.errors`: the failures, each one line on the command line;
+- :mod:`.folder`: :class:`RunFolder`, a folder's paths (its file names, from :mod:`.files`) and
+  what its files hold, read when asked.
 
 Every public name is importable from ``safecl.runfolder`` itself; the submodules are how the code
 is read, not how it is imported.
@@ -56,8 +58,15 @@ from safecl.runfolder.errors import (
     describe_os_error,
 )
 from safecl.runfolder.files import (
+    CHECKPOINT_DIR,
+    CONFIG_NAME,
     GRID_LOCK_NAME,
+    LAST_CHECKPOINT_NAME,
     LOCK_NAME,
+    POLICY_DIR,
+    PROGRESS_NAME,
+    STATUS_NAME,
+    TENSORBOARD_DIR,
     FolderLock,
     atomic_write_bytes,
     atomic_write_text,
@@ -73,17 +82,20 @@ from safecl.runfolder.contents import (
     is_run_skeleton,
 )
 from safecl.runfolder.opening import OpenedRun, is_finished_run, open_run
-from safecl.runfolder.progress import EPOCH_COLUMN, ProgressLog, read_log, split_log
+from safecl.runfolder.progress import EPOCH_COLUMN, ProgressLog, read_log, read_progress_frame, split_log
+from safecl.runfolder.folder import RunFolder
 
 __all__ = [
-    "CHECKPOINT_FORMAT", "EPOCH_COLUMN", "GRID_LOCK_NAME", "LOCK_NAME", "RUN_ENTRIES",
-    "RUN_SUBFOLDERS", "Checkpoint", "CorruptFileError", "FolderLock", "OpenedRun", "ProgressLog",
-    "RunBusyError", "RunFolderError", "SafeclError", "arrays_to_tensors", "atomic_write_bytes",
+    "CHECKPOINT_DIR", "CHECKPOINT_FORMAT", "CONFIG_NAME", "EPOCH_COLUMN", "GRID_LOCK_NAME",
+    "LAST_CHECKPOINT_NAME", "LOCK_NAME", "POLICY_DIR", "PROGRESS_NAME", "RUN_ENTRIES",
+    "RUN_SUBFOLDERS", "STATUS_NAME", "TENSORBOARD_DIR", "Checkpoint", "CorruptFileError",
+    "FolderLock", "OpenedRun", "ProgressLog", "RunBusyError", "RunFolder", "RunFolderError",
+    "SafeclError", "arrays_to_tensors", "atomic_write_bytes",
     "atomic_write_text", "check_out_path", "clear_run_folder", "clear_run_skeleton",
     "config_from_document", "describe_os_error", "encode_checkpoint", "is_finished_run",
     "is_run_document", "is_run_skeleton", "kept_checkpoint_path", "load_run_config",
     "lock_run_folder", "new_sitting", "open_run",
-    "read_checkpoint", "read_json_object", "read_log", "read_run_config",
+    "read_checkpoint", "read_json_object", "read_log", "read_progress_frame", "read_run_config",
     "run_config_document", "run_sittings", "run_status", "sittings_before", "split_log",
     "tensors_to_arrays", "this_machine", "upgrade_legacy_checkpoint", "write_status",
 ]

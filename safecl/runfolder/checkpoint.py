@@ -9,6 +9,9 @@ a state through ``weights_only`` loading.
 Format 1 (folders written before format 2: a bare state dict, no checksum, no copy of the log)
 still reads; the first resume verifies it against the log and rewrites the checkpoint in format 2
 (:func:`upgrade_legacy_checkpoint`).
+
+torch is imported by the functions that need it, so that reading a run folder's documents and
+log (the metrics, the reports) does not load it.
 """
 
 from __future__ import annotations
@@ -20,10 +23,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from safecl.runfolder.errors import CorruptFileError
-from safecl.runfolder.files import atomic_write_bytes
+from safecl.runfolder.files import CHECKPOINT_DIR, atomic_write_bytes
 
 CHECKPOINT_FORMAT = 2
 
@@ -36,6 +38,8 @@ def arrays_to_tensors(obj: Any) -> Any:
     and tuples are converted throughout (tuples become lists).
     """
     if isinstance(obj, np.ndarray):
+        import torch
+
         return {"__ndarray__": torch.from_numpy(np.ascontiguousarray(obj).copy())}
     if isinstance(obj, np.generic):
         return obj.item()
@@ -60,11 +64,13 @@ def tensors_to_arrays(obj: Any) -> Any:
 def kept_checkpoint_path(run_dir: str | Path, epoch: int) -> Path:
     """Where a run keeps the checkpoint of ``epoch`` past later ones
     (:attr:`~safecl.config.TrainConfig.keep_checkpoint`): ``checkpoints/epoch<k>.pt``."""
-    return Path(run_dir) / "checkpoints" / f"epoch{epoch:04d}.pt"
+    return Path(run_dir) / CHECKPOINT_DIR / f"epoch{epoch:04d}.pt"
 
 
 def encode_checkpoint(state: dict) -> bytes:
     """Format 2: ``{"format", "sha256", "epoch", "config_hash", "payload"}``, payload the state."""
+    import torch
+
     inner = io.BytesIO()
     torch.save(state, inner)
     payload = inner.getvalue()
@@ -93,6 +99,8 @@ class Checkpoint:
 
 def read_checkpoint(path: Path) -> Checkpoint:
     """Load and verify a checkpoint (format 2 checksum; format 1 as it is); never runs code."""
+    import torch
+
     damaged = "restore it from a backup or start again with --overwrite"
     try:
         outer = torch.load(path, weights_only=True)

@@ -13,12 +13,21 @@ from pathlib import Path
 
 from safecl.runfolder.documents import is_run_document
 from safecl.runfolder.errors import RunFolderError
-from safecl.runfolder.files import LOCK_NAME
+from safecl.runfolder.files import (
+    CHECKPOINT_DIR,
+    CONFIG_NAME,
+    LAST_CHECKPOINT_NAME,
+    LOCK_NAME,
+    POLICY_DIR,
+    PROGRESS_NAME,
+    STATUS_NAME,
+    TENSORBOARD_DIR,
+)
 
 RUN_SUBFOLDERS: dict[str, tuple[str, ...] | None] = {
-    "checkpoints": (".pt", ".tmp"), "policies": (".pt", ".tmp"), "tensorboard": None}
+    CHECKPOINT_DIR: (".pt", ".tmp"), POLICY_DIR: (".pt", ".tmp"), TENSORBOARD_DIR: None}
 """A run's subfolders and the file endings they may hold (None: anything, e.g. event files)."""
-RUN_ENTRIES = frozenset({"config.json", "progress.csv", "status.json", LOCK_NAME, *RUN_SUBFOLDERS})
+RUN_ENTRIES = frozenset({CONFIG_NAME, PROGRESS_NAME, STATUS_NAME, LOCK_NAME, *RUN_SUBFOLDERS})
 """What a run folder holds; ``--overwrite`` deletes these (and ``*.tmp`` files) and refuses a
 folder holding anything else. A new kind of file a run writes must be added here."""
 
@@ -37,14 +46,14 @@ def _is_skeleton(out: Path, entries: list[Path]) -> bool:
     for entry in entries:
         if entry.name in _TMP_NAMES and entry.is_file():
             continue
-        if entry.name == "checkpoints" and entry.is_dir() and all(
-                e.name == "last.pt.tmp" for e in entry.iterdir()):
+        if entry.name == CHECKPOINT_DIR and entry.is_dir() and all(
+                e.name == f"{LAST_CHECKPOINT_NAME}.tmp" for e in entry.iterdir()):
             continue
         return False
     return True
 
 
-_TMP_NAMES = frozenset(f"{name}.tmp" for name in ("config.json", "status.json", "progress.csv"))
+_TMP_NAMES = frozenset(f"{name}.tmp" for name in (CONFIG_NAME, STATUS_NAME, PROGRESS_NAME))
 """The half-written files :func:`atomic_write_bytes` can leave in a run folder."""
 
 
@@ -90,10 +99,10 @@ def clear_run_folder(out: Path) -> None:
         if (out / sub).is_dir() and endings is not None:
             foreign += sorted(f"{sub}/{e.name}" for e in (out / sub).iterdir()
                               if not (e.is_file() and e.name.endswith(endings)))
-    ckpt_dir = out / "checkpoints"
+    config = out / CONFIG_NAME
     # a run: its config.json is safecl's, or (config.json damaged) it holds a run's checkpoint
-    if not (is_run_document(out / "config.json") or (
-            not foreign and (out / "config.json").exists() and (ckpt_dir / "last.pt").exists())):
+    if not (is_run_document(config) or (
+            not foreign and config.exists() and (out / CHECKPOINT_DIR / LAST_CHECKPOINT_NAME).exists())):
         raise RunFolderError(f"{out} is not a run folder (no config.json written by safecl); "
                              "refusing to delete it")
     if foreign:

@@ -2,7 +2,8 @@
 ``status.json`` (how far it got, and on which machines).
 
 ``config.json`` stores the config's hash beside its fields, so a file edited by hand is refused
-(:func:`read_run_config`); :func:`load_run_config` reads it without that check.
+(:func:`read_run_config`); :func:`load_run_config` reads it without that check. torch is
+imported only to describe a run's machine and versions, when a run starts.
 """
 
 from __future__ import annotations
@@ -17,13 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from safecl.config import TrainConfig
 from safecl.identity import config_hash
 from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT
 from safecl.runfolder.errors import CorruptFileError
-from safecl.runfolder.files import atomic_write_text, read_json_object
+from safecl.runfolder.files import CONFIG_NAME, STATUS_NAME, atomic_write_text, read_json_object
 
 
 def run_status(run_dir: str | Path) -> dict[str, Any]:
@@ -34,7 +34,7 @@ def run_status(run_dir: str | Path) -> dict[str, Any]:
     calls both "partial"). Absent, it reads ``{"state": "missing", "epoch": 0}``; one that cannot be
     read raises :class:`~safecl.runfolder.CorruptFileError`.
     """
-    path = Path(run_dir) / "status.json"
+    path = Path(run_dir) / STATUS_NAME
     if not path.exists():
         return {"state": "missing", "epoch": 0}
     doc = read_json_object(path)
@@ -54,7 +54,7 @@ def config_from_document(doc: dict, path: Path) -> TrainConfig:
 
 def read_run_config(run_dir: str | Path) -> TrainConfig:
     """The config in ``config.json``, after checking that the file was not edited by hand."""
-    path = Path(run_dir) / "config.json"
+    path = Path(run_dir) / CONFIG_NAME
     doc = read_json_object(path)
     cfg = config_from_document(doc, path)
     stored = doc.get("config_hash")
@@ -77,6 +77,7 @@ def _git_commit() -> str | None:
 def _versions() -> dict[str, str]:
     import gymnasium
     import mujoco
+    import torch
 
     import safecl
 
@@ -100,7 +101,7 @@ def run_config_document(cfg: TrainConfig) -> dict[str, Any]:
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
     """The :class:`TrainConfig` stored in a run folder's ``config.json``."""
-    path = Path(run_dir) / "config.json"
+    path = Path(run_dir) / CONFIG_NAME
     return config_from_document(read_json_object(path), path)
 
 
@@ -127,6 +128,8 @@ def this_machine() -> dict[str, Any]:
             cpu = next((line.split(":", 1)[1].strip() for line in info if line.startswith("model name")), cpu)
     except OSError:
         pass
+    import torch
+
     return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(),
             "torch_threads": torch.get_num_threads()}
 
@@ -164,4 +167,4 @@ def write_status(out: Path, state: str, epoch: int, total_epochs: int,
     doc = {"state": state, "epoch": epoch, "total_epochs": total_epochs, "format": CHECKPOINT_FORMAT}
     if sittings:
         doc["sittings"] = sittings
-    atomic_write_text(out / "status.json", json.dumps(doc))
+    atomic_write_text(out / STATUS_NAME, json.dumps(doc))

@@ -7,6 +7,11 @@ writer (another ``safecl train``, ``--resume``, ``--overwrite`` or a grid worker
 with :class:`~safecl.runfolder.RunBusyError` naming the holder's pid. A grid driver likewise locks
 its results folder (``<results>/.grid.lock``).
 
+The names of a run folder's files are defined here, once (:data:`CONFIG_NAME`,
+:data:`STATUS_NAME`, :data:`PROGRESS_NAME`, :data:`CHECKPOINT_DIR` and :data:`LAST_CHECKPOINT_NAME`,
+:data:`POLICY_DIR`, :data:`TENSORBOARD_DIR`, the locks); :class:`~safecl.runfolder.RunFolder`
+joins them to a folder's path.
+
 Every file the folder holds besides ``progress.csv`` is replaced whole (:func:`atomic_write_bytes`:
 a fsynced ``.tmp`` renamed over it), so a reader sees the old content or the new, never a mix.
 """
@@ -21,8 +26,25 @@ from typing import Any
 
 from safecl.runfolder.errors import CorruptFileError, RunBusyError, RunFolderError
 
+CONFIG_NAME = "config.json"
+"""The run's config document (:mod:`safecl.runfolder.documents`)."""
+STATUS_NAME = "status.json"
+"""How far the run got, and on which machines (:func:`~safecl.runfolder.write_status`)."""
+PROGRESS_NAME = "progress.csv"
+"""The run's log, one row per epoch (:mod:`safecl.runfolder.progress`)."""
+CHECKPOINT_DIR = "checkpoints"
+"""The run's checkpoints: :data:`LAST_CHECKPOINT_NAME`, and kept ones
+(:func:`~safecl.runfolder.kept_checkpoint_path`)."""
+LAST_CHECKPOINT_NAME = "last.pt"
+"""The checkpoint a resume starts from, in :data:`CHECKPOINT_DIR`."""
+POLICY_DIR = "policies"
+"""The run's small policy snapshots (:mod:`safecl.acting.policy`)."""
+TENSORBOARD_DIR = "tensorboard"
+"""The run's TensorBoard events, where its config asks for them (:mod:`safecl.training.tblog`)."""
 LOCK_NAME = ".lock"
+"""The run folder's writer lock (:class:`FolderLock`)."""
 GRID_LOCK_NAME = ".grid.lock"
+"""A results folder's grid-driver lock."""
 
 
 class FolderLock:

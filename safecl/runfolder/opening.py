@@ -34,7 +34,14 @@ from safecl.runfolder.checkpoint import CHECKPOINT_FORMAT, read_checkpoint, upgr
 from safecl.runfolder.contents import clear_run_folder, clear_run_skeleton
 from safecl.runfolder.documents import read_run_config, run_status, write_status
 from safecl.runfolder.errors import CorruptFileError, RunFolderError, _note
-from safecl.runfolder.files import LOCK_NAME, atomic_write_text
+from safecl.runfolder.files import (
+    CHECKPOINT_DIR,
+    CONFIG_NAME,
+    LAST_CHECKPOINT_NAME,
+    LOCK_NAME,
+    PROGRESS_NAME,
+    atomic_write_text,
+)
 from safecl.runfolder.progress import read_log
 
 @dataclass
@@ -49,8 +56,8 @@ class OpenedRun:
 
 
 def _start_new(cfg: TrainConfig, out: Path, document: Callable[[TrainConfig], dict]) -> OpenedRun:
-    atomic_write_text(out / "config.json", json.dumps(document(cfg), indent=2))
-    (out / "checkpoints").mkdir(exist_ok=True)
+    atomic_write_text(out / CONFIG_NAME, json.dumps(document(cfg), indent=2))
+    (out / CHECKPOINT_DIR).mkdir(exist_ok=True)
     return OpenedRun(finished=False)
 
 
@@ -97,7 +104,7 @@ def open_run(cfg: TrainConfig, out: Path, resume: bool, overwrite: bool,
 
 def _verify(cfg: TrainConfig, out: Path) -> _Found:
     """Read what ``out`` holds and refuse what cannot be this run, or cannot be trusted."""
-    if not (out / "config.json").exists():
+    if not (out / CONFIG_NAME).exists():
         raise RunFolderError(f"{out} is not empty and holds no run (no config.json); choose another --out")
     existing = read_run_config(out)
     diff = sorted(k for k, v in cfg.to_dict().items() if existing.to_dict().get(k) != v)
@@ -106,7 +113,7 @@ def _verify(cfg: TrainConfig, out: Path) -> _Found:
         raise RunFolderError(
             f"{out} holds a different run (fields differ: {diff}); use --overwrite to replace it")
     total, key = cfg.total_epochs, config_hash(cfg)
-    ckpt_path = out / "checkpoints" / "last.pt"
+    ckpt_path = out / CHECKPOINT_DIR / LAST_CHECKPOINT_NAME
     ckpt = read_checkpoint(ckpt_path) if ckpt_path.exists() else None
     if ckpt is not None and ckpt.state.get("config_hash") != key:
         raise RunFolderError(
@@ -129,7 +136,7 @@ def _verify(cfg: TrainConfig, out: Path) -> _Found:
             f"{out}: status.json says epoch {status['epoch']} but {where}; put back the run's "
             "checkpoint or start again with --overwrite")
 
-    log_path = out / "progress.csv"
+    log_path = out / PROGRESS_NAME
     try:
         disk_lines, disk_good = read_log(log_path)
     except CorruptFileError:
@@ -151,7 +158,7 @@ def _repair(cfg: TrainConfig, out: Path, found: _Found) -> OpenedRun:
     """For a resume: bring the log and the status in line with the checkpoint, then say where
     training starts."""
     total, ckpt, ckpt_epoch, finished = cfg.total_epochs, found.ckpt, found.ckpt_epoch, found.finished
-    log_path = out / "progress.csv"
+    log_path = out / PROGRESS_NAME
     if ckpt is None:
         log_lines = found.disk_lines if finished else []
     elif ckpt.log_text is not None:
@@ -182,7 +189,7 @@ def _repair(cfg: TrainConfig, out: Path, found: _Found) -> OpenedRun:
         if found.disk_lines != log_lines:
             atomic_write_text(log_path, "".join(log_lines))
         return OpenedRun(finished=True, start_epoch=total, log_lines=log_lines)
-    (out / "checkpoints").mkdir(exist_ok=True)  # killed between config.json and this folder
+    (out / CHECKPOINT_DIR).mkdir(exist_ok=True)  # killed between config.json and this folder
     return OpenedRun(finished=False, start_epoch=ckpt_epoch,
                      state=ckpt.state if ckpt is not None else None, log_lines=log_lines)
 
@@ -201,7 +208,7 @@ def is_finished_run(run_dir: str | Path) -> bool:
     if status["state"] != "finished":
         return False
     try:
-        lines, good = read_log(Path(run_dir) / "progress.csv")
+        lines, good = read_log(Path(run_dir) / PROGRESS_NAME)
     except (CorruptFileError, OSError):
         return False
     total = status.get("total_epochs", status["epoch"])

@@ -1,4 +1,10 @@
-"""``progress.csv``: the run's log, one row per epoch, and how much of a log can be trusted."""
+"""``progress.csv``: the run's log, one row per epoch, and how much of a log can be trusted.
+
+Two ways to read one, both here: :func:`read_log` (its lines, and how many rows are complete
+and in order: what a resume, a fork and the grid's cache check need) and
+:func:`read_progress_frame` (a DataFrame: what the metrics, the grid's status and the reports
+read). A file that cannot be read fails with one :class:`CorruptFileError` naming it.
+"""
 
 from __future__ import annotations
 
@@ -6,13 +12,16 @@ import csv
 import io
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from safecl.columns import EPOCH
 from safecl.runfolder.errors import CorruptFileError
 from safecl.runfolder.files import atomic_write_text, name_the_file
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 EPOCH_COLUMN = EPOCH
 
@@ -50,6 +59,35 @@ def read_log(path: Path) -> tuple[list[str], int]:
             return split_log(fh.read())
     except UnicodeDecodeError:
         raise CorruptFileError(path, "is not a text progress log") from None
+
+
+def read_progress_frame(path: str | Path, columns: Sequence[str] | None = None) -> "pd.DataFrame":
+    """A progress log as a DataFrame, one row per line of the file (``columns``: only those).
+
+    The one parser of ``progress.csv`` files into frames. A missing file raises
+    :class:`FileNotFoundError`; one that is empty, not text or not CSV, or lacks one of
+    ``columns``, raises :class:`CorruptFileError` naming it. The values are as pandas reads them;
+    what a log must hold to be measured is :func:`safecl.metrics.check_progress`'s business.
+    """
+    import pandas as pd  # here, not at the top: training never reads a log as a frame
+
+    path = Path(path)
+    wanted = None if columns is None else set(columns)
+    try:
+        frame = pd.read_csv(path, usecols=None if wanted is None else (lambda name: name in wanted))
+    except pd.errors.EmptyDataError:
+        raise CorruptFileError(path, "is empty: not a progress log") from None
+    except UnicodeDecodeError:
+        raise CorruptFileError(path, "is not a text progress log") from None
+    except pd.errors.ParserError as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise CorruptFileError(path, f"is not a CSV progress log ({first})") from None
+    if columns is not None:
+        missing = [c for c in columns if c not in frame.columns]
+        if missing:
+            raise CorruptFileError(path, f"has no column {missing[0]!r}")
+        frame = frame[list(columns)]
+    return frame
 
 
 class ProgressLog:

@@ -24,8 +24,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from safecl.columns import TOTAL_STEPS
-
-TB_DIR = "tensorboard"
+from safecl.runfolder.files import TENSORBOARD_DIR as TB_DIR
 STEP_COLUMN = TOTAL_STEPS
 
 
