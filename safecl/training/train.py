@@ -16,7 +16,8 @@ Per epoch (spec §3; paper Sec. III):
    due.
 
 Steps 1-5 are :meth:`_Run.epoch`, which returns the row; :func:`_train_locked` builds the run
-once and, per epoch, records the row and writes the snapshots and checkpoints that are due.
+once and, per epoch, records the row and writes the snapshots and checkpoints that are due. How a
+call trains (resume or not, when to stop, what to tell) is one :class:`TrainOptions`.
 
 The speed settings of the config change how, not what: ``compute_backend`` makes
 :func:`~safecl.agents.make_agent` build the agent's fast variant (:mod:`safecl.fast`: its own
@@ -50,7 +51,7 @@ from typing import Any, Callable
 import torch
 
 from safecl import columns as C
-from safecl.acting.policy import POLICY_DIR, policy_state, save_policy, snapshot_name
+from safecl.acting.policy import policy_state, save_policy, snapshot_name
 from safecl.agents import UpdateProgress, make_agent
 from safecl.agents.base import Agent
 from safecl.agents.normalization import RunningMeanStd
@@ -60,6 +61,7 @@ from safecl.identity import config_hash
 from safecl.runfolder import (
     FolderLock,
     ProgressLog,
+    RunFolder,
     atomic_write_bytes,
     check_out_path,
     encode_checkpoint,
@@ -78,11 +80,31 @@ from safecl.training.rollout import Collector, EpisodeTracker
 from safecl.training.state import TrainingState
 from safecl.training.train_eval import eval_columns, evaluate
 
-__all__ = ["NonFiniteLossError", "RunResult", "make_envs", "train"]
+__all__ = ["NonFiniteLossError", "RunResult", "TrainOptions", "make_envs", "train"]
 
 
 class NonFiniteLossError(FloatingPointError):
     """A loss became NaN or infinite; the run stops and its last good checkpoint is kept."""
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """How one :func:`train` call trains a run folder (the config says what is trained).
+
+    ``resume`` continues from the last checkpoint (a finished run is returned as is);
+    ``overwrite`` replaces the run the folder holds. ``stop_after_epochs`` ends the call after
+    that many epochs, and ``should_stop()`` (polled before the first epoch and after every epoch,
+    e.g. set by a SIGTERM handler) ends it when it returns True; both checkpoint first, so a later
+    ``resume`` carries on exactly. ``on_epoch`` receives each row; ``progress_bar`` shows a tqdm
+    bar.
+    """
+
+    resume: bool = False
+    overwrite: bool = False
+    progress_bar: bool = True
+    stop_after_epochs: int | None = None
+    should_stop: Callable[[], bool] | None = None
+    on_epoch: Callable[[dict[str, Any]], None] | None = None
 
 
 @dataclass
@@ -111,10 +133,11 @@ def make_envs(cfg: TrainConfig) -> tuple[Any, Any]:
 class _NonFiniteGuard:
     """Turns a numerical blow-up inside an epoch into one :class:`NonFiniteLossError`.
 
-    The agents raise ``FloatingPointError`` for a non-finite loss; in the plain agents a NaN or an
-    infinity in the actor reaches ``torch.distributions.Normal`` first, whose ``ValueError``
-    carries a whole tensor dump. Either way the error names the epoch and the checkpoint kept,
-    in one line.
+    The agents raise ``FloatingPointError`` for a non-finite loss, and the actor raises its
+    subclass :class:`~safecl.agents.networks.NonFiniteActorError` for a NaN or infinite mean or
+    standard deviation (before ``torch.distributions.Normal`` would refuse it with a whole tensor
+    dump); another error counts as a blow-up only when the agent's parameters are no longer
+    finite. The error names the epoch and the checkpoint kept, in one line.
     """
 
     def __init__(self, agent: Agent, ckpt_path: Path, epoch: int) -> None:
@@ -126,9 +149,8 @@ class _NonFiniteGuard:
     def __exit__(self, kind, exc, tb) -> bool:  # noqa: ANN001
         if exc is None or isinstance(exc, NonFiniteLossError):
             return False
-        non_finite = isinstance(exc, FloatingPointError) or (
-            isinstance(exc, ValueError) and ("invalid values" in str(exc) or not all(
-                torch.isfinite(p).all() for p in self.agent.model.parameters())))
+        non_finite = isinstance(exc, FloatingPointError) or (isinstance(exc, ValueError) and not all(
+            torch.isfinite(p).all() for p in self.agent.model.parameters()))
         if not non_finite:
             return False
         first = str(exc).splitlines()[0].rstrip(":")
@@ -155,17 +177,17 @@ def train(
     should_stop: Callable[[], bool] | None = None,
     on_epoch: Callable[[dict[str, Any]], None] | None = None,
 ) -> RunResult:
-    """Train ``cfg`` into the run folder ``out``; see the module docstring for the folder.
+    """Train ``cfg`` into the run folder ``out``; see the module docstring for the folder, and
+    :class:`TrainOptions` for the keywords (they are its fields).
 
-    ``resume`` continues from the last checkpoint (a finished run is returned as is) after
-    verifying it (:func:`safecl.runfolder.open_run`: checksum, config hash, log and status);
-    ``overwrite`` replaces the run the folder holds, and nothing that is not a run. The call
-    holds the folder's writer lock throughout (:class:`~safecl.runfolder.RunBusyError` if another
-    process has it). ``stop_after_epochs`` ends the call early, and ``should_stop()`` (polled
-    before the first epoch and after every epoch, e.g. set by a SIGTERM handler) ends it when it
-    returns True; both checkpoint first, so a later ``resume`` carries on exactly. ``on_epoch``
-    receives each row.
+    A resume verifies the folder first (:func:`safecl.runfolder.open_run`: checksum, config hash,
+    log and status); ``overwrite`` replaces the run the folder holds, and nothing that is not a
+    run. The call holds the folder's writer lock throughout
+    (:class:`~safecl.runfolder.RunBusyError` if another process has it).
     """
+    options = TrainOptions(resume=resume, overwrite=overwrite, progress_bar=progress_bar,
+                           stop_after_epochs=stop_after_epochs, should_stop=should_stop,
+                           on_epoch=on_epoch)
     out = check_out_path(out)
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -175,9 +197,7 @@ def train(
             return RunResult(out, cfg.total_epochs, True)
         raise
     try:
-        return _train_locked(cfg, out, resume=resume, overwrite=overwrite, progress_bar=progress_bar,
-                             stop_after_epochs=stop_after_epochs, should_stop=should_stop,
-                             on_epoch=on_epoch)
+        return _train_locked(cfg, out, options)
     finally:
         lock.release()
 
@@ -195,7 +215,7 @@ class _Run:
     row; the loop in :func:`_train_locked` decides when to snapshot, checkpoint and stop."""
 
     def __init__(self, cfg: TrainConfig, out: Path, opened: Any) -> None:
-        self.cfg, self.out = cfg, out
+        self.cfg, self.out, self.folder = cfg, out, RunFolder(out)
         self.key = config_hash(cfg)  # the run's identity, stamped on what it writes
         torch.set_num_threads(cfg.torch_threads)
         self.schedule = TaskSchedule(tuple(cfg.tasks), cfg.steps_per_task)
@@ -214,9 +234,9 @@ class _Run:
             self.state.restore(opened.state)
         # the machines the kept epochs trained on, and this one (written with each checkpoint)
         self.sittings = [*sittings_before(run_sittings(out), self.state.epoch), new_sitting(self.state.epoch)]
-        self.log = ProgressLog(out / "progress.csv", opened.log_lines)
+        self.log = ProgressLog(self.folder.progress_path, opened.log_lines)
         self.log.rewrite()
-        self.ckpt_path = out / "checkpoints" / "last.pt"
+        self.ckpt_path = self.folder.checkpoint_path
         self.tb_log = None
         if cfg.tensorboard:
             from safecl.training.tblog import TensorBoardLog
@@ -298,7 +318,7 @@ class _Run:
         save_policy(policy_state(self.agent.model, self.normalizer, cfg, space.low, space.high,
                                  task=state.task, epoch=state.epoch,
                                  total_steps=state.epoch * cfg.steps_per_epoch, config_hash=self.key),
-                    self.out / POLICY_DIR / f"{name}.pt")
+                    self.folder.policies_dir / f"{name}.pt")
 
     def checkpoint(self) -> None:
         """Everything a resume needs, then the ``last`` snapshot and the status."""
@@ -320,20 +340,11 @@ class _Run:
             self.tb_log.close()
 
 
-def _train_locked(
-    cfg: TrainConfig,
-    out: Path,
-    *,
-    resume: bool,
-    overwrite: bool,
-    progress_bar: bool,
-    stop_after_epochs: int | None,
-    should_stop: Callable[[], bool] | None,
-    on_epoch: Callable[[dict[str, Any]], None] | None,
-) -> RunResult:
+def _train_locked(cfg: TrainConfig, out: Path, options: TrainOptions) -> RunResult:
     """:func:`train` once the folder's lock is held: open the folder, build the run, then train
     epoch by epoch, snapshotting each visit's end and checkpointing as due."""
-    opened = open_run(cfg, out, resume, overwrite, run_config_document)
+    stop_after_epochs, should_stop = options.stop_after_epochs, options.should_stop
+    opened = open_run(cfg, out, options.resume, options.overwrite, run_config_document)
     if opened.finished:
         return RunResult(out, cfg.total_epochs, True)
     if should_stop is not None and should_stop():  # e.g. Ctrl-C during start-up: nothing to save
@@ -341,7 +352,7 @@ def _train_locked(
     run = _Run(cfg, out, opened)
     start_epoch = run.state.epoch
     bar = None
-    if progress_bar:
+    if options.progress_bar:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=cfg.total_epochs, initial=start_epoch, unit="epoch",
@@ -361,8 +372,8 @@ def _train_locked(
                 run.checkpoint()
             if kept:
                 run.keep_checkpoint()
-            if on_epoch is not None:
-                on_epoch(row)
+            if options.on_epoch is not None:
+                options.on_epoch(row)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(task=row[C.TASK_NAME], ret=f"{row[C.RETURN]:.0f}",
