@@ -16,7 +16,7 @@ import torch
 
 from safecl import columns as C
 from safecl.config import profile_config
-from safecl.runfolder import RunFolderError, read_checkpoint, run_sittings
+from safecl.runfolder import RunFolderError, read_checkpoint, run_sittings, run_status
 from safecl.training.train import NonFiniteLossError, train
 
 # The authors' SafePO log format, spelled out: a rename in safecl.columns must fail this test.
@@ -161,6 +161,48 @@ def test_non_finite_loss_stops_with_a_clear_error_and_keeps_the_checkpoint(tmp_p
     state = read_checkpoint(tmp_path / "nan" / "checkpoints" / "last.pt").state
     assert state["epoch"] == 2
     assert all(torch.isfinite(p).all() for p in state["agent"]["model"].values())
+
+
+@pytest.mark.slow
+def test_nan_observations_stop_the_run_as_non_finite_though_the_networks_are_finite(tmp_path, monkeypatch):
+    """The actor refuses a NaN mean (NonFiniteActorError) before torch.distributions would: the
+    run stops with its one-line error, is marked failed and keeps its last good checkpoint."""
+    from safecl.agents.networks import ActorCritic
+
+    original, poisoned = ActorCritic.step, {"on": False}
+
+    def step(self, obs, generator, deterministic=False):
+        return original(self, obs * float("nan") if poisoned["on"] else obs, generator, deterministic)
+
+    monkeypatch.setattr(ActorCritic, "step", step)
+    cfg = profile_config("smoke", algo="ppo", compute_backend="plain")
+    with pytest.raises(NonFiniteLossError, match="non-finite values in epoch 3 .*mean is not finite.*last good"):
+        train(cfg, tmp_path / "nan", progress_bar=False,
+              on_epoch=lambda row: poisoned.update(on=row[C.EPOCH] >= 2))
+    assert run_status(tmp_path / "nan")["state"] == "failed"
+    assert read_checkpoint(tmp_path / "nan" / "checkpoints" / "last.pt").epoch == 2
+
+
+@pytest.mark.slow
+def test_a_value_error_is_not_taken_for_a_blow_up_while_the_networks_are_finite(tmp_path, monkeypatch):
+    """Only a FloatingPointError, or an error met once the parameters are no longer finite, stops
+    a run as non-finite: a ValueError that merely says "invalid values" stays what it is."""
+    from safecl.agents.ppo import PPO
+
+    original, calls = PPO.update, {"n": 0}
+
+    def update(self, batch, progress):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise ValueError("the batch holds invalid values")
+        return original(self, batch, progress)
+
+    monkeypatch.setattr(PPO, "update", update)
+    cfg = profile_config("smoke", algo="ppo", compute_backend="plain")
+    with pytest.raises(ValueError, match="^the batch holds invalid values$") as caught:
+        train(cfg, tmp_path / "run", progress_bar=False)
+    assert not isinstance(caught.value, NonFiniteLossError)
+    assert run_status(tmp_path / "run")["state"] == "running"  # resumable, not failed
 
 
 @pytest.mark.slow
