@@ -47,11 +47,38 @@ def test_ratio_near_zero_sees_the_first_revisit_decide_forget_pct():
     assert not X.ratio_near_zero(steady, "ppo-ewc", "nominal", "forget_pct", 0.0, 1.0).holds
 
 
-def test_the_results_notebook_types_no_measured_number_into_its_explanations():
-    import nbformat
+def _off_cells(*rows):
+    return pd.DataFrame([dict(zip(("agent", "metric", "task", "paper_mean", "paper_std", "diff_in_std"), row))
+                         for row in rows])
 
-    from safecl.paths import project_root
 
-    notebook = nbformat.read(project_root() / "notebooks" / "results.ipynb", as_version=4)
-    code = "\n".join(c.source for c in notebook.cells if c.cell_type == "code")
-    assert "FOUND" not in code and "X.explain(" in code
+def test_explain_writes_a_line_per_explained_cell_with_its_measured_text_or_why_it_no_longer_holds():
+    runs = [flat(s, 100.0, cost) for s, cost in enumerate((10.0, 12.0, 14.0, 90.0))]
+    evidence = X.Evidence("halfcheetah", {"ppo-ewc": runs})
+    assert X.EXPLANATIONS[("halfcheetah", "ppo-ewc", "total_cost", "front")] is X.one_seed_out
+    holding = X.one_seed_out(evidence, "ppo-ewc", "front", "total_cost", 600.0, 50.0)
+    stale = X.one_seed_out(evidence, "ppo-ewc", "front", "total_cost", 2000.0, 50.0)
+    assert holding.holds and not stale.holds
+    name = f"**{M.agent_label('ppo-ewc')} {M.METRIC_LABELS['total_cost']} front**"
+    lines = X.explain(evidence, _off_cells(
+        ("ppo-ewc", "total_cost", "front", 600.0, 50.0, 3.31),
+        ("ppo-ewc", "total_cost", "back", 600.0, 50.0, 4.0),    # no explanation written: no line
+        ("ppo-ewc", "total_cost", "front", 2000.0, 50.0, -2.5),
+    ))
+    assert lines == [
+        f"{name} (+3.3 std): {holding.text}",
+        f"{name} (-2.5 std): the explanation written for this cell no longer describes these runs. "
+        f"What it measures now: {stale.text}",
+    ]
+    # the explanations are per robot: the same cell of another robot has none
+    assert X.explain(X.Evidence("ant", {"ppo-ewc": runs}),
+                     _off_cells(("ppo-ewc", "total_cost", "front", 600.0, 50.0, 3.31))) == []
+
+
+def test_an_explanation_without_the_runs_it_reads_does_not_hold():
+    few = X.Evidence("halfcheetah", {"ppo-ewc": [flat(0, 100.0), flat(1, 100.0)]})
+    assert X.one_seed_out(few, "ppo-ewc", "nominal", "total_cost", 0.0, 1.0) == X.Finding(
+        False, "too few seeds to single one out")
+    for explanation in (X.slow_first_task, X.carries_less_back, X.ratio_near_zero):
+        found = explanation(few, "ppo-ewc", "nominal", "forget_pct", 0.0, 1.0)
+        assert not found.holds and found.text == "needs our runs and the authors' published logs"
