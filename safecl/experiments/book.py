@@ -33,6 +33,7 @@ from safecl.experiments import parameters as P
 from safecl.experiments.backends import BACKENDS, run_grid, summarize
 from safecl.experiments.chapters import NotebookJob, book_studies, notebook_jobs, takes
 from safecl.paths import project_root
+from safecl.runfolder import PROGRESS_NAME
 
 
 def _library_fingerprint(root: Path) -> str:
@@ -53,7 +54,7 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
     digest.update(json.dumps(found, sort_keys=True).encode())
     digest.update(library.encode())
     for spec in job.reads(profile, results):
-        progress = spec.folder(results) / "progress.csv"
+        progress = spec.folder(results) / PROGRESS_NAME
         digest.update(spec.hash.encode())
         digest.update(progress.read_bytes() if progress.exists() else b"missing")
     from safecl.studies import choice_path
