@@ -37,25 +37,9 @@ MIN_SEEDS_FOR_INTERVAL = S.MIN_SEEDS
 QUANTITIES = ("retention", "plasticity", "weight_drift", "log_std_move", "normaliser_shift")
 
 
-def final_row(spec: RunSpec, results: str | Path) -> dict | None:
-    """A finished run's point, seed, retention and plasticity (what the rule reads); None
-    unless it is finished."""
-    from safecl.runfolder import run_status
-
-    folder = spec.folder(results)
-    if not folder.is_dir() or run_status(folder)["state"] != "finished":
-        return None
-    run = M.load_run(folder, name=spec.name)
-    final = M.lambda_final_returns({spec.config.ewc_lambda: run}, epochs_per_task=run.epochs_per_task,
-                                   last=FINAL_EPOCHS).iloc[0]
-    arm, lam = F.point_of(spec.config.to_dict())
-    return {"arm": arm, "lambda": lam, "seed": spec.config.seed,
-            "retention": float(final["nominal"]), "plasticity": float(final["second"])}
-
-
 def run_row(spec: RunSpec, results: str | Path) -> dict | None:
     """The row of one run (None unless it is finished)."""
-    row = final_row(spec, results)
+    row = F.final_row(spec, results)
     if row is None:
         return None
     folder = spec.folder(results)
@@ -111,19 +95,3 @@ def choice(rows: pd.DataFrame) -> dict | None:
     if not ((finals["arm"] == F.CONTROL[0]) & (finals["lambda"] == F.CONTROL[1])).any():
         return None
     return F.choose_point(finals)
-
-
-DECISION_KEYS = ("runner_up", "bar", "eligible", "margin", "margin_ci", "over_control",
-                 "over_control_ci", "table")
-
-
-def decide_point(specs: Sequence[RunSpec], results: str | Path) -> tuple[list, dict] | None:
-    """The study's rule on the finished runs of ``specs``: ``([arm, lambda], details)``, the
-    details :func:`~safecl.experiments.ewc_frontier.choose_point`'s with its inputs
-    (``finals``); None until the control has a finished run."""
-    rows = [row for spec in specs if (row := final_row(spec, results)) is not None]
-    finals = pd.DataFrame(rows, columns=["arm", "lambda", "seed", "retention", "plasticity"])
-    picked = choice(finals)
-    if picked is None:
-        return None
-    return list(picked["choice"]), {**{k: picked[k] for k in DECISION_KEYS}, "finals": finals}

@@ -26,14 +26,17 @@ The choice rule, :func:`choose_point`, was committed before any of these runs st
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from safecl import metrics as M
 from safecl import stats as S
 from safecl.config import TrainConfig
 from safecl.experiments.grid import RunSpec, lambda_specs
+from safecl.experiments.working_ewc import FINAL_EPOCHS
 from safecl.study import PAPER_LAMBDAS
 
 NAME = "ewc-frontier"
@@ -223,3 +226,36 @@ def choose_point(finals: pd.DataFrame) -> dict:
     return {"choice": choice, "runner_up": runner_up, "bar": bar, "eligible": points,
             "margin": margin, "margin_ci": margin_ci,
             "over_control": over, "over_control_ci": over_ci, "table": table}
+
+
+def final_row(spec: RunSpec, results: str | Path) -> dict | None:
+    """A finished run's point, seed, retention and plasticity (what the rule reads); None
+    unless it is finished."""
+    from safecl.runfolder import run_status
+
+    folder = spec.folder(results)
+    if not folder.is_dir() or run_status(folder)["state"] != "finished":
+        return None
+    run = M.load_run(folder, name=spec.name)
+    final = M.lambda_final_returns({spec.config.ewc_lambda: run}, epochs_per_task=run.epochs_per_task,
+                                   last=FINAL_EPOCHS).iloc[0]
+    arm, lam = point_of(spec.config.to_dict())
+    return {"arm": arm, "lambda": lam, "seed": spec.config.seed,
+            "retention": float(final["nominal"]), "plasticity": float(final["second"])}
+
+
+DECISION_KEYS = ("runner_up", "bar", "eligible", "margin", "margin_ci", "over_control",
+                 "over_control_ci", "table")
+
+
+def decide_point(specs: Sequence[RunSpec], results: str | Path) -> tuple[list, dict] | None:
+    """The study's rule on the finished runs of ``specs``: ``([arm, lambda], details)``, the
+    details :func:`choose_point`'s with its inputs (``finals``: :func:`final_row` per run); None
+    until the control has a finished run."""
+    rows = [row for spec in specs if (row := final_row(spec, results)) is not None]
+    finals = pd.DataFrame(rows, columns=["arm", "lambda", "seed", "retention", "plasticity"])
+    control = (finals["arm"] == CONTROL[0]) & (finals["lambda"] == CONTROL[1])
+    if not control.any():
+        return None
+    picked = choose_point(finals)
+    return list(picked["choice"]), {**{k: picked[k] for k in DECISION_KEYS}, "finals": finals}

@@ -10,28 +10,25 @@ source's, counted there.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import pandas as pd
-
 from safecl import columns as C
-from safecl.studies.base import Study
+from safecl.runfolder import CorruptFileError, RunFolder
 
 
 def logged_seconds(folder: Path, counted: frozenset[str] = frozenset()) -> float:
     """The wall seconds a run's epochs took, its log's ``Time/Total`` summed (0 without a log);
     for a fork of a run whose hash is in ``counted``, only after the epoch it copied
     (``forked_from`` in its ``config.json``)."""
+    run = RunFolder(folder)
     try:
-        log = pd.read_csv(folder / "progress.csv", usecols=[C.EPOCH, C.TIME_TOTAL])
-    except (FileNotFoundError, ValueError, KeyError, pd.errors.EmptyDataError):
+        log = run.progress(columns=[C.EPOCH, C.TIME_TOTAL])
+    except (FileNotFoundError, CorruptFileError):
         return 0.0
     copied = 0
-    config = folder / "config.json"
-    if config.exists():
-        source = json.loads(config.read_text()).get("forked_from") or {}
+    if run.config_path.exists():
+        source = run.document().get("forked_from") or {}
         if source.get("config_hash") in counted:
             copied = int(source.get("epoch", 0))
     return float(log.loc[log[C.EPOCH] > copied, C.TIME_TOTAL].sum())
@@ -74,8 +71,9 @@ class StudyProgress:
                 "computed from the finished runs only, and may change as the others finish.\n:::")
 
 
-def study_progress(study: Study, profile: str, results: str | Path) -> StudyProgress:
-    """The count of ``study``'s runs in ``results`` (every stage's, each run once)."""
+def study_progress(study, profile: str, results: str | Path) -> StudyProgress:
+    """The count of ``study``'s runs in ``results`` (every stage's, each run once); ``study`` a
+    :class:`~safecl.studies.base.Study`."""
     from safecl.runfolder import run_status
 
     results = Path(results)

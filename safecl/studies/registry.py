@@ -9,7 +9,7 @@ study          its stages (and its rule)
                lambda*, :func:`~safecl.experiments.working_ewc.decide_lambda`); ``agents``: PPO+EWC,
                Safe EWC, PPO, PPO-Lag, PPO-Lag+EWC on the paper's sequence, the EWC agents at lambda*
 ``ewc-frontier`` ``points``: three arms of EWC over decades of lambda (rule: the chosen point,
-               :func:`~safecl.analysis.frontier.decide_point`)
+               :func:`~safecl.experiments.ewc_frontier.decide_point`)
 ============== =====================================================================================
 
 A new study is one more entry here: its stages' run functions (where its specs are built) and,
@@ -88,9 +88,9 @@ def _frontier_runs(profile: str, results: Path, robots=None, algos=None,
 
 
 def _decide_point(specs: Sequence[RunSpec], results: Path):
-    from safecl.analysis import frontier as FR
+    from safecl.experiments import ewc_frontier as F
 
-    return FR.decide_point(specs, results)
+    return F.decide_point(specs, results)
 
 
 _EWC_FIELDS = ("ewc_anchor", "ewc_lambda", "algo", "seed", "tasks", "eval_every")
