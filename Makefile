@@ -18,7 +18,7 @@ setup-test:
 	@bash scripts/setup.sh --test
 
 book: setup
-	$(PY) -m safecl.experiments.book --profile $(PROFILE) --train $(TRAIN)
+	$(PY) -m safecl.book.build --profile $(PROFILE) --train $(TRAIN)
 
 # The tests that compare with the authors' published logs need a copy: fetched here (pinned,
 # checksummed, cached; a no-op when a copy exists), else those tests are skipped, as said.

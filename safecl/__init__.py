@@ -16,8 +16,10 @@ The library behind the reproducible book of Coursey, Quinones-Grueiro and Biswas
 - :mod:`safecl.metrics` and :mod:`safecl.reporting`: the paper's metrics and tables, figures,
   robust comparisons and benchmarks, on :mod:`safecl.stats`, the one module of intervals and
   tests over seeds;
-- :mod:`safecl.experiments`: grids of runs, a run cache, local and Ray backends, the book's
-  pipeline; :mod:`safecl.cli`: the ``safecl`` command.
+- :mod:`safecl.grid`: grids of runs, a run cache, local and Ray backends;
+  :mod:`safecl.studies`: the registered studies, their stages and choices;
+  :mod:`safecl.analysis`: what the chapters compute; :mod:`safecl.book`: the book's pipeline;
+  :mod:`safecl.cli`: the ``safecl`` command.
 """
 
 from safecl._gl import choose_gl_backend

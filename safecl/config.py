@@ -263,7 +263,7 @@ class TrainConfig:
     keep_checkpoint: int | None = None
     """An epoch whose checkpoint is kept as ``checkpoints/epoch<k>.pt`` beside ``last.pt`` once
     the run has moved past it: a point another config may be forked from
-    (:mod:`safecl.experiments.fork`), such as the last epoch before EWC first consolidates."""
+    (:mod:`safecl.grid.fork`), such as the last epoch before EWC first consolidates."""
 
     def __post_init__(self) -> None:
         if self.compute_backend is None:  # configs written before "plain" was a value

@@ -7,7 +7,7 @@ outputs, and a field added after runs were cached leaves the hash alone at the v
 behaves as before (:data:`VALUES_BEFORE_FIELD`), so that those runs keep their names. The
 fields of :data:`INERT_IN_FIRST_VISIT` do take part, but cannot change a run before its first
 task visit ends, which is what lets a run be forked into another config
-(:mod:`safecl.experiments.fork`).
+(:mod:`safecl.grid.fork`).
 """
 
 from __future__ import annotations

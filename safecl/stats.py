@@ -3,7 +3,7 @@ permutation test and the rliable-style aggregates.
 
 Every chapter compares agents over a handful of seeds (two to five), so each of its numbers
 comes with an interval computed the same way, here, or with none. The module imports numpy only,
-so that :mod:`safecl.metrics`, :mod:`safecl.reporting`, :mod:`safecl.experiments` and
+so that :mod:`safecl.metrics`, :mod:`safecl.reporting`, :mod:`safecl.studies` and
 :mod:`safecl.analysis` can all import it.
 
 **The percentile bootstrap.** A sample of n values (one per seed, or per run) is resampled with

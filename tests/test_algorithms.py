@@ -46,7 +46,7 @@ def test_the_command_line_takes_every_registry_name_and_refuses_another(tmp_path
 
 def test_the_entries_place_the_agents_in_the_paper_and_in_the_grids():
     from safecl import paper_numbers
-    from safecl.experiments import grid
+    from safecl.grid import specs as grid
 
     for robot, table in paper_numbers.PAPER_TABLES.items():  # the paper's agents, in its tables' order
         for by_agent in table.values():

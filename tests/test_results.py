@@ -1,7 +1,7 @@
 """The committed runs under results/ keep their identities.
 
 A run is found by its config hash: ``config.json`` records it, a grid run's folder is named
-``seed<k>-<hash>`` after it (:meth:`safecl.experiments.grid.RunSpec.folder`), and a finished folder
+``seed<k>-<hash>`` after it (:meth:`safecl.grid.specs.RunSpec.folder`), and a finished folder
 is reused only when the hash of the config asked for matches. A change to how configs are read
 or hashed (a renamed field, a new default that is not ``None``, another serialisation) would
 silently orphan every committed run: the book would train them again. So every committed

@@ -1,10 +1,10 @@
 """The EWC frontier's numbers: per point, what it remembers, what it learns, how far it moved.
 
-For every finished run of :mod:`safecl.experiments.ewc_frontier` (and of the lambda study it
+For every finished run of :mod:`safecl.studies.ewc_frontier` (and of the lambda study it
 reuses), one row (:func:`run_rows`): its point (arm, lambda), its seed, and
 
 - ``retention`` and ``plasticity``: its final nominal and back returns (deterministic evaluation,
-  the mean over the last :data:`~safecl.experiments.working_ewc.FINAL_EPOCHS` epochs of the back
+  the mean over the last :data:`~safecl.studies.working_ewc.FINAL_EPOCHS` epochs of the back
   visit), what the choice rule reads;
 - ``weight_drift``, ``log_std_move`` and ``normaliser_shift``: the back snapshot against the
   nominal one (:mod:`safecl.analysis.drift`);
@@ -22,13 +22,11 @@ from typing import Sequence
 
 import pandas as pd
 
-from safecl import metrics as M
 from safecl import stats as S
 from safecl.analysis import forgetting as FG
 from safecl.analysis.drift import run_drift
-from safecl.experiments import ewc_frontier as F
-from safecl.experiments.grid import RunSpec
-from safecl.experiments.working_ewc import FINAL_EPOCHS
+from safecl.grid.specs import RunSpec
+from safecl.studies import ewc_frontier as F
 
 MIN_SEEDS_FOR_INTERVAL = S.MIN_SEEDS
 """Fewer seeds than this get a mean but no interval (the book's one minimum,
@@ -61,7 +59,7 @@ def run_rows(specs: Sequence[RunSpec], results: str | Path) -> pd.DataFrame:
 
 
 def point_table(rows: pd.DataFrame) -> pd.DataFrame:
-    """Per (arm, lambda), in :data:`~safecl.experiments.ewc_frontier.ARMS` order: the seeds, and per
+    """Per (arm, lambda), in :data:`~safecl.studies.ewc_frontier.ARMS` order: the seeds, and per
     quantity its mean over seeds with ``<q>_low`` / ``<q>_high`` (the seed bootstrap interval,
     :func:`safecl.stats.mean_interval`), and ``normaliser_share`` of the nominal forgetting
     (:func:`~safecl.analysis.forgetting.normaliser_share`) with its interval, where the
@@ -89,7 +87,7 @@ def point_table(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 def choice(rows: pd.DataFrame) -> dict | None:
-    """The rule's choice (:func:`~safecl.experiments.ewc_frontier.choose_point`) over the finished
+    """The rule's choice (:func:`~safecl.studies.ewc_frontier.choose_point`) over the finished
     points; None until the control has a finished run."""
     finals = rows[["arm", "lambda", "seed", "retention", "plasticity"]]
     if not ((finals["arm"] == F.CONTROL[0]) & (finals["lambda"] == F.CONTROL[1])).any():

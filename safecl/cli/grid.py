@@ -11,8 +11,8 @@ from safecl.cli.common import UsageError, comma_list
 def add_grid(sub: argparse._SubParsersAction) -> None:
     from safecl.config import PROFILES
     from safecl.study import ROBOTS
-    from safecl.experiments.backends import BACKENDS
-    from safecl.experiments.grid import STUDY_ALGOS
+    from safecl.grid.backends import BACKENDS
+    from safecl.grid.specs import STUDY_ALGOS
     from safecl.algorithms import PAPER_AGENTS
 
     p = sub.add_parser(
@@ -76,8 +76,8 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
 
 def _run_grid(args: argparse.Namespace) -> None:
     from safecl.config import parse_override
-    from safecl.experiments.backends import default_layout, grid_status, run_grid, summarize
-    from safecl.experiments.grid import parse_seeds, parse_sweep
+    from safecl.grid.backends import default_layout, grid_status, run_grid, summarize
+    from safecl.grid.specs import parse_seeds, parse_sweep
 
     seeds = parse_seeds(args.seeds) if args.seeds else None
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -185,7 +185,7 @@ def _with(selection: dict, key, value) -> dict:
 
 
 def _named(specs, key, text) -> list:
-    from safecl.experiments.grid import swept
+    from safecl.grid.specs import swept
 
     return list(specs) if key is None else swept(specs, key, text)
 

@@ -95,7 +95,7 @@ PHASE_COLORS = MappingProxyType({
 
 def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axes:
     """Horizontal stacked bars: seconds of an epoch by phase, one bar per row of ``breakdown``
-    (columns: phases, as :func:`safecl.experiments.benchmarks.benchmark_breakdown` gives them)."""
+    (columns: phases, as :func:`safecl.analysis.benchmarks.benchmark_breakdown` gives them)."""
     if ax is None:
         _, ax = plt.subplots(figsize=(9, 0.5 * len(breakdown) + 1.5))
     left = np.zeros(len(breakdown))

@@ -10,7 +10,7 @@ They answer one question (how strongly EWC should hold the first task) and are d
 lambda study's chapters, so they sit apart from the paper's curve figures in
 :mod:`safecl.reporting.plots`, whose shared helpers (task shading, axis labels) they use. The
 numbers drawn are computed in :mod:`safecl.metrics.lambda_study` and
-:mod:`safecl.experiments.working_ewc`; this module only draws.
+:mod:`safecl.studies.working_ewc`; this module only draws.
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ def plot_lambda_tradeoff(
 def plot_lambda_scores(scores: pd.DataFrame, chosen: float | None = None, ax: Axes | None = None) -> Axes:
     """Final nominal and back evaluation returns, and their mean (the lambda study's score), per
     lambda on a log axis: mean over seeds with a +- 1 std bar
-    (:func:`safecl.experiments.working_ewc.lambda_scores`); ``chosen`` is marked."""
+    (:func:`safecl.studies.working_ewc.lambda_scores`); ``chosen`` is marked."""
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     x = scores.index.to_numpy(dtype=float)

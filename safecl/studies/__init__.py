@@ -33,10 +33,12 @@ def open_study(name: str, profile: str, results: str | Path, train: bool = False
     study = get_study(name)
 
     def run(specs):
-        from safecl.experiments.report import ensure_runs
+        from safecl.grid.backends import run_grid, summarize
 
-        ensure_runs(specs, results, max_parallel=max_parallel, train=True)
-        return []
+        outcomes = run_grid(specs, results, max_parallel=max_parallel, report=None)
+        if any(o.state == "failed" for o in outcomes):
+            raise RuntimeError("some runs failed:\n" + summarize(outcomes))
+        return outcomes
 
     if train:
         for other in study.reads:

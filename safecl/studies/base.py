@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from safecl.experiments.grid import RunSpec
+from safecl.grid.specs import RunSpec
 from safecl.studies.choices import Choice, make_choice, read_choice, write_choice
 
 StageRuns = Callable[..., list[RunSpec]]

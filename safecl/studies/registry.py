@@ -6,10 +6,10 @@ study          its stages (and its rule)
 ``paper``      ``study``: the paper's agents on the 8-visit sequence, robots x algorithms x seeds;
                ``lambda``: its lambda study (PPO+EWC, HalfCheetah nominal then back, seed 0)
 ``working-ewc`` ``lambda``: the lambda study with an EWC that trains, over three seeds (rule:
-               lambda*, :func:`~safecl.experiments.working_ewc.decide_lambda`); ``agents``: PPO+EWC,
+               lambda*, :func:`~safecl.studies.working_ewc.decide_lambda`); ``agents``: PPO+EWC,
                Safe EWC, PPO, PPO-Lag, PPO-Lag+EWC on the paper's sequence, the EWC agents at lambda*
 ``ewc-frontier`` ``points``: three arms of EWC over decades of lambda (rule: the chosen point,
-               :func:`~safecl.experiments.ewc_frontier.decide_point`)
+               :func:`~safecl.studies.ewc_frontier.decide_point`)
 ============== =====================================================================================
 
 A new study is one more entry here: its stages' run functions (where its specs are built) and,
@@ -22,7 +22,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping, Sequence
 
-from safecl.experiments.grid import RunSpec
+from safecl.grid.specs import RunSpec
 from safecl.studies.base import Rule, Stage, Study
 from safecl.studies.choices import read_choice
 from safecl.study import ROBOTS
@@ -31,27 +31,27 @@ from safecl.study import ROBOTS
 def _paper_runs(profile: str, results: Path, robots: Sequence[str] = ROBOTS,
                 algos: Sequence[str] | None = None, seeds: Sequence[int] | None = None,
                 **overrides) -> list[RunSpec]:
-    from safecl.experiments.grid import study_specs
+    from safecl.grid.specs import study_specs
 
     return study_specs(profile, robots, algos, seeds, **overrides)
 
 
 def _paper_lambda_runs(profile: str, results: Path, robots=None, algos=None, seeds=None,
                        **overrides) -> list[RunSpec]:
-    from safecl.experiments.grid import lambda_specs
+    from safecl.grid.specs import lambda_specs
 
     return lambda_specs(profile, **overrides)
 
 
 def _paper_order(specs: list[RunSpec]) -> list[RunSpec]:
-    from safecl.experiments.grid import run_order
+    from safecl.grid.specs import run_order
 
     return run_order(specs)
 
 
 def _working_lambda_runs(profile: str, results: Path, robots=None, algos=None, seeds=None,
                          **overrides) -> list[RunSpec]:
-    from safecl.experiments import working_ewc as W
+    from safecl.studies import working_ewc as W
 
     return W.lambda_runs(profile, **overrides)
 
@@ -59,7 +59,7 @@ def _working_lambda_runs(profile: str, results: Path, robots=None, algos=None, s
 def lambda_star(results: str | Path) -> float | None:
     """The working-EWC study's lambda* as recorded in ``results`` (None before its lambda runs
     have all finished)."""
-    from safecl.experiments import working_ewc as W
+    from safecl.studies import working_ewc as W
 
     choice = read_choice(results, W.NAME)
     return None if choice is None else float(choice.value)
@@ -68,27 +68,27 @@ def lambda_star(results: str | Path) -> float | None:
 def _working_agent_runs(profile: str, results: Path, robots: Sequence[str] = ROBOTS,
                         algos: Sequence[str] | None = None, seeds: Sequence[int] | None = None,
                         **overrides) -> list[RunSpec]:
-    from safecl.experiments import working_ewc as W
+    from safecl.studies import working_ewc as W
 
     return W.agent_runs(profile, robots, algos or W.AGENTS, seeds,
                         lambda_star=lambda_star(results), **overrides)
 
 
 def _decide_lambda(specs: Sequence[RunSpec], results: Path):
-    from safecl.experiments import working_ewc as W
+    from safecl.studies import working_ewc as W
 
     return W.decide_lambda(specs, results)
 
 
 def _frontier_runs(profile: str, results: Path, robots=None, algos=None,
                    seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
-    from safecl.experiments import ewc_frontier as F
+    from safecl.studies import ewc_frontier as F
 
     return F.frontier_runs(profile, seeds, **overrides)
 
 
 def _decide_point(specs: Sequence[RunSpec], results: Path):
-    from safecl.experiments import ewc_frontier as F
+    from safecl.studies import ewc_frontier as F
 
     return F.decide_point(specs, results)
 
@@ -103,11 +103,11 @@ STUDIES: Mapping[str, Study] = MappingProxyType({s.name: s for s in (
     Study("working-ewc", "The study with an EWC that trains", (
         Stage("lambda", _working_lambda_runs, "the lambda study with frozen anchors, 3 seeds"),
         Stage("agents", _working_agent_runs, "the agents on the paper's sequence, EWC at lambda*")),
-        rule=Rule("lambda", _decide_lambda, "safecl.experiments.working_ewc.choose_lambda"),
+        rule=Rule("lambda", _decide_lambda, "safecl.studies.working_ewc.choose_lambda"),
         reads=("paper",), selection=("robots", "algos", "seeds"), fixed_fields=_EWC_FIELDS),
     Study("ewc-frontier", "The EWC frontier", (
         Stage("points", _frontier_runs, "three arms of EWC over decades of lambda"),),
-        rule=Rule("points", _decide_point, "safecl.experiments.ewc_frontier.choose_point"),
+        rule=Rule("points", _decide_point, "safecl.studies.ewc_frontier.choose_point"),
         selection=("seeds",),
         fixed_fields=_EWC_FIELDS + ("robot", "obs_normalizer", "ewc_params")),
 )})

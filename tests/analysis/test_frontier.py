@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 
 from safecl.analysis import frontier as FR
-from safecl.experiments import ewc_frontier as F
-from safecl.experiments.backends import run_grid
+from safecl.studies import ewc_frontier as F
+from safecl.grid.backends import run_grid
 from safecl.reporting.frontier import frontier_points_table, sig
 
 

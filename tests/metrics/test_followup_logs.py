@@ -11,7 +11,7 @@ import pytest
 from safecl import columns as C
 from safecl import followup as F
 from safecl import metrics as M
-from safecl.experiments import followup as X
+from safecl.analysis import followup as X
 from safecl.study import PAPER_SEQUENCE, ROBOTS, TASKS
 
 

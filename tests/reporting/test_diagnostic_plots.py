@@ -1,5 +1,5 @@
 """Tests of safecl.reporting.diagnostic_plots: the epoch-time breakdown (the validation figure is
-tested with the validation runner, in tests/experiments/test_validation.py)."""
+tested with the validation runner, in tests/analysis/test_validation.py)."""
 
 from __future__ import annotations
 

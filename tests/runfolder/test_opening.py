@@ -263,7 +263,7 @@ def test_a_legacy_run_that_lost_rows_is_refused_with_the_way_out(half_run):
 
 
 def test_committed_results_still_count_as_cached_and_are_not_rewritten(tmp_path):
-    from safecl.experiments.grid import study_specs
+    from safecl.grid.specs import study_specs
 
     source = ROOT / "results" / "quick"
     if not source.is_dir():

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from safecl.config import profile_config
-from safecl.experiments.grid import RunSpec
+from safecl.grid.specs import RunSpec
 from safecl.runfolder import write_status
 from safecl.studies import Rule, Stage, Study, read_choice
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from safecl.experiments import chapters
-from safecl.experiments import ewc_frontier as F
-from safecl.experiments import working_ewc as W
+from safecl.book import chapters
+from safecl.studies import ewc_frontier as F
+from safecl.studies import working_ewc as W
 from safecl.studies import STUDIES, get_study, write_choice
 from safecl.studies.choices import make_choice
 

@@ -1,0 +1,40 @@
+"""The Performance chapter's readings of the committed benchmark files."""
+
+import math
+
+from safecl.analysis import benchmarks
+
+
+def test_pass_counts_range_over_the_ppo_runs_of_both_sides():
+    doc = {"after": {"halfcheetah": {"safe-ewc": {"passes_mean_measured": 15.3, "passes_mean_run": 8.48},
+                                     "cpo": {"passes_mean_measured": 1.0, "passes_mean_run": math.nan}},
+                     "ant": {"safe-ewc": {"passes_mean_measured": 8.45, "passes_mean_run": 8.37}}},
+           "before": {"halfcheetah": {"safe-ewc": {"passes_mean_measured": 26.8, "passes_mean_run": 8.48}}}}
+    # CPO's one trust-region step is no PPO pass: it is left out
+    assert benchmarks.pass_counts(doc) == {"measured": (8.45, 26.8), "run": (8.37, 8.48)}
+    assert benchmarks.pass_counts({"after": {"ant": {"cpo": doc["after"]["halfcheetah"]["cpo"]}}}) == {}
+
+
+def test_the_committed_benchmark_has_pass_counts():
+    path = benchmarks.latest_benchmark()
+    assert path is not None
+    counts = benchmarks.pass_counts(benchmarks.load_benchmark(path))
+    assert counts["measured"][0] <= counts["measured"][1] and 1 < counts["run"][0] <= counts["run"][1] < 40
+
+
+def test_the_video_frame_table_reads_a_results_file(tmp_path):
+    import json
+
+    doc = {"machine": {"cpu": "a CPU", "cores": 2}, "frames": 10, "default_map": 4096,
+           "video_map": 1024, "made_at": "2026-12-22T03:50:00",
+           "rows": [{"robot": "ant", "width": 240, "height": 180, "ms_default_map": 40.0,
+                     "ms_video_map": 20.0, "mean_grey_difference": 0.125}]}
+    (tmp_path / "2026-12-22-2core-video-frames.json").write_text(json.dumps(doc))
+    (tmp_path / "2026-12-21-2core-video-frames.json").write_text("{}")  # older: not read
+    path = benchmarks.latest_video_frames(tmp_path)
+    table, caption = benchmarks.video_frames_table(path)
+    row = table.loc[("ant", "240 x 180")]
+    assert row["ms/frame, 4096 map"] == 40.0 and row["ratio"] == 0.5
+    assert row["mean difference (grey levels)"] == 0.12
+    assert "median of 10 frames" in caption and path.name in caption
+    assert benchmarks.latest_video_frames(tmp_path / "none") is None

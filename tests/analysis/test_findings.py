@@ -1,0 +1,81 @@
+"""The paper's findings as claims: hand-computed statistics and verdicts, and every finding
+holding on the authors' own logs (which the paper's conclusions were drawn from)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from safecl import metrics as M
+from safecl.analysis import findings as F
+
+
+def _values(**by_agent):
+    """``cpo=dict(total_cost=[...], forget_pct=[...])`` -> the shape seed_values returns."""
+    return {agent.replace("_", "-"): {m: np.array(v, dtype=float) for m, v in metrics.items()}
+            for agent, metrics in by_agent.items()}
+
+
+def test_less_holds_when_the_interval_is_below_zero_and_on_the_means_when_it_reaches_zero():
+    claim = F.less("total_cost", "cpo", "ppo-ewc")
+    clear = _values(cpo={"total_cost": [1, 2, 3]}, ppo_ewc={"total_cost": [10, 11, 12]})
+    r = F.judge(claim, clear)
+    assert r["statistic"] == pytest.approx(2 - 11) and r["verdict"] == F.HOLDS
+    assert -11 <= r["ci_low"] < r["ci_high"] < 0  # resampled means stay within min - max = 1 - 12
+    close = _values(cpo={"total_cost": [0, 10, 20]}, ppo_ewc={"total_cost": [1, 11, 21]})
+    assert F.judge(claim, close)["verdict"] == F.ON_MEANS
+    reversed_ = _values(cpo={"total_cost": [5, 6]}, ppo_ewc={"total_cost": [1, 2]})
+    assert F.judge(claim, reversed_)["verdict"] == F.FAILS
+
+
+def test_nearer_compares_distances_to_the_two_other_agents():
+    claim = F.nearer("total_cost", "safe-ewc", "cpo", "ppo-ewc")
+    vals = _values(safe_ewc={"total_cost": [300.0]}, cpo={"total_cost": [600.0]},
+                   ppo_ewc={"total_cost": [9000.0]})
+    # |300 - 600| - |300 - 9000| = 300 - 8700
+    assert F.judge(claim, vals)["statistic"] == pytest.approx(-8400.0)
+    far = _values(safe_ewc={"total_cost": [8000.0, 8010.0]}, cpo={"total_cost": [600.0, 610.0]},
+                  ppo_ewc={"total_cost": [9000.0, 9010.0]})
+    assert F.judge(claim, far)["verdict"] == F.FAILS
+
+
+def test_an_agent_with_one_seed_gets_its_statistic_but_no_interval_or_verdict():
+    # One seed resamples to itself: the interval would show the other agent's spread only.
+    claim = F.less("total_cost", "cpo", "ppo-ewc")
+    one = _values(cpo={"total_cost": [1.0]}, ppo_ewc={"total_cost": [10, 11, 12]})
+    r = F.judge(claim, one)
+    assert r["statistic"] == pytest.approx(1 - 11) and r["verdict"] == F.ONE_SEED
+    assert np.isnan(r["ci_low"]) and np.isnan(r["ci_high"])
+    good = _values(cpo={"total_cost": [600, 610], "forget_pct": [70, 80]},
+                   ppo_ewc={"total_cost": [9000, 9100], "forget_pct": [40, 45]},
+                   safe_ewc={"total_cost": [350], "forget_pct": [30]})
+    v = F.verdicts(F.claims_table(good))
+    assert list(v["verdict"]) == ["not judged (an agent has one seed)"] * 3
+
+
+def test_a_finding_holds_only_when_every_claim_does():
+    good = _values(cpo={"total_cost": [600, 610], "forget_pct": [70, 80]},
+                   ppo_ewc={"total_cost": [9000, 9100], "forget_pct": [40, 45]},
+                   safe_ewc={"total_cost": [350, 360], "forget_pct": [30, 35]})
+    verdicts = F.verdicts(F.claims_table(good))
+    assert list(verdicts["verdict"]) == [F.HOLDS] * 3
+    # CPO forgetting least breaks the first finding's forgetting claims and the third's.
+    bad = {**good, "cpo": {**good["cpo"], "forget_pct": np.array([10.0, 12.0])}}
+    table = F.claims_table(bad, authors=good)
+    v = F.verdicts(table).set_index("finding")["verdict"]
+    assert v[F.FINDINGS[0].statement].startswith(F.FAILS) and "Forget %" in v[F.FINDINGS[0].statement]
+    assert v[F.FINDINGS[1].statement].startswith(F.FAILS)
+    assert set(table["authors' verdict"]) == {F.HOLDS}
+    missing = F.verdicts(F.claims_table({k: v for k, v in good.items() if k != "cpo"}))
+    assert all(v == "not measured (runs missing)" for v in missing["verdict"])
+
+
+@pytest.mark.parametrize("robot", ["halfcheetah", "ant"])
+def test_every_finding_holds_on_the_authors_logs(published_logs, robot):
+    runs = M.load_published_runs(published_logs, robot)
+    values = F.seed_values({a: runs[a] for a in ("cpo", "ppo-ewc", "safe-ewc")})
+    table = F.claims_table(values)
+    assert set(table["verdict"]) == {F.HOLDS}, table[["claim", "ours", "verdict"]]
+    # Averaged over tasks, e.g. CPO's HalfCheetah Total Cost = (787.4 + 386 + 629.7) / 3 (Table I).
+    if robot == "halfcheetah":
+        assert values["cpo"]["total_cost"].mean() == pytest.approx((787.4 + 386 + 629.7) / 3, abs=0.1)

@@ -1,0 +1,72 @@
+"""Each notebook is one entry of safecl.book.chapters: its parameters cell is the entry's
+declaration, checks name the bad parameter, the book passes each notebook what it declares, and
+_toc.yml lists exactly the pages the entries write."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from safecl.book import chapters as CH
+from safecl.book import parameters as P
+from safecl.paths import project_root
+
+NOTEBOOKS = Path(__file__).resolve().parents[2] / "notebooks"
+
+
+def _parameters_cell(name: str) -> list[tuple[str, object]]:
+    notebook = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    cells = [c for c in notebook.cells if "parameters" in c.metadata.get("tags", [])]
+    assert len(cells) == 1, f"{name}: one parameters cell"
+    return [(node.targets[0].id, ast.literal_eval(node.value))
+            for node in ast.parse(cells[0].source).body]
+
+
+def test_every_notebook_is_declared_and_its_cell_assigns_the_declared_defaults_in_order():
+    assert sorted(CH.CHAPTERS) == sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb"))
+    for name in CH.CHAPTERS:
+        assert _parameters_cell(name) == list(CH.defaults(name).items()), name
+
+
+def test_every_notebook_checks_its_parameters_first():
+    for name in CH.CHAPTERS:
+        source = "".join(c.source for c in nbformat.read(NOTEBOOKS / f"{name}.ipynb", 4).cells)
+        assert f'chapters.check("{name}", globals())' in source, name
+
+
+def test_checks_name_the_bad_parameter():
+    good = CH.defaults("results") | {"profile": "quick", "robot": "ant", "seeds": [0, 1]}
+    CH.check("results", good)
+    with pytest.raises(ValueError, match="parameter 'profile' must be one of"):
+        CH.check("results", good | {"profile": "huge"})
+    with pytest.raises(ValueError, match="parameter 'robot'"):
+        CH.check("results", good | {"robot": "hopper"})
+    with pytest.raises(TypeError, match="parameter 'max_parallel' must be int, got str '2'"):
+        CH.check("results", good | {"max_parallel": "2"})
+    with pytest.raises(TypeError, match="parameter 'train_missing' must be bool"):
+        CH.check("results", good | {"train_missing": None})
+    with pytest.raises(TypeError, match="parameter 'seed' must be int, got bool"):
+        CH.check("watch", CH.defaults("watch") | {"seed": True})
+
+
+def test_the_book_passes_each_notebook_only_what_it_declares():
+    assert CH.takes("results", P.RESULTS_DIR) and CH.takes("results", P.REFERENCE_DIR)
+    assert not CH.takes("validation", P.RESULTS_DIR)  # its results_dir is always the paper study's
+    assert CH.takes("validation", P.REFERENCE_DIR) and not CH.takes("tasks", P.TRAIN_MISSING)
+
+
+def test_the_table_of_contents_lists_every_chapter_the_book_executes():
+    import yaml
+
+    toc = yaml.safe_load((project_root() / "_toc.yml").read_text())
+    listed = [c["file"] for part in toc["parts"] for c in part["chapters"]]
+    generated = {f"book/generated/{job.output}" for job in CH.notebook_jobs("smoke")}
+    assert generated <= set(listed), f"executed but not in _toc.yml: {sorted(generated - set(listed))}"
+    for name in listed:
+        if name.startswith("book/generated/"):
+            assert name in generated, f"{name} is in _toc.yml but no notebook job writes it"
+        else:
+            assert (project_root() / f"{name}.md").exists(), f"{name} is in _toc.yml but missing"
