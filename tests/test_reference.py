@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from safecl import cli
-from safecl import paper_numbers as P
+from safecl import paper_numbers as PN
 from safecl import reference as R
 
 
@@ -82,8 +82,8 @@ def _leftovers(folder: Path, registry) -> list[str]:
 
 
 def test_registry_lists_exactly_the_files_the_library_reads():
-    wanted = {f for agents in P.PUBLISHED_LOG_FILES.values() for files in agents.values() for f in files}
-    wanted |= set(P.LAMBDA_LOG_FILES.values())
+    wanted = {f for agents in PN.PUBLISHED_LOG_FILES.values() for files in agents.values() for f in files}
+    wanted |= set(PN.LAMBDA_LOG_FILES.values())
     assert set(R.REGISTRY) == wanted and len(R.REGISTRY) == 36
     assert all(len(digest) == 64 for digest in R.REGISTRY.values())
     assert R.BASE_URL.endswith(f"/{R.COMMIT}/") and R.remote_path("lam1.csv") == "results/lam1.csv"

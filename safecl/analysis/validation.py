@@ -109,6 +109,17 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
     return runs
 
 
+def finished_study_runs(results: str | Path, robot: str, algo: str, **overrides) -> list[M.Run]:
+    """The finished runs of one agent of the paper study (paper profile, its seeds) in
+    ``results``, with ``overrides`` applied to its configs (an ablation's folder holds the study's
+    runs with one field changed)."""
+    from safecl.grid.specs import study_specs
+    from safecl.runfolder import run_status
+
+    folders = [spec.folder(results) for spec in study_specs("paper", (robot,), (algo,), **overrides)]
+    return [M.load_run(folder) for folder in folders if run_status(folder)["state"] == "finished"]
+
+
 def ablation_overrides(name: str) -> dict[str, Any]:
     """The override an ablation folder is named after: ``"bootstrap_obs-normalized"`` ->
     ``{"bootstrap_obs": "normalized"}`` (field names have no ``-``; the value may)."""

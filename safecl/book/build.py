@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from safecl.config import PROFILES
-from safecl.book import parameters as P
+from safecl.book import parameters as PA
 from safecl.grid.backends import BACKENDS, run_grid, summarize
 from safecl.book.chapters import NotebookJob, book_studies, notebook_jobs, takes
 from safecl.paths import project_root
@@ -49,7 +49,7 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
     digest = hashlib.sha256()
     digest.update((root / "notebooks" / f"{job.source}.ipynb").read_bytes())
     found = {"parameters": parameters, "title": job.title, "published_logs": published}
-    if takes(job.source, P.FOLLOWUP_DIR):  # only the chapters that read the follow-up's logs
+    if takes(job.source, PA.FOLLOWUP_DIR):  # only the chapters that read the follow-up's logs
         found["followup_logs"] = followup
     digest.update(json.dumps(found, sort_keys=True).encode())
     digest.update(library.encode())
@@ -139,10 +139,10 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
     library = _library_fingerprint(root)
     executed = []
     for job in notebook_jobs(profile):
-        known = {P.PROFILE: profile, P.RESULTS_DIR: _notebook_path(results, root),
-                 P.REFERENCE_DIR: _notebook_path(reference, root) if reference else None,
-                 P.TRAIN_MISSING: train,
-                 P.MEDIA_DIR: _notebook_path(out_dir / "media" / "videos", root)}
+        known = {PA.PROFILE: profile, PA.RESULTS_DIR: _notebook_path(results, root),
+                 PA.REFERENCE_DIR: _notebook_path(reference, root) if reference else None,
+                 PA.TRAIN_MISSING: train,
+                 PA.MEDIA_DIR: _notebook_path(out_dir / "media" / "videos", root)}
         parameters: dict[str, Any] = {**{p.name: v for p, v in known.items() if takes(job.source, p)},
                                       **job.parameters}
         if published is None:

@@ -11,7 +11,7 @@ import nbformat
 import pytest
 
 from safecl.book import chapters as CH
-from safecl.book import parameters as P
+from safecl.book import parameters as PA
 from safecl.paths import project_root
 
 NOTEBOOKS = Path(__file__).resolve().parents[2] / "notebooks"
@@ -53,9 +53,9 @@ def test_checks_name_the_bad_parameter():
 
 
 def test_the_book_passes_each_notebook_only_what_it_declares():
-    assert CH.takes("results", P.RESULTS_DIR) and CH.takes("results", P.REFERENCE_DIR)
-    assert not CH.takes("validation", P.RESULTS_DIR)  # its results_dir is always the paper study's
-    assert CH.takes("validation", P.REFERENCE_DIR) and not CH.takes("tasks", P.TRAIN_MISSING)
+    assert CH.takes("results", PA.RESULTS_DIR) and CH.takes("results", PA.REFERENCE_DIR)
+    assert not CH.takes("validation", PA.RESULTS_DIR)  # its results_dir is always the paper study's
+    assert CH.takes("validation", PA.REFERENCE_DIR) and not CH.takes("tasks", PA.TRAIN_MISSING)
 
 
 def test_the_table_of_contents_lists_every_chapter_the_book_executes():

@@ -11,29 +11,29 @@ from synthetic_logs import SEQ, make_log
 from safecl import columns as C
 from safecl import cli
 from safecl import metrics as M
-from safecl import paper_numbers as P
+from safecl import paper_numbers as PN
 from safecl.study import TASKS
 
 
 def test_cli_metrics_json_reproduces_table(published_logs, capsys):
-    paths = [str(published_logs / f) for f in P.PUBLISHED_LOG_FILES["halfcheetah"]["cpo"]]
+    paths = [str(published_logs / f) for f in PN.PUBLISHED_LOG_FILES["halfcheetah"]["cpo"]]
     assert cli.main(["metrics", *paths, "--convention", "paper", "--format", "json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert list(out) == ["nominal", "back", "front"]
-    for metric in P.PAPER_METRICS:
+    for metric in PN.PAPER_METRICS:
         for task in TASKS:
-            mean_s, std_s = P.PAPER_TABLES["halfcheetah"][metric]["cpo"][task]
+            mean_s, std_s = PN.PAPER_TABLES["halfcheetah"][metric]["cpo"][task]
             cell = out[task][metric]
             assert set(cell) == {"mean", "std", "n", "ci_low", "ci_high"} and cell["n"] == 5
             assert cell["ci_low"] - 1e-9 <= cell["mean"] <= cell["ci_high"] + 1e-9
-            assert abs(cell["mean"] - float(mean_s)) <= P.paper_tolerance(mean_s) + 1e-9
-            assert abs(cell["std"] - float(std_s)) <= P.paper_tolerance(std_s) + 1e-9
+            assert abs(cell["mean"] - float(mean_s)) <= PN.paper_tolerance(mean_s) + 1e-9
+            assert abs(cell["std"] - float(std_s)) <= PN.paper_tolerance(std_s) + 1e-9
     assert "cost_forget" in out["nominal"] and "backward_transfer" in out["nominal"]
     assert out["back"]["forget_pct"]["mean"] == pytest.approx(67.943, abs=1e-3)
 
 
 def test_cli_metrics_table_and_errors(published_logs, tmp_path, capsys):
-    paths = [str(published_logs / f) for f in P.PUBLISHED_LOG_FILES["halfcheetah"]["safe-ewc"]]
+    paths = [str(published_logs / f) for f in PN.PUBLISHED_LOG_FILES["halfcheetah"]["safe-ewc"]]
     assert cli.main(["metrics", *paths, "--convention", "paper", "--shaped-cost-weight", "5",
                      "--format", "markdown"]) == 0
     out = capsys.readouterr().out

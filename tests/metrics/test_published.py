@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from safecl import metrics as M
-from safecl import paper_numbers as P
+from safecl import paper_numbers as PN
 from safecl.algorithms import PAPER_AGENTS
 from safecl.study import PAPER_SEQUENCE, ROBOTS, TASKS
 
@@ -19,7 +19,7 @@ def published(published_logs):
 CELLS = [
     (robot, metric, agent, task)
     for robot in ROBOTS
-    for metric in P.PAPER_METRICS
+    for metric in PN.PAPER_METRICS
     for agent in PAPER_AGENTS
     for task in TASKS
 ]
@@ -34,18 +34,18 @@ def _ours(frame, robot, metric, agent, task):
 
 @pytest.mark.parametrize("robot,metric,agent,task", CELLS, ids=["-".join(c) for c in CELLS])
 def test_paper_tables_reproduced(published, robot, metric, agent, task):
-    mean_s, std_s = P.PAPER_TABLES[robot][metric][agent][task]
+    mean_s, std_s = PN.PAPER_TABLES[robot][metric][agent][task]
     mean, std, n = _ours(published, robot, metric, agent, task)
     assert n == 5
-    assert abs(mean - float(mean_s)) <= P.paper_tolerance(mean_s) + 1e-9, (mean, mean_s)
-    misprint = P.KNOWN_MISPRINTS.get((robot, metric, agent, task, "std"))
+    assert abs(mean - float(mean_s)) <= PN.paper_tolerance(mean_s) + 1e-9, (mean, mean_s)
+    misprint = PN.KNOWN_MISPRINTS.get((robot, metric, agent, task, "std"))
     if misprint:
         printed, from_logs, _ = misprint
         assert std_s == printed == "91.8"
-        assert abs(std - float(from_logs)) <= P.paper_tolerance(from_logs) + 1e-9
+        assert abs(std - float(from_logs)) <= PN.paper_tolerance(from_logs) + 1e-9
         assert abs(std - float(printed)) > 5  # the logs really disagree with the print
     else:
-        assert abs(std - float(std_s)) <= P.paper_tolerance(std_s) + 1e-9, (std, std_s)
+        assert abs(std - float(std_s)) <= PN.paper_tolerance(std_s) + 1e-9, (std, std_s)
 
 
 def test_compare_with_paper_all_within_print(published):
