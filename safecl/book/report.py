@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import pandas as pd
 
@@ -128,6 +128,37 @@ def study_progress(specs: Sequence[RunSpec], results: str | Path, max_named: int
     if len(finished) < len(specs):
         text += " (`safecl grid --status` shows the same; `safecl grid` carries the study on.)"
     return text.strip()
+
+
+DOWNLOADS = "data"
+"""The folder of the built book (beside ``videos/``) that holds a chapter's downloadable tables:
+``book/generated/media/data/``, copied to the HTML root by ``html_extra_path``."""
+
+
+def per_seed_metrics(runs_by_label: Mapping[str, Sequence[M.Run]],
+                     conventions: Sequence[str] = ("paper", "clean")) -> pd.DataFrame:
+    """Every run's metrics, one row per (agent, seed, convention, task, metric): what a chapter's
+    tables average over seeds, for a reader to recompute them."""
+    rows = []
+    for label, runs in runs_by_label.items():
+        for run in runs:
+            config = run.config or {}
+            for convention in conventions:
+                for task, values in M.task_metrics(run, convention=convention).items():
+                    rows += [{"agent": label, "algo": config.get("algo"), "seed": config.get("seed"),
+                              "run": run.name, "convention": convention, "task": task,
+                              "metric": metric, "value": value} for metric, value in values.items()]
+    return pd.DataFrame(rows, columns=["agent", "algo", "seed", "run", "convention", "task",
+                                       "metric", "value"])
+
+
+def download(frame: pd.DataFrame, name: str, what: str) -> str:
+    """Write ``frame`` as ``<name>.csv`` among the book's downloads; a Markdown link to it from a
+    chapter page (``book/generated/<page>.html``)."""
+    folder = project_root() / "book" / "generated" / "media" / DOWNLOADS
+    folder.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(folder / f"{name}.csv", index=False)
+    return f"[{what} (CSV, {len(frame):,} rows)](../../{DOWNLOADS}/{name}.csv)"
 
 
 def seeds_used(runs: dict[str, list[M.Run]]) -> str:

@@ -8,6 +8,9 @@ from safecl import metrics as M
 from safecl.analysis import benchmarks
 from safecl.book import report
 from safecl.grid.specs import lambda_specs, study_specs
+from safecl.paths import project_root
+
+ROOT = project_root()
 
 
 def test_scale_caption_states_profile_steps_and_seeds():
@@ -217,3 +220,22 @@ def test_run_times_read_finished_runs_by_agent_and_tell_the_working_ewc_apart(tm
     assert sorted(times.index) == ["PPO+EWC", "PPO+EWC (working EWC)"]
     assert times.loc["PPO+EWC", "runs"] == 2 and times.loc["PPO+EWC", "minutes per run"] == "1.0 to 2.0"
     assert times.loc["PPO+EWC (working EWC)", "minutes per run"] == "10.0 to 10.0"
+
+
+def test_per_seed_metrics_are_every_runs_task_metrics_and_download_as_csv(tmp_path, monkeypatch):
+    from safecl import metrics as M
+
+    folder = next((ROOT / "results" / "paper" / "study" / "halfcheetah" / "cpo").glob("seed0-*"))
+    run = M.load_run(folder, name="cpo seed 0")
+    frame = report.per_seed_metrics({"CPO": [run]})
+    for convention in ("paper", "clean"):
+        expected = M.task_metrics(run, convention=convention)
+        got = frame[frame["convention"] == convention]
+        assert len(got) == sum(len(v) for v in expected.values())
+        row = got[(got["task"] == "back") & (got["metric"] == "total_cost")].iloc[0]
+        assert row["value"] == expected["back"]["total_cost"] and row["seed"] == 0 and row["algo"] == "cpo"
+    monkeypatch.setattr(report, "project_root", lambda: tmp_path)
+    link = report.download(frame, "t-per-seed", "The runs")
+    written = tmp_path / "book" / "generated" / "media" / "data" / "t-per-seed.csv"
+    assert link == f"[The runs (CSV, {len(frame):,} rows)](../../data/t-per-seed.csv)"
+    assert pd.read_csv(written).shape == frame.shape
