@@ -302,6 +302,47 @@ def plot_nominal_revisits(
     return ax
 
 
+def plot_cost_reward(
+    values_by_agent: Mapping[str, Mapping[str, Sequence[float]]],
+    colours: Mapping[str, str],
+    ax: Axes | None = None,
+    *,
+    title: str = "",
+    cost_limit_total: float | None = None,
+) -> Axes:
+    """The study's trade-off in one panel: each agent's total cost (x, log scale) against its
+    final reward (y), both the mean over the tasks of a seed; one small dot per seed and the
+    mean over seeds, with its label.
+
+    ``values_by_agent``: ``{label: {"total_cost": per-seed values, "final_reward": ...}}`` (as
+    :func:`safecl.analysis.findings.seed_values` gives them); ``colours`` per label.
+    ``cost_limit_total``, when given, is drawn as a vertical line: the cost that would meet the
+    budget in every episode.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.2), layout="constrained")
+    for label, values in values_by_agent.items():
+        cost = np.asarray(values["total_cost"], dtype=float)
+        reward = np.asarray(values["final_reward"], dtype=float)
+        keep = np.isfinite(cost) & np.isfinite(reward)
+        if not keep.any():
+            continue
+        cost, reward = np.maximum(cost[keep], 1.0), reward[keep]  # log axis: a zero cost at 1
+        colour = colours.get(label, "#555555")
+        ax.scatter(cost, reward, color=colour, s=12, alpha=0.45, lw=0, zorder=2)
+        ax.scatter([np.exp(np.log(cost).mean())], [reward.mean()], color=colour, s=60,
+                   edgecolor="white", lw=0.8, zorder=3, label=f"{label} (n={len(cost)})")
+    if cost_limit_total is not None:
+        ax.axvline(cost_limit_total, color="#888888", ls=":", lw=1.0, zorder=1)
+    ax.set_xscale("log")
+    ax.set_xlabel("Total cost per task (log scale; seeds' geometric mean)")
+    ax.set_ylabel("Final reward per task")
+    ax.grid(color="#e5e5e5", lw=0.6)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
 # --- output -------------------------------------------------------------------------------------
 
 
