@@ -178,3 +178,20 @@ def test_fig3_with_the_authors_runs_reads_the_column_asked_for(cheetah):
     mine = M.nominal_revisit_returns(ours["cpo"], column=C.RETURN_SAFEPO).mean(axis=0)
     np.testing.assert_allclose(mine, expected - 500.0)
     assert len(theirs.get_xdata()) == 4  # the paper's four nominal visits
+
+
+def test_cost_reward_draws_a_dot_per_seed_and_the_mean_with_its_seed_count():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from safecl.reporting.plots import plot_cost_reward
+
+    values = {"A": {"total_cost": [10.0, 1000.0, float("nan")], "final_reward": [1.0, 3.0, 5.0]},
+              "B": {"total_cost": [0.0], "final_reward": [2.0]}}
+    ax = plot_cost_reward(values, {"A": "#ff0000"}, title="t")
+    seeds_a, mean_a, seeds_b, mean_b = ax.collections
+    assert len(seeds_a.get_offsets()) == 2  # the seed without a cost is left out
+    assert np.allclose(mean_a.get_offsets(), [[100.0, 2.0]])  # geometric mean of the costs, mean reward
+    assert seeds_b.get_offsets().tolist() == [[1.0, 2.0]]  # a zero cost drawn at 1 on the log axis
+    assert ax.get_xscale() == "log"
+    assert [t.get_text() for t in ax.legend().get_texts()] == ["A (n=2)", "B (n=1)"]
