@@ -15,9 +15,10 @@ over seeds: every agent's seeds are resampled with replacement (independently, f
 :func:`safecl.stats.bootstrap_means`) and ``s`` recomputed. The verdict is ``holds`` when the
 95% interval of ``s`` lies below 0, ``holds on the means`` when ``s < 0`` but the interval
 reaches 0 (too few seeds, or too much spread, to be sure), and ``does not hold`` when
-``s >= 0``. An agent with a single seed gets no verdict (``one seed``): resampling one value
-gives it no spread, so the interval would show only the other agents' and claim a certainty the
-runs do not have. A finding holds when each of its claims holds at least on the means; the same
+``s >= 0``. With fewer than :data:`safecl.stats.MIN_SEEDS` seeds for an agent there is no
+interval (a bootstrap of two values is their range), so such a claim holds at most on the means;
+an agent with a single seed gets no verdict (``one seed``). A claim that does not hold is named
+with what was measured (``CPO 904 above PPO+EWC 83``), so the verdict reads the right way round. A finding holds when each of its claims holds at least on the means; the same
 claims are applied to the authors' published logs, so a verdict can be read against theirs.
 """
 
@@ -56,6 +57,19 @@ class Claim:
         if self.c is None:
             return f"{name}: {la} < {lb}"
         return f"{name}: {la} nearer to {lb} than to {M.agent_label(self.c)}"
+
+    def measured(self, means: Mapping[str, float]) -> str:
+        """What the means show, in words: ``"CPO 904 above PPO+EWC 83"`` (``less``), or the two
+        distances (``nearer``)."""
+        name = M.METRIC_LABELS[self.metric]
+        la, lb = M.agent_label(self.a), M.agent_label(self.b)
+        ma, mb = means[self.a], means[self.b]
+        if self.c is None:
+            side = "below" if ma < mb else ("equal to" if ma == mb else "above")
+            return f"{name}: {la} {ma:.3g} {side} {lb} {mb:.3g}"
+        lc, mc = M.agent_label(self.c), means[self.c]
+        return (f"{name}: {la} {ma:.3g} is {abs(ma - mb):.3g} from {lb} {mb:.3g} and "
+                f"{abs(ma - mc):.3g} from {lc} {mc:.3g}")
 
     def statistic(self, means: Mapping[str, float]) -> float:
         if self.c is None:
@@ -111,24 +125,31 @@ def seed_values(runs_by_agent: Mapping[str, Sequence[M.Run]], convention: str = 
 
 def judge(claim: Claim, values: Mapping[str, Mapping[str, np.ndarray]], n_boot: int = 10_000,
           seed: int = 0) -> dict:
-    """The claim's statistic on the seed means, its 95% bootstrap interval, and the verdict.
-
-    Two seeds per agent are enough for an interval and a verdict here, below
-    :data:`safecl.stats.MIN_SEEDS` (the tests hold a verdict on two seeds); one is not."""
+    """The claim's statistic on the seed means, its 95% bootstrap interval (none below
+    :data:`safecl.stats.MIN_SEEDS` seeds for an agent: then the verdict is on the means), the
+    verdict, and what was measured (:meth:`Claim.measured`)."""
     samples = {agent: np.asarray(values.get(agent, {}).get(claim.metric, []), dtype=float)
                for agent in claim.agents}
     samples = {agent: x[np.isfinite(x)] for agent, x in samples.items()}
     if any(len(x) == 0 for x in samples.values()):
-        return {"statistic": math.nan, "ci_low": math.nan, "ci_high": math.nan, "verdict": "no runs"}
-    s = claim.statistic({agent: float(x.mean()) for agent, x in samples.items()})
+        return {"statistic": math.nan, "ci_low": math.nan, "ci_high": math.nan, "verdict": "no runs",
+                "measured": ""}
+    means = {agent: float(x.mean()) for agent, x in samples.items()}
+    s = claim.statistic(means)
+    measured = claim.measured(means)
     if any(len(x) < 2 for x in samples.values()):
-        return {"statistic": float(s), "ci_low": math.nan, "ci_high": math.nan, "verdict": ONE_SEED}
+        return {"statistic": float(s), "ci_low": math.nan, "ci_high": math.nan, "verdict": ONE_SEED,
+                "measured": measured}
+    if any(len(x) < S.MIN_SEEDS for x in samples.values()):
+        return {"statistic": float(s), "ci_low": math.nan, "ci_high": math.nan,
+                "verdict": FAILS if s >= 0 else ON_MEANS, "measured": measured}
     # Each agent's seeds resampled on its own, one agent after another from one generator.
     rng = S.generator(seed)
     boot_means = {agent: S.bootstrap_means(x, n_boot, rng) for agent, x in samples.items()}
     lo, hi = S.percentile_interval(claim.statistic(boot_means))
     verdict = FAILS if s >= 0 else (HOLDS if hi < 0 else ON_MEANS)
-    return {"statistic": float(s), "ci_low": lo, "ci_high": hi, "verdict": verdict}
+    return {"statistic": float(s), "ci_low": lo, "ci_high": hi, "verdict": verdict,
+            "measured": measured}
 
 
 def claims_table(ours: Mapping[str, Mapping[str, np.ndarray]],
@@ -142,10 +163,12 @@ def claims_table(ours: Mapping[str, Mapping[str, np.ndarray]],
             row = {"finding": finding.statement, "claim": claim.text(),
                    "ours": _means(claim, ours), "statistic": mine["statistic"],
                    "95% CI": interval_text(mine),
-                   "seeds": _seeds(claim, ours), "verdict": mine["verdict"]}
+                   "seeds": _seeds(claim, ours), "verdict": mine["verdict"],
+                   "measured": mine["measured"]}
             if authors is not None:
                 theirs = judge(claim, authors)
-                row.update({"authors": _means(claim, authors), "authors' verdict": theirs["verdict"]})
+                row.update({"authors": _means(claim, authors), "authors' verdict": theirs["verdict"],
+                            "authors' measured": theirs["measured"]})
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -158,7 +181,9 @@ def interval_text(judged: Mapping[str, float]) -> str:
 
 def verdicts(table: pd.DataFrame, column: str = "verdict") -> pd.DataFrame:
     """One row per finding: ``holds`` when every claim holds, ``holds on the means`` when every
-    claim holds at least on the means, else ``does not hold`` (naming the failed claims)."""
+    claim holds at least on the means, else ``does not hold: <what was measured>`` for each claim
+    that failed (``column``'s measurements: ``measured``, or ``authors' measured`` for the
+    authors' verdict)."""
     rows = []
     for finding in FINDINGS:
         part = table[table["finding"] == finding.statement]
@@ -174,8 +199,9 @@ def verdicts(table: pd.DataFrame, column: str = "verdict") -> pd.DataFrame:
         elif all(v in (HOLDS, ON_MEANS) for v in found):
             verdict = ON_MEANS
         else:
-            failed = "; ".join(part.loc[part[column] == FAILS, "claim"])
-            verdict = f"{FAILS} ({failed})"
+            said = "authors' measured" if column == "authors' verdict" else "measured"
+            failed = "; ".join(part.loc[part[column] == FAILS, said])
+            verdict = f"{FAILS}: {failed}"
         rows.append({"finding": finding.statement, column: verdict})
     return pd.DataFrame(rows)
 

@@ -26,6 +26,15 @@ def test_less_holds_when_the_interval_is_below_zero_and_on_the_means_when_it_rea
     assert F.judge(claim, close)["verdict"] == F.ON_MEANS
     reversed_ = _values(cpo={"total_cost": [5, 6]}, ppo_ewc={"total_cost": [1, 2]})
     assert F.judge(claim, reversed_)["verdict"] == F.FAILS
+    assert F.judge(claim, reversed_)["measured"] == "Total Cost: CPO 5.5 above PPO+EWC 1.5"
+
+
+def test_with_two_seeds_a_clear_claim_has_no_interval_and_holds_only_on_the_means():
+    claim = F.less("total_cost", "cpo", "ppo-ewc")
+    two = _values(cpo={"total_cost": [1, 2]}, ppo_ewc={"total_cost": [100, 101]})
+    r = F.judge(claim, two)
+    assert r["verdict"] == F.ON_MEANS and np.isnan(r["ci_low"]) and np.isnan(r["ci_high"])
+    assert r["measured"] == "Total Cost: CPO 1.5 below PPO+EWC 100"
 
 
 def test_nearer_compares_distances_to_the_two_other_agents():
@@ -54,16 +63,17 @@ def test_an_agent_with_one_seed_gets_its_statistic_but_no_interval_or_verdict():
 
 
 def test_a_finding_holds_only_when_every_claim_does():
-    good = _values(cpo={"total_cost": [600, 610], "forget_pct": [70, 80]},
-                   ppo_ewc={"total_cost": [9000, 9100], "forget_pct": [40, 45]},
-                   safe_ewc={"total_cost": [350, 360], "forget_pct": [30, 35]})
+    good = _values(cpo={"total_cost": [600, 610, 620], "forget_pct": [70, 80, 75]},
+                   ppo_ewc={"total_cost": [9000, 9100, 9050], "forget_pct": [40, 45, 42]},
+                   safe_ewc={"total_cost": [350, 360, 355], "forget_pct": [30, 35, 32]})
     verdicts = F.verdicts(F.claims_table(good))
     assert list(verdicts["verdict"]) == [F.HOLDS] * 3
     # CPO forgetting least breaks the first finding's forgetting claims and the third's.
-    bad = {**good, "cpo": {**good["cpo"], "forget_pct": np.array([10.0, 12.0])}}
+    bad = {**good, "cpo": {**good["cpo"], "forget_pct": np.array([10.0, 12.0, 11.0])}}
     table = F.claims_table(bad, authors=good)
     v = F.verdicts(table).set_index("finding")["verdict"]
-    assert v[F.FINDINGS[0].statement].startswith(F.FAILS) and "Forget %" in v[F.FINDINGS[0].statement]
+    assert v[F.FINDINGS[0].statement] == (f"{F.FAILS}: Forget %: PPO+EWC 42.3 above CPO 11; "
+                                          "Forget %: Safe EWC 32.3 above CPO 11")
     assert v[F.FINDINGS[1].statement].startswith(F.FAILS)
     assert set(table["authors' verdict"]) == {F.HOLDS}
     missing = F.verdicts(F.claims_table({k: v for k, v in good.items() if k != "cpo"}))
