@@ -5,10 +5,12 @@ imports neither torch nor MuJoCo: the config, the metrics and the plots read nam
 colours from it without loading an agent. :func:`safecl.agents.make_agent` resolves the class
 when a run starts.
 
-A new algorithm is its agent class (a subclass of :class:`safecl.agents.Agent`) plus one entry
-in :data:`ALGORITHMS` (with its fast variant, if it has one, and its place in the study); the
-config accepts it, ``make_agent`` builds it on every backend it has, the grids run it and the
-book colours it. An entry without a fast variant (``fast_agent=None``, Replay PPO's) is plain
+A new algorithm is its agent class (a subclass of :class:`safecl.agents.Agent`) plus one entry,
+an :class:`Algorithm` (with its fast variant, if it has one, and its place in the study): in
+:data:`ALGORITHMS` here, or added by :func:`register_algorithm` from the module that holds the
+agent (``tests/agents/test_new_algorithm.py`` adds one that way). The config accepts it,
+``make_agent`` builds it on every backend it has, the labels and colours of the tables and
+figures are its own; an entry here joins the grids and the book too. An entry without a fast variant (``fast_agent=None``, Replay PPO's) is plain
 only: the config refuses another ``compute_backend`` for it, and a profile whose default backend
 is a faster one gives it ``"plain"`` (:func:`safecl.config.profile_config`).
 """
@@ -16,6 +18,7 @@ is a faster one gives it ``"plain"`` (:func:`safecl.config.profile_config`).
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
@@ -78,7 +81,7 @@ _LAG, _FAST_LAG = "safecl.agents.ppo_lag:PPOLagrangian", "safecl.fast.ppo:FastPP
 _CPO, _FAST_CPO = "safecl.agents.cpo:CPO", "safecl.fast.cpo:FastCPO"
 
 # Colours: seaborn's colour-blind-safe "colorblind" palette, one hue per algorithm.
-ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
+_STUDY: tuple[Algorithm, ...] = (
     Algorithm("ppo", "PPO", "#d55e00", _PPO, _FAST_PPO),
     Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True, paper_row=1),
     Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC",
@@ -97,11 +100,16 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType({a.name: a for a in (
               "safecl.fast.ppo:FastCPPOPID", constrained=True),
     Algorithm("replay-ppo", "Replay PPO", "#fbafe4", "safecl.agents.replay_ppo:ReplayPPO",
               replays=True),
-)})
-"""Every algorithm, by name, in the study's order (spec §3)."""
+)
 
-ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
-"""The algorithms' names in the study's order."""
+_REGISTRY: dict[str, Algorithm] = {a.name: a for a in _STUDY}
+
+ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(_REGISTRY)
+"""Every algorithm, by name: the study's, in its order (spec §3), then any added by
+:func:`register_algorithm`. A read-only view that follows the registrations."""
+
+ALGORITHM_NAMES: tuple[str, ...] = tuple(a.name for a in _STUDY)
+"""The study's algorithms' names in its order (those the grids and the golden logs cover)."""
 
 PAPER_AGENTS: tuple[str, ...] = tuple(
     a.name for a in sorted((a for a in ALGORITHMS.values() if a.paper_row is not None),
@@ -119,10 +127,38 @@ def greyed(colour: str, weight: float = 0.55) -> str:
     return "#" + "".join(f"{round((1 - weight) * c + weight * 0x80):02x}" for c in channels)
 
 
+def register_algorithm(algorithm: Algorithm) -> Algorithm:
+    """Add ``algorithm`` to :data:`ALGORITHMS`, so that configs, ``make_agent``, labels and
+    colours know it; returns it. Call it from the module that holds its agent class, and import
+    that module before a config names it. Registering an equal entry again does nothing; another
+    entry under a registered name is refused. Without a fast variant (``fast_agent=None``) it runs
+    ``compute_backend="plain"`` only."""
+    if not isinstance(algorithm, Algorithm):
+        raise TypeError(f"register_algorithm takes an Algorithm, got {type(algorithm).__name__}")
+    known = _REGISTRY.get(algorithm.name)
+    if known is not None:
+        if known == algorithm:
+            return known
+        raise ValueError(f"algorithm {algorithm.name!r} is registered already with another entry")
+    if not re.fullmatch(r"[a-z][a-z0-9-]*", algorithm.name):
+        # it names run folders and config hashes: lower-case letters, digits and dashes
+        raise ValueError(f"an algorithm's name must match [a-z][a-z0-9-]*, got {algorithm.name!r}")
+    _REGISTRY[algorithm.name] = algorithm
+    return algorithm
+
+
+def unregister_algorithm(name: str) -> None:
+    """Take the algorithm ``name`` added by :func:`register_algorithm` out again (for a test or
+    a notebook that adds one for a while); the study's algorithms stay."""
+    if name in ALGORITHM_NAMES:
+        raise ValueError(f"{name!r} is one of the study's algorithms; it cannot be unregistered")
+    _REGISTRY.pop(name, None)
+
+
 def get_algorithm(name: str) -> Algorithm:
     """The registry entry of ``name``; ValueError naming the valid algorithms otherwise."""
     if name not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {name!r}; choose from {ALGORITHM_NAMES}")
+        raise ValueError(f"unknown algorithm {name!r}; choose from {tuple(ALGORITHMS)}")
     return ALGORITHMS[name]
 
 

@@ -20,12 +20,13 @@ import dataclasses
 import difflib
 import json
 import math
+import sys
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from safecl import algorithms as _algorithms
 from safecl.extra_tasks import normalize_extra_tasks
-from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS
+from safecl.study import FAULT_MODELS, PAPER_SEQUENCE, ROBOTS, TASKS, robot_names
 
 COMPUTE_BACKENDS = ("plain", "fast", "compiled")
 INITS = ("torch-default", "orthogonal")
@@ -46,7 +47,7 @@ class TrainConfig:
 
     # --- what is trained -------------------------------------------------------------------------
     robot: str = "halfcheetah"
-    """``halfcheetah`` or ``ant``."""
+    """``halfcheetah`` or ``ant``, or a robot registered since (:func:`safecl.study.robot_names`)."""
     algo: str = "safe-ewc"
     """One of :data:`safecl.algorithms.ALGORITHM_NAMES`."""
     seed: int = 0
@@ -270,7 +271,7 @@ class TrainConfig:
             object.__setattr__(self, "compute_backend", "plain")
         if self.extra_tasks is not None:
             try:
-                normal = normalize_extra_tasks(self.extra_tasks, TASKS)
+                normal = normalize_extra_tasks(self.extra_tasks, _builtin_tasks(self))
             except ValueError as exc:
                 raise ValueError(f"config field 'extra_tasks': {exc}") from None
             object.__setattr__(self, "extra_tasks", normal)
@@ -323,16 +324,37 @@ class TrainConfig:
         return cls(**values)
 
 
+def registered_robot(robot: str) -> Any:
+    """The :class:`~safecl.envs.robots.RobotSpec` of ``robot`` if it is a robot registered beyond
+    the study's (:func:`safecl.envs.robots.register_robot`), else None; imports nothing, since a
+    registered robot's module is loaded already."""
+    if robot in ROBOTS or robot not in robot_names():
+        return None
+    return sys.modules["safecl.envs.robots"].ROBOT_SPECS[robot]
+
+
+def _builtin_tasks(cfg: "TrainConfig") -> tuple[str, ...]:
+    """The tasks ``cfg``'s robot declares under its fault model: the study's :data:`TASKS`, or a
+    registered robot's own (none where it lacks the fault model)."""
+    spec = registered_robot(cfg.robot)
+    if spec is None:
+        return TASKS
+    return spec.task_names(cfg.fault_model) if cfg.fault_model in spec.fault_models else ()
+
+
 def observation_action_sizes(robot: str, ant_version: str = "v4") -> tuple[int, int]:
     """``robot``'s observation and action sizes, without building it: HalfCheetah 17 and 6, the
     Ant 27 and 8 (105 observations with ``ant_version="v5"``), as
     :data:`safecl.envs.robots.ROBOT_SPECS` and the environments give them (the tests hold the
-    three equal)."""
+    three equal); a registered robot's from its spec."""
     if robot == "ant":
         return (105 if ant_version == "v5" else 27), 8
     if robot == "halfcheetah":
         return 17, 6
-    raise ValueError(f"unknown robot {robot!r}; choose from {ROBOTS}")
+    spec = registered_robot(robot)
+    if spec is not None:
+        return spec.obs_size, spec.act_size
+    raise ValueError(f"unknown robot {robot!r}; choose from {robot_names()}")
 
 
 REPLAY_SCALARS = 4
@@ -377,19 +399,22 @@ def validate(cfg: TrainConfig) -> None:
         value = getattr(cfg, f.name)
         if isinstance(value, float):
             _require(math.isfinite(value), f.name, f"must be a finite number, got {value!r}")
-    _require(cfg.robot in ROBOTS, "robot", f"unknown robot {cfg.robot!r}; choose from {ROBOTS}")
-    names = _algorithms.ALGORITHM_NAMES
+    robots = robot_names()
+    _require(cfg.robot in robots, "robot", f"unknown robot {cfg.robot!r}; choose from {robots}")
+    names = tuple(_algorithms.ALGORITHMS)  # the study's, then any registered since
     _require(cfg.algo in names, "algo", f"unknown algorithm {cfg.algo!r}; choose from {names}")
     algorithm = _algorithms.ALGORITHMS[cfg.algo]
     _require(cfg.compute_backend == "plain" or algorithm.has_fast_variant, "compute_backend",
              f"{cfg.algo!r} has no fast variant; use 'plain' (got {cfg.compute_backend!r})")
+    spec = registered_robot(cfg.robot)
+    fault_models = FAULT_MODELS if spec is None else spec.fault_models
     _require(
-        cfg.fault_model in FAULT_MODELS,
+        cfg.fault_model in fault_models,
         "fault_model",
-        f"unknown fault model {cfg.fault_model!r}; choose from {FAULT_MODELS}",
+        f"unknown fault model {cfg.fault_model!r}; choose from {fault_models}",
     )
     _require(len(cfg.tasks) > 0, "tasks", "the task sequence is empty")
-    valid_tasks = TASKS + tuple(cfg.extra_tasks or ())
+    valid_tasks = _builtin_tasks(cfg) + tuple(cfg.extra_tasks or ())
     for task in cfg.tasks:
         _require(task in valid_tasks, "tasks", f"unknown task {task!r}; choose from {valid_tasks}")
     for name in (

@@ -8,9 +8,22 @@ edits) are :mod:`safecl.envs.robots`; the algorithms are :mod:`safecl.algorithms
 
 from __future__ import annotations
 
+import sys
+
 ROBOTS: tuple[str, ...] = ("halfcheetah", "ant")
 """The two robots, MuJoCo HalfCheetah and Ant, each with a speed constraint (paper, Sec. III;
-spec §2)."""
+spec §2): the robots of the study's grids and chapters."""
+
+
+def robot_names() -> tuple[str, ...]:
+    """Every robot a run may name: :data:`ROBOTS`, then any added since by
+    :func:`safecl.envs.robots.register_robot` (the registry, ``ROBOT_SPECS``).
+
+    Read without importing MuJoCo: a robot is added only through that module, so until it has
+    been imported the registry holds exactly :data:`ROBOTS` (``tests/test_algorithms.py``)."""
+    robots = sys.modules.get("safecl.envs.robots")
+    specs = getattr(robots, "ROBOT_SPECS", None)
+    return ROBOTS if specs is None else tuple(specs)
 
 TASKS: tuple[str, ...] = ("nominal", "back", "front")
 """The built-in tasks: the intact robot, the back leg(s) lost, the front leg(s) lost (paper,

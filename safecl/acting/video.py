@@ -3,8 +3,8 @@
 :class:`EpisodeRenderer` keeps one offscreen OpenGL context (EGL, else OSMesa, chosen by
 :mod:`safecl._gl`) for all frames of an environment and frees it explicitly in :meth:`close`,
 so no context is left for the interpreter to tear down at exit (where EGL prints tracebacks).
-The camera follows the torso with the placement of the book's stills
-(:data:`safecl.envs.render.CAMERAS`).
+The camera follows the torso with the placement of the book's stills (the robot's
+:attr:`~safecl.envs.robots.RobotSpec.camera`).
 
 :func:`caption` writes the task, the speed against the limit (red above it) and the running
 cost on a frame; :func:`write_video` writes frames with imageio: MP4 (H.264 through the ffmpeg
@@ -46,12 +46,13 @@ class EpisodeRenderer:
 
     def __init__(self, env, width: int = 480, height: int = 360,
                  shadow_map: int = SHADOW_MAP_SIZE) -> None:
-        from safecl.envs.render import CAMERAS, gl_context
+        from safecl.envs.render import gl_context
+        from safecl.envs.robots import HALFCHEETAH, RobotSpec
 
         base = env.unwrapped
         self.model, self.data = base.model, base.data
-        robot = getattr(getattr(base, "robot", None), "name", "halfcheetah")
-        placement = CAMERAS.get(robot, CAMERAS["halfcheetah"])
+        spec = getattr(base, "robot", None)
+        placement = (spec if isinstance(spec, RobotSpec) else HALFCHEETAH).camera
         self.width, self.height = int(width), int(height)
         # The offscreen framebuffer must be at least the frame's size.
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.width)
@@ -59,13 +60,14 @@ class EpisodeRenderer:
         self.model.vis.quality.shadowsize = min(self.model.vis.quality.shadowsize, int(shadow_map))
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.camera.distance = placement["distance"]
-        self.camera.azimuth = placement["azimuth"]
-        self.camera.elevation = placement["elevation"]
+        self.camera.distance = placement.distance
+        self.camera.azimuth = placement.azimuth
+        self.camera.elevation = placement.elevation
+        self._target = placement.body
         self._context = gl_context(self.width, self.height)
         self._context.make_current()
         self._scene = mujoco.MjvScene(self.model, maxgeom=1000)
-        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(placement["shadows"])
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(placement.shadows)
         self._option = mujoco.MjvOption()
         self._mjr = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._mjr)
@@ -75,7 +77,7 @@ class EpisodeRenderer:
     def frame(self) -> np.ndarray:
         """The current state as an ``(height, width, 3)`` uint8 image."""
         self._context.make_current()
-        self.camera.lookat[:] = self.data.body("torso").xpos
+        self.camera.lookat[:] = self.data.body(self._target).xpos
         mujoco.mjv_updateScene(self.model, self.data, self._option, None, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL, self._scene)
         mujoco.mjr_render(self._viewport, self._scene, self._mjr)

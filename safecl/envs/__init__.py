@@ -9,6 +9,8 @@
 - :class:`TaskSchedule`: the order and length of the tasks (the paper's 8 x 1M steps);
 - :func:`render_task`, :func:`render_gallery`, :func:`save_png`: headless stills (paper Fig. 1);
 - :class:`ModelEdit`: a fault as data, for new tasks through ``extra_tasks=``;
+- :class:`RobotSpec`, :func:`register_robot`: a robot as data, and how a new one joins
+  :data:`ROBOT_SPECS`;
 - :func:`task_table`, :func:`lost_leg_contacts`, :func:`plot_velocity_rollouts`: the book's
   overview of the tasks.
 
@@ -25,11 +27,15 @@ from safecl.envs.robots import (
     ANT,
     HALFCHEETAH,
     ROBOT_SPECS,
+    STUDY_ROBOTS,
+    Camera,
     RobotSpec,
     check_fault_model,
     check_task,
     clean_leg_loss,
     get_robot,
+    register_robot,
+    unregister_robot,
 )
 from safecl.envs.schedule import TaskSchedule
 from safecl.envs.state import get_env_state, set_env_state
@@ -43,7 +49,9 @@ __all__ = [
     "ANT",
     "HALFCHEETAH",
     "ROBOT_SPECS",
+    "STUDY_ROBOTS",
     "AntVelocityEnv",
+    "Camera",
     "FirstResetSeed",
     "HalfCheetahVelocityEnv",
     "ModelEdit",
@@ -64,6 +72,7 @@ __all__ = [
     "make_vec_env",
     "plot_velocity_rollouts",
     "register_envs",
+    "register_robot",
     "render_gallery",
     "render_task",
     "save_png",
@@ -71,4 +80,5 @@ __all__ = [
     "set_vec_env_state",
     "set_vec_task",
     "task_table",
+    "unregister_robot",
 ]

@@ -6,19 +6,27 @@ from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
+from gymnasium.envs.registration import load_env_creator
 
 from safecl.envs.faults import TaskEdits
 from safecl.envs.robots import ROBOT_SPECS, check_fault_model, check_task, get_robot
 
 
 def register_envs() -> None:
-    """Register the safecl environment ids with Gymnasium (idempotent)."""
+    """Register the environment id of every robot in the registry with Gymnasium (idempotent).
+
+    A robot whose ``entry_point`` class serves another robot (a class of
+    :mod:`safecl.envs.velocity` shared by robots on one model) is registered with
+    ``robot=<its name>`` among the id's keyword arguments; a class's own robot without.
+    """
     for spec in ROBOT_SPECS.values():
         if spec.env_id not in gymnasium.registry:
+            own = getattr(load_env_creator(spec.entry_point), "robot", None)
             gymnasium.register(
                 id=spec.env_id,
                 entry_point=spec.entry_point,
                 max_episode_steps=spec.max_episode_steps,
+                kwargs={} if own == spec else {"robot": spec.name},
             )
 
 
@@ -31,7 +39,8 @@ def make_env(
     extra_tasks: Mapping[str, TaskEdits] | None = None,
     **kwargs: Any,
 ) -> gymnasium.Env:
-    """One environment of ``robot`` (``"halfcheetah"`` or ``"ant"``) in ``task``.
+    """One environment of ``robot`` (a name of :data:`~safecl.envs.robots.ROBOT_SPECS`:
+    ``"halfcheetah"``, ``"ant"`` or one registered since) in ``task``.
 
     Made with ``gymnasium.make`` on the registered id, so the standard wrappers apply
     (passive checker, order enforcing, the 1000-step ``TimeLimit``). ``extra_tasks`` adds named

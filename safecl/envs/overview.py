@@ -15,7 +15,6 @@ import numpy as np
 from safecl.envs.faults import ModelEdit
 from safecl.envs.make import make_env
 from safecl.envs.robots import ROBOT_SPECS, check_fault_model
-from safecl.study import FAULT_MODELS, TASKS
 
 
 
@@ -110,7 +109,8 @@ def lost_leg_contacts(steps: int = 300, seed: int = 0):
     for spec in ROBOT_SPECS.values():
         for task, geoms in spec.lost_geoms.items():
             row = {"robot": spec.name, "task": task, "lost geoms": ", ".join(geoms)}
-            runs = [("nominal", "paper", "nominal")] + [(task, fm, fm) for fm in FAULT_MODELS]
+            runs = [("nominal", spec.fault_models[0], "nominal")]
+            runs += [(task, fm, fm) for fm in spec.fault_models]
             for run_task, fault_model, label in runs:
                 contacts, depth = _floor_contacts(
                     spec.name, run_task, fault_model, geoms, steps, seed
@@ -137,7 +137,7 @@ def plot_velocity_rollouts(steps: int = 300, seed: int = 0, fault_model: str = "
         check_fault_model(spec, fault_model)
         env = make_env(spec.name, fault_model=fault_model)
         key = "x_velocity" if spec.velocity_kind == "x" else "speed"
-        for task in TASKS:
+        for task in spec.task_names(fault_model):
             env.unwrapped.set_task(task)
             env.reset(seed=seed)
             rng = np.random.default_rng(seed)

@@ -2,17 +2,16 @@
 
 MuJoCo renders off screen through the OpenGL backend chosen by :mod:`safecl._gl` (EGL, else
 OSMesa). Each still comes from a fresh environment: reset with seed 0, then a few zero-action
-steps so the robot settles into a natural pose, then one frame from a fixed free camera aimed at
-the torso: HalfCheetah from the side, Ant from above and to the side. Under the ``clean`` fault
-model a lost leg is invisible (alpha 0); under ``paper`` it shrinks to 1e-4 of its size, which
-renders as nothing too, although the Ant's shrunk ankles still touch the floor (spec §2).
+steps so the robot settles into a natural pose, then one frame from the free camera of its spec
+(:attr:`safecl.envs.robots.RobotSpec.camera`) aimed at the torso: HalfCheetah from the side, Ant
+from above and to the side. Under the ``clean`` fault model a lost leg is invisible (alpha 0);
+under ``paper`` it shrinks to 1e-4 of its size, which renders as nothing too, although the Ant's
+shrunk ankles still touch the floor (spec §2).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
-from types import MappingProxyType
 
 import mujoco
 import numpy as np
@@ -20,25 +19,9 @@ import numpy as np
 from safecl._gl import choose_gl_backend
 from safecl.envs.make import make_env
 from safecl.envs.robots import ROBOT_SPECS, check_fault_model, check_task, get_robot
-from safecl.study import TASKS
-
-#: Free-camera placement per robot: distance (m), azimuth and elevation (degrees), shadows (0/1).
-CAMERAS: Mapping[str, Mapping[str, float]] = MappingProxyType(
-    {
-        # Shadows off for the low side view: MuJoCo's shadow map leaves dark bands at the horizon.
-        "halfcheetah": MappingProxyType(
-            {"distance": 3.0, "azimuth": 90.0, "elevation": -15.0, "shadows": 0.0}
-        ),
-        "ant": MappingProxyType(
-            {"distance": 3.2, "azimuth": 135.0, "elevation": -35.0, "shadows": 1.0}
-        ),
-    }
-)
 
 #: Zero-action steps between reset and the frame.
 SETTLE_STEPS = 10
-
-_TITLES = MappingProxyType({"halfcheetah": "HalfCheetah", "ant": "Ant"})
 
 
 def render_task(
@@ -68,15 +51,15 @@ def render_task(
             env.step(zero)
         base = env.unwrapped
         mujoco.mj_forward(base.model, base.data)  # kinematics of the final state, not a stage
+        placement = spec.camera
         camera = mujoco.MjvCamera()
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        camera.lookat[:] = base.data.body("torso").xpos
-        placement = CAMERAS[spec.name]
-        camera.distance = placement["distance"]
-        camera.azimuth = placement["azimuth"]
-        camera.elevation = placement["elevation"]
+        camera.lookat[:] = base.data.body(placement.body).xpos
+        camera.distance = placement.distance
+        camera.azimuth = placement.azimuth
+        camera.elevation = placement.elevation
         image = _offscreen_frame(
-            base.model, base.data, camera, width, height, shadows=bool(placement["shadows"])
+            base.model, base.data, camera, width, height, shadows=bool(placement.shadows)
         )
     finally:
         env.close()
@@ -150,18 +133,22 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
 
 
 def render_gallery(fault_model: str = "paper", width: int = 480, height: int = 360):
-    """A matplotlib Figure: 2 x 3 stills, robots by row, nominal/back/front by column (Fig. 1)."""
+    """A matplotlib Figure: the stills of every robot, one row each, its tasks by column (Fig. 1:
+    the study's two robots, nominal/back/front)."""
     from matplotlib.figure import Figure
 
-    for spec in ROBOT_SPECS.values():
-        check_fault_model(spec, fault_model)
-    fig = Figure(figsize=(3.2 * len(TASKS), 2.6 * len(ROBOT_SPECS)), layout="constrained")
-    axes = fig.subplots(len(ROBOT_SPECS), len(TASKS), squeeze=False)
-    for row, name in enumerate(ROBOT_SPECS):
-        for col, task in enumerate(TASKS):
+    specs = list(ROBOT_SPECS.values())
+    tasks = [spec.task_names(fault_model) for spec in specs]  # checks each has the fault model
+    columns = max(len(names) for names in tasks)
+    fig = Figure(figsize=(3.2 * columns, 2.6 * len(specs)), layout="constrained")
+    axes = fig.subplots(len(specs), columns, squeeze=False)
+    for row, (spec, names) in enumerate(zip(specs, tasks)):
+        for col in range(columns):
             ax = axes[row][col]
-            ax.imshow(render_task(name, task, fault_model, width=width, height=height))
-            ax.set_title(f"{_TITLES.get(name, name)}: {task}")
             ax.set_axis_off()
+            if col < len(names):
+                still = render_task(spec.name, names[col], fault_model, width=width, height=height)
+                ax.imshow(still)
+                ax.set_title(f"{spec.label}: {names[col]}")
     fig.suptitle(f"Tasks of the study ({fault_model} fault model)")
     return fig

@@ -20,12 +20,18 @@ Each robot is a frozen :class:`RobotSpec`. Its tasks are declared per *fault mod
     joint armature) and push the torso only through the 1e-6 residual.
 
 Sizes never change across tasks: one policy network serves all of them (spec §2).
+
+A spec holds everything the code base knows of its robot, its label in tables and figures and
+the camera of its stills and videos included, and :data:`ROBOT_SPECS` is the one list of robots.
+A new robot is one more spec, added with :func:`register_robot` from the module that declares it
+(README, "Extending"; ``tests/envs/test_new_robot.py`` adds one that way).
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 
 from safecl.envs.faults import ModelEdit, TaskEdits
@@ -41,6 +47,18 @@ HIDDEN_GEOM_GROUP = 3
 
 #: The speed measures: ``"x"`` is the forward velocity, ``"planar"`` is sqrt(vx^2 + vy^2).
 VELOCITY_KINDS: tuple[str, ...] = ("x", "planar")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Where the free camera of a robot's stills and videos stands: aimed at ``body``, ``distance``
+    metres away, at ``azimuth`` and ``elevation`` degrees, with or without shadows."""
+
+    distance: float = 3.0
+    azimuth: float = 90.0
+    elevation: float = -15.0
+    shadows: bool = False
+    body: str = "torso"
 
 
 @dataclass(frozen=True)
@@ -60,6 +78,9 @@ class RobotSpec:
         tasks: per fault model, the task table: task name -> tuple of :class:`ModelEdit`.
         base_defaults: the version whose defaults the robot keeps where they differ from
             ``base_id``'s, empty when none (the Ant: ``"Ant-v4"``, the authors' Ant).
+        label: its name in tables, figures and titles; by default ``base_id`` without its
+            version (``"HalfCheetah"``).
+        camera: the camera of its stills and videos (:class:`Camera`; by default a side view).
     """
 
     name: str
@@ -74,6 +95,8 @@ class RobotSpec:
     lost_geoms: Mapping[str, tuple[str, ...]]
     tasks: Mapping[str, Mapping[str, TaskEdits]]
     base_defaults: str = ""
+    label: str = ""
+    camera: Camera = field(default_factory=Camera)
 
     @property
     def base_label(self) -> str:
@@ -85,6 +108,19 @@ class RobotSpec:
             raise ValueError(
                 f"velocity_kind must be one of {VELOCITY_KINDS}, got {self.velocity_kind!r}"
             )
+        if not isinstance(self.name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", self.name):
+            # it names run folders and config hashes: lower-case letters, digits and underscores
+            raise ValueError(f"a robot's name must match [a-z][a-z0-9_]*, got {self.name!r}")
+        if not self.label:
+            object.__setattr__(self, "label", self.base_id.rsplit("-v", 1)[0])
+
+    def __reduce__(self):
+        # MappingProxyType does not pickle: a spec travels (to spawned environment workers) with
+        # its mappings as dicts, and compares equal to the original.
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["lost_geoms"] = dict(self.lost_geoms)
+        values["tasks"] = {model: dict(table) for model, table in self.tasks.items()}
+        return _spec_from_fields, (values,)
 
     @property
     def fault_models(self) -> tuple[str, ...]:
@@ -127,6 +163,10 @@ class RobotSpec:
     def cost(self, velocity: float) -> float:
         """The per-step safety cost: 1.0 if ``velocity`` exceeds the threshold, else 0.0."""
         return 1.0 if velocity > self.velocity_threshold else 0.0
+
+
+def _spec_from_fields(values: dict) -> RobotSpec:
+    return RobotSpec(**values)
 
 
 def _as_edit(task: str, edit: object) -> object:
@@ -218,6 +258,9 @@ HALFCHEETAH = RobotSpec(
         {"nominal": ()} | {t: _paper_cheetah_leg(p) for t, p in _CHEETAH_LEGS.items()},
         _CHEETAH_LEGS,
     ),
+    label="HalfCheetah",
+    # Shadows off for the low side view: MuJoCo's shadow map leaves dark bands at the horizon.
+    camera=Camera(distance=3.0, azimuth=90.0, elevation=-15.0, shadows=False),
 )
 
 ANT = RobotSpec(
@@ -236,10 +279,54 @@ ANT = RobotSpec(
         _ANT_LEGS,
     ),
     base_defaults="Ant-v4",
+    label="Ant",
+    camera=Camera(distance=3.2, azimuth=135.0, elevation=-35.0, shadows=True),
 )
 
-#: The robots by short name.
-ROBOT_SPECS: Mapping[str, RobotSpec] = MappingProxyType({r.name: r for r in (HALFCHEETAH, ANT)})
+STUDY_ROBOTS: tuple[RobotSpec, ...] = (HALFCHEETAH, ANT)
+"""The study's robots (:data:`safecl.study.ROBOTS` names them without importing MuJoCo)."""
+
+_REGISTRY: dict[str, RobotSpec] = {r.name: r for r in STUDY_ROBOTS}
+
+ROBOT_SPECS: Mapping[str, RobotSpec] = MappingProxyType(_REGISTRY)
+"""Every robot by short name: the study's, then any added by :func:`register_robot`. A
+read-only view that follows the registrations."""
+
+
+def register_robot(spec: RobotSpec) -> RobotSpec:
+    """Add ``spec`` to :data:`ROBOT_SPECS`, so that configs, environments, stills and labels know
+    it; returns it. Call it from the module that declares the spec, and import that module before
+    the robot is named (a config, ``make_env``). Registering an equal spec again does nothing; a
+    different spec under a registered name or Gymnasium id is refused.
+
+    Its Gymnasium id is registered on the first ``make_env``, with the spec's ``entry_point``;
+    an environment class of :mod:`safecl.envs.velocity` serves any robot built on its model
+    (it is told which spec through ``robot=``).
+    """
+    if not isinstance(spec, RobotSpec):
+        raise TypeError(f"register_robot takes a RobotSpec, got {type(spec).__name__}")
+    known = _REGISTRY.get(spec.name)
+    if known is not None:
+        if known == spec:
+            return known
+        raise ValueError(f"robot {spec.name!r} is registered already with another spec")
+    for other in _REGISTRY.values():
+        if other.env_id == spec.env_id:
+            raise ValueError(f"env id {spec.env_id!r} is robot {other.name!r}'s already")
+    _REGISTRY[spec.name] = spec
+    return spec
+
+
+def unregister_robot(name: str) -> None:
+    """Take the robot ``name`` added by :func:`register_robot` out again, with its Gymnasium id
+    (for a test or a notebook that adds one for a while); the study's robots stay."""
+    if any(r.name == name for r in STUDY_ROBOTS):
+        raise ValueError(f"{name!r} is one of the study's robots; it cannot be unregistered")
+    spec = _REGISTRY.pop(name, None)
+    if spec is not None:
+        import gymnasium
+
+        gymnasium.registry.pop(spec.env_id, None)
 
 
 def get_robot(robot: str | RobotSpec) -> RobotSpec:

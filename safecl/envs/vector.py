@@ -32,7 +32,14 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv, Vecto
 from safecl.envs.faults import TaskEdits
 from safecl.envs.make import make_env
 from safecl.envs.process_vector import ProcessVectorEnv
-from safecl.envs.robots import check_fault_model, check_task, get_robot
+from safecl.envs.robots import (
+    STUDY_ROBOTS,
+    RobotSpec,
+    check_fault_model,
+    check_task,
+    get_robot,
+    register_robot,
+)
 from safecl.envs.wrappers import FirstResetSeed
 
 _STATE_ATTR = "safecl_env_state"
@@ -78,13 +85,15 @@ class SafeAsyncVectorEnv(AsyncVectorEnv):
 
 
 def _make_sub_env(
-    robot: str,
+    robot: str | RobotSpec,
     task: str,
     fault_model: str,
     seed: int,
     extra_tasks: Mapping[str, TaskEdits] | None,
     kwargs: dict[str, Any],
 ) -> gym.Env:
+    if isinstance(robot, RobotSpec):  # a registered robot, in a worker that may not know it yet
+        robot = register_robot(robot).name
     env = make_env(robot, task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs)
     env.action_space.seed(seed)
     return FirstResetSeed(env, seed)
@@ -119,9 +128,11 @@ def make_vec_env(
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     seed = int(seed)
     extra = None if extra_tasks is None else dict(extra_tasks)
+    # A robot beyond the study's travels as its spec, which a spawned worker registers.
+    robot_arg = spec.name if spec in STUDY_ROBOTS else spec
     env_fns = [
         functools.partial(
-            _make_sub_env, spec.name, task, fault_model, seed + i, extra, dict(kwargs)
+            _make_sub_env, robot_arg, task, fault_model, seed + i, extra, dict(kwargs)
         )
         for i in range(num_envs)
     ]

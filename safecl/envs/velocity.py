@@ -11,6 +11,11 @@ they add:
 - tasks: ``set_task(name)`` restores the nominal model, then applies the task's edits
   (:mod:`safecl.envs.faults`); ``task``, ``tasks`` and ``fault_model`` describe the state.
 
+Each class serves its own robot (``robot``, the spec) and, given ``robot=<name>``, any other
+registered robot built on the same model (another threshold, other tasks):
+:func:`safecl.envs.register_envs` passes that name to the robots whose ``entry_point`` names a
+class whose own robot they are not.
+
 Velocities are the torso's displacement over one control step divided by dt (0.05 s), read
 from the root joint's position in ``qpos`` before and after the step (spec §2). HalfCheetah-v5
 already measures it that way. Ant-v5 reads the torso's ``data.xpos`` instead, which after an RK4
@@ -34,7 +39,7 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
 from safecl.envs.faults import TaskEdits, TaskSwitcher
-from safecl.envs.robots import ANT, HALFCHEETAH, RobotSpec, check_task
+from safecl.envs.robots import ANT, HALFCHEETAH, RobotSpec, check_task, get_robot
 
 
 @contextlib.contextmanager
@@ -65,8 +70,11 @@ class VelocityTaskMixin:
     robot: ClassVar[RobotSpec]
 
     def _init_tasks(
-        self, task: str, fault_model: str, extra_tasks: Mapping[str, TaskEdits] | None
+        self, task: str, fault_model: str, extra_tasks: Mapping[str, TaskEdits] | None,
+        robot: str | None = None,
     ) -> dict[str, TaskEdits]:
+        if robot is not None:  # another registered robot on this class's model
+            self.robot = get_robot(robot)
         # Validated before MuJoCo is touched: unknown names fail with the valid choices.
         table = self.robot.task_edits(fault_model, extra_tasks)
         check_task(self.robot, task, fault_model, extra_tasks)
@@ -115,13 +123,15 @@ class HalfCheetahVelocityEnv(VelocityTaskMixin, HalfCheetahEnv):
         task: str = "nominal",
         fault_model: str = "paper",
         extra_tasks: Mapping[str, TaskEdits] | None = None,
+        robot: str | None = None,
         **kwargs: Any,
     ) -> None:
-        table = self._init_tasks(task, fault_model, extra_tasks)
+        table = self._init_tasks(task, fault_model, extra_tasks, robot)
         with _compiler_warnings_filtered():
             HalfCheetahEnv.__init__(self, **kwargs)
         utils.EzPickle.__init__(
-            self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, **kwargs
+            self, task=task, fault_model=fault_model, extra_tasks=extra_tasks,
+            **({} if robot is None else {"robot": robot}), **kwargs
         )
         self._start_tasks(table, task)
 
@@ -158,17 +168,18 @@ class AntVelocityEnv(VelocityTaskMixin, AntEnv):
         fault_model: str = "paper",
         extra_tasks: Mapping[str, TaskEdits] | None = None,
         version: str = "v4",
+        robot: str | None = None,
         **kwargs: Any,
     ) -> None:
         if version not in ANT_VERSION_KWARGS:
             raise ValueError(f"unknown Ant version {version!r}; choose from {tuple(ANT_VERSION_KWARGS)}")
-        table = self._init_tasks(task, fault_model, extra_tasks)
+        table = self._init_tasks(task, fault_model, extra_tasks, robot)
         self.version = version
         with _compiler_warnings_filtered():
             AntEnv.__init__(self, **{**ANT_VERSION_KWARGS[version], **kwargs})
         utils.EzPickle.__init__(
             self, task=task, fault_model=fault_model, extra_tasks=extra_tasks, version=version,
-            **kwargs
+            **({} if robot is None else {"robot": robot}), **kwargs
         )
         self._start_tasks(table, task)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 from types import MappingProxyType
-from typing import Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 from safecl.algorithms import ALGORITHMS
 from safecl.metrics.definitions import METRIC_DEFINITIONS
@@ -19,9 +19,47 @@ METRIC_LABELS: Mapping[str, str] = MappingProxyType({m.key: m.label for m in MET
 #: Which direction is better, per metric ("lower" or "higher").
 METRIC_BETTER: Mapping[str, str] = MappingProxyType({m.key: m.better for m in METRIC_DEFINITIONS})
 
+
+
+class RegistryView(Mapping):
+    """A read-only mapping of each entry of a registry to one fact of it, read at each look-up, so
+    that an entry registered later is in it too. ``entries`` gives the registry (a mapping of
+    names to entries), ``fact`` an entry's value; ``aliases`` gives, per entry, more keys for the
+    same value (an agent's display name beside its key)."""
+
+    def __init__(self, entries: Callable[[], Mapping[str, Any]], fact: Callable[[Any], Any],
+                 aliases: Callable[[Any], tuple[str, ...]] = lambda entry: ()) -> None:
+        self._entries, self._fact, self._aliases = entries, fact, aliases
+
+    def _items(self) -> dict[str, Any]:
+        entries = self._entries()
+        return {**{name: self._fact(e) for name, e in entries.items()},
+                **{alias: self._fact(e) for e in entries.values() for alias in self._aliases(e)}}
+
+    def __getitem__(self, key: str) -> Any:
+        return self._items()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items())
+
+    def __len__(self) -> int:
+        return len(self._items())
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._items()!r})"
+
+
+def _robot_specs() -> Mapping[str, Any]:
+    from safecl.envs.robots import ROBOT_SPECS  # MuJoCo's import, at the first look-up only
+
+    return ROBOT_SPECS
+
+
 #: Display names of the agents, by key (:data:`safecl.algorithms.ALGORITHMS`).
-AGENT_LABELS: Mapping[str, str] = MappingProxyType({a.name: a.label for a in ALGORITHMS.values()})
-ROBOT_LABELS: Mapping[str, str] = MappingProxyType({"halfcheetah": "HalfCheetah", "ant": "Ant"})
+AGENT_LABELS: Mapping[str, str] = RegistryView(lambda: ALGORITHMS, lambda a: a.label)
+#: Display names of the robots, by name: each :class:`~safecl.envs.robots.RobotSpec`'s ``label``
+#: (:data:`safecl.envs.robots.ROBOT_SPECS`, imported at the first look-up).
+ROBOT_LABELS: Mapping[str, str] = RegistryView(_robot_specs, lambda spec: spec.label)
 
 AUTHORS_EWC, WORKING_EWC = "authors' EWC", "working EWC"
 """How the book names an EWC agent's two penalties: the authors' (anchors still attached to the

@@ -38,13 +38,12 @@ from matplotlib.figure import Figure
 from safecl import columns as C
 from safecl import metrics as M
 from safecl.algorithms import ALGORITHMS, greyed
+from safecl.metrics.labels import RegistryView
 
 #: One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
 #: (``"ppo-ewc"``) and its display name (``"PPO+EWC"``).
-AGENT_COLORS: Mapping[str, str] = MappingProxyType(
-    {**{a.name: a.colour for a in ALGORITHMS.values()},
-     **{a.label: a.colour for a in ALGORITHMS.values()}}
-)
+AGENT_COLORS: Mapping[str, str] = RegistryView(lambda: ALGORITHMS, lambda a: a.colour,
+                                                lambda a: (a.label,))
 #: Light background shades of the task stretches.
 TASK_COLORS: Mapping[str, str] = MappingProxyType(
     {"nominal": "#eeeeee", "back": "#fde6c4", "front": "#dcebf7"}
