@@ -13,8 +13,11 @@ from safecl.reporting import plots
 
 
 def test_the_config_accepts_exactly_the_registrys_algorithms_in_the_studys_order():
-    assert algorithms.ALGORITHM_NAMES == ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc",
-                                          "cpo", "cpo-ewc", "trpo", "cppo-pid", "replay-ppo")
+    # these first, in this order; an entry added to the registry follows them
+    assert algorithms.ALGORITHM_NAMES[:10] == ("ppo", "ppo-ewc", "safe-ewc", "ppo-lag",
+                                               "ppo-lag-ewc", "cpo", "cpo-ewc", "trpo", "cppo-pid",
+                                               "replay-ppo")
+    assert tuple(ALGORITHMS) == algorithms.ALGORITHM_NAMES  # none registered at run time
     for name in algorithms.ALGORITHM_NAMES:
         assert config.TrainConfig(algo=name).algo == name
     with pytest.raises(ValueError, match="unknown algorithm 'sac'; choose from"):
@@ -45,7 +48,12 @@ def test_every_entry_resolves_to_an_agent_and_its_fast_variant_where_it_has_one(
     from safecl.agents import Agent, make_agent
     from safecl.fast.base import FastAgent
 
-    assert [a.name for a in ALGORITHMS.values() if not a.has_fast_variant] == ["replay-ppo"]
+    # the study's agents with a fast variant keep it; a new entry needs one only if it has one
+    # (tests/agents/test_new_algorithm.py adds one without)
+    with_fast = {"ppo", "ppo-ewc", "safe-ewc", "ppo-lag", "ppo-lag-ewc", "cpo", "cpo-ewc", "trpo",
+                 "cppo-pid"}
+    assert with_fast <= {a.name for a in ALGORITHMS.values() if a.has_fast_variant}
+    assert not ALGORITHMS["replay-ppo"].has_fast_variant
     for a in ALGORITHMS.values():
         if not a.has_fast_variant:
             continue
