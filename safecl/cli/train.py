@@ -10,9 +10,9 @@ from safecl.cli.common import UsageError
 
 
 def add_train(sub: argparse._SubParsersAction) -> None:
-    from safecl.algorithms import ALGORITHM_NAMES
+    from safecl.algorithms import ALGORITHMS
     from safecl.config import PROFILES
-    from safecl.study import ROBOTS
+    from safecl.study import robot_names
 
     p = sub.add_parser(
         "train",
@@ -30,8 +30,8 @@ def add_train(sub: argparse._SubParsersAction) -> None:
         "Ctrl-C stops at once (the last checkpoint is kept). Errors are one line, exit status 2; "
         "--debug adds the traceback.",
     )
-    p.add_argument("--robot", default="halfcheetah", help=f"one of {', '.join(ROBOTS)}")
-    p.add_argument("--algo", default="safe-ewc", help=f"one of {', '.join(ALGORITHM_NAMES)}")
+    p.add_argument("--robot", default="halfcheetah", help=f"one of {', '.join(robot_names())}")
+    p.add_argument("--algo", default="safe-ewc", help=f"one of {', '.join(ALGORITHMS)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--profile", default="quick", help=f"one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--out", required=True, help="run folder to create (or resume); locked while training")

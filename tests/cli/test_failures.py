@@ -42,6 +42,14 @@ def assert_one_line_error(code: int, err: str, *needles: str) -> None:
         assert needle in lines[0], (needle, lines[0])
 
 
+def test_a_module_in_safecl_import_that_cannot_be_imported_is_one_line(tmp_path, capsys,
+                                                                        monkeypatch):
+    monkeypatch.setenv("SAFECL_IMPORT", "safecl.study, no_such_robots_module")
+    code, _, err = run_cli(["train", *SMALL, "--out", str(tmp_path / "r")], capsys)
+    assert_one_line_error(code, err, "$SAFECL_IMPORT", "'no_such_robots_module'")
+    assert not (tmp_path / "r").exists()
+
+
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "run"

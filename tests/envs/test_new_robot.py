@@ -4,6 +4,8 @@ rendered and labelled at the smoke scale; and the facts the spec took over from 
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -118,15 +120,26 @@ def test_registering_refuses_a_clash_and_keeps_the_study_robots(slow_cheetah):
         RobotSpec(**{**_fields(SLOW_CHEETAH), "name": "Slow-Cheetah"})
 
 
-def test_a_registered_robot_trains_renders_and_steps_in_spawned_workers(slow_cheetah, tmp_path):
-    """Step 3: trained at the smoke scale, one epoch per task; its still from its own camera; and
-    in worker processes, which receive the spec and register it, the same steps as in one."""
-    from safecl.training.train import train
+def test_a_registered_robot_trains_renders_and_steps_in_spawned_workers(
+        slow_cheetah, tmp_path, monkeypatch, capsys):
+    """Step 3: trained at the smoke scale by the command, which imports the module registering
+    it ($SAFECL_IMPORT), one epoch per task; its still from its own camera; and in worker
+    processes, which receive the spec and register it, the same steps as in this one."""
+    from safecl.cli import main
 
-    cfg = profile_config("smoke", robot="slowcheetah", algo="ppo", tasks=("nominal", "foot"),
-                         steps_per_task=400)
-    assert train(cfg, tmp_path / "run", progress_bar=False).finished
-    log = pd.read_csv(tmp_path / "run" / "progress.csv")
+    (tmp_path / "my_robots.py").write_text(
+        "from safecl.envs import register_robot\n"
+        "from test_new_robot import SLOW_CHEETAH\n"
+        "register_robot(SLOW_CHEETAH)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("SAFECL_IMPORT", "my_robots")
+    monkeypatch.delitem(sys.modules, "my_robots", raising=False)
+    out = tmp_path / "run"
+    assert main(["train", "--robot", "slowcheetah", "--algo", "ppo", "--profile", "smoke",
+                 "--out", str(out), "--no-progress", "--set", "tasks=nominal,foot",
+                 "--set", "steps_per_task=400"]) == 0
+    assert "finished after 2/2 epochs" in capsys.readouterr().out
+    log = pd.read_csv(out / "progress.csv")
     assert log["Task/Name"].tolist() == ["nominal", "foot"]
     assert log["Eval/foot/EpRet"].notna().iloc[-1]
 
