@@ -18,8 +18,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import importlib
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
@@ -324,6 +326,27 @@ class TrainConfig:
         return cls(**values)
 
 
+IMPORT_VARIABLE = "SAFECL_IMPORT"
+"""The environment variable naming, as a comma list, the modules that register robots or
+algorithms beyond the study's (README, "Extending")."""
+
+
+def import_extensions() -> tuple[str, ...]:
+    """Import the modules ``$SAFECL_IMPORT`` names and return their names (none when it is unset).
+
+    The ``safecl`` command calls it first, and :func:`validate` whenever a config names a robot
+    or an algorithm the registries lack, so that every process of a run (a grid's workers, a
+    resumed run) finds the robots and algorithms those modules register: the processes a
+    command starts inherit the variable."""
+    names = tuple(n.strip() for n in os.environ.get(IMPORT_VARIABLE, "").split(",") if n.strip())
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            raise ValueError(f"${IMPORT_VARIABLE}: cannot import {name!r}: {exc}") from None
+    return names
+
+
 def registered_robot(robot: str) -> Any:
     """The :class:`~safecl.envs.robots.RobotSpec` of ``robot`` if it is a robot registered beyond
     the study's (:func:`safecl.envs.robots.register_robot`), else None; imports nothing, since a
@@ -400,6 +423,9 @@ def validate(cfg: TrainConfig) -> None:
         if isinstance(value, float):
             _require(math.isfinite(value), f.name, f"must be a finite number, got {value!r}")
     robots = robot_names()
+    if cfg.robot not in robots or cfg.algo not in _algorithms.ALGORITHMS:
+        if import_extensions():  # they may register it
+            robots = robot_names()
     _require(cfg.robot in robots, "robot", f"unknown robot {cfg.robot!r}; choose from {robots}")
     names = tuple(_algorithms.ALGORITHMS)  # the study's, then any registered since
     _require(cfg.algo in names, "algo", f"unknown algorithm {cfg.algo!r}; choose from {names}")

@@ -7,7 +7,8 @@ non-finite loss. ``--debug`` (on every subcommand) shows the traceback as well.
 
 Robots and algorithms added outside the package (``register_robot``, ``register_algorithm``; the
 README's "Extending") are known to a command once their modules are imported: name them, a comma
-list, in ``$SAFECL_IMPORT`` (``SAFECL_IMPORT=mylab.robots safecl train --robot hopper ...``).
+list, in ``$SAFECL_IMPORT`` (``SAFECL_IMPORT=mylab.robots safecl train --robot hopper ...``;
+:func:`safecl.config.import_extensions`).
 
 Exit statuses: 0 done; 1 a grid finished with failed or busy runs; 2 an error (one line on
 stderr); 130 / 143 ``safecl train`` stopped by SIGINT / SIGTERM after checkpointing (``--resume``
@@ -22,31 +23,16 @@ parser and turns expected failures into one line.
 from __future__ import annotations
 
 import argparse
-import importlib
-import os
 import sys
 
 from safecl.cli import bench, grid, results, train, watch
 from safecl.cli.common import Parser, UsageError
+from safecl.config import import_extensions
 from safecl.reference import add_command as add_reference
 
-__all__ = ["EXIT_ERROR", "IMPORT_VARIABLE", "UsageError", "build_parser", "error_line",
-           "import_extensions", "main"]
+__all__ = ["EXIT_ERROR", "UsageError", "build_parser", "error_line", "main"]
 
 EXIT_ERROR = 2
-
-IMPORT_VARIABLE = "SAFECL_IMPORT"
-"""The environment variable naming the modules to import before a command runs."""
-
-
-def import_extensions() -> None:
-    """Import the modules that ``$SAFECL_IMPORT`` names (a comma list), which register robots or
-    algorithms; a process a command starts inherits the variable, and so the same modules."""
-    for name in filter(None, (n.strip() for n in os.environ.get(IMPORT_VARIABLE, "").split(","))):
-        try:
-            importlib.import_module(name)
-        except ImportError as exc:
-            raise UsageError(f"${IMPORT_VARIABLE}: cannot import {name!r}: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -111,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run one subcommand; expected failures become one line on stderr and ``SystemExit(2)``."""
     command, debug = "safecl", False
     try:
-        import_extensions()
+        import_extensions()  # $SAFECL_IMPORT's robots and algorithms, in the help texts too
         parser = build_parser()
         args = parser.parse_args(argv)
         command, debug = f"safecl {args.command}", args.debug

@@ -134,6 +134,7 @@ def test_a_registered_robot_trains_renders_and_steps_in_spawned_workers(
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("SAFECL_IMPORT", "my_robots")
     monkeypatch.delitem(sys.modules, "my_robots", raising=False)
+    unregister_robot("slowcheetah")  # the command's import registers it
     out = tmp_path / "run"
     assert main(["train", "--robot", "slowcheetah", "--algo", "ppo", "--profile", "smoke",
                  "--out", str(out), "--no-progress", "--set", "tasks=nominal,foot",
@@ -142,6 +143,11 @@ def test_a_registered_robot_trains_renders_and_steps_in_spawned_workers(
     log = pd.read_csv(out / "progress.csv")
     assert log["Task/Name"].tolist() == ["nominal", "foot"]
     assert log["Eval/foot/EpRet"].notna().iloc[-1]
+    # a process that never ran the command (a grid's worker): the config imports the module
+    unregister_robot("slowcheetah")
+    del sys.modules["my_robots"]
+    assert TrainConfig(robot="slowcheetah", tasks=("foot",)).robot == "slowcheetah"
+    assert ROBOT_SPECS["slowcheetah"] == slow_cheetah
 
     nominal = render_task("slowcheetah", "nominal", width=64, height=48)
     cheetah = render_task("halfcheetah", "nominal", width=64, height=48)
