@@ -51,7 +51,8 @@ class TrainConfig:
     robot: str = "halfcheetah"
     """``halfcheetah`` or ``ant``, or a robot registered since (:func:`safecl.study.robot_names`)."""
     algo: str = "safe-ewc"
-    """One of :data:`safecl.algorithms.ALGORITHM_NAMES`."""
+    """One of :data:`safecl.algorithms.ALGORITHM_NAMES`, or an algorithm registered since
+    (:func:`safecl.algorithms.register_algorithm`)."""
     seed: int = 0
     fault_model: str = "paper"
     """``paper`` (the authors' leg edits, quirks included) or ``clean`` (the leg is really gone)."""

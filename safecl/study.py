@@ -25,6 +25,7 @@ def robot_names() -> tuple[str, ...]:
     specs = getattr(robots, "ROBOT_SPECS", None)
     return ROBOTS if specs is None else tuple(specs)
 
+
 TASKS: tuple[str, ...] = ("nominal", "back", "front")
 """The built-in tasks: the intact robot, the back leg(s) lost, the front leg(s) lost (paper,
 Sec. III and Fig. 1; spec §1). Further tasks are declared as data

@@ -63,7 +63,8 @@ class Camera:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """Everything that distinguishes one robot: Gymnasium base, sizes, constraint and tasks.
+    """Everything that distinguishes one robot: Gymnasium base, sizes, constraint, tasks, and
+    how tables and stills show it.
 
     Attributes:
         name: the short name used everywhere (``"halfcheetah"``, ``"ant"``).
@@ -313,6 +314,10 @@ def register_robot(spec: RobotSpec) -> RobotSpec:
     for other in _REGISTRY.values():
         if other.env_id == spec.env_id:
             raise ValueError(f"env id {spec.env_id!r} is robot {other.name!r}'s already")
+    import gymnasium
+
+    if spec.env_id in gymnasium.registry:
+        raise ValueError(f"env id {spec.env_id!r} is registered with Gymnasium already")
     _REGISTRY[spec.name] = spec
     return spec
 

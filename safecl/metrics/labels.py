@@ -20,7 +20,6 @@ METRIC_LABELS: Mapping[str, str] = MappingProxyType({m.key: m.label for m in MET
 METRIC_BETTER: Mapping[str, str] = MappingProxyType({m.key: m.better for m in METRIC_DEFINITIONS})
 
 
-
 class RegistryView(Mapping):
     """A read-only mapping of each entry of a registry to one fact of it, read at each look-up, so
     that an entry registered later is in it too. ``entries`` gives the registry (a mapping of

@@ -112,8 +112,11 @@ def test_registering_refuses_a_clash_and_keeps_the_study_robots(slow_cheetah):
     other = RobotSpec(**{**_fields(SLOW_CHEETAH), "velocity_threshold": 0.7})
     with pytest.raises(ValueError, match="registered already"):
         register_robot(other)
-    with pytest.raises(ValueError, match="env id"):
+    with pytest.raises(ValueError, match="env id .* robot 'slowcheetah'"):
         register_robot(RobotSpec(**{**_fields(SLOW_CHEETAH), "name": "slowcheetah2"}))
+    with pytest.raises(ValueError, match="registered with Gymnasium"):
+        register_robot(RobotSpec(**{**_fields(SLOW_CHEETAH), "name": "slowcheetah2",
+                                    "env_id": "HalfCheetah-v5"}))
     with pytest.raises(ValueError, match="study's robots"):
         unregister_robot("ant")
     with pytest.raises(ValueError, match=r"\[a-z\]"):
