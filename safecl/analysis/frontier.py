@@ -1,10 +1,10 @@
 """The EWC frontier's numbers: per point, what it remembers, what it learns, how far it moved.
 
-For every finished run of :mod:`safecl.experiments.ewc_frontier` (and of the lambda study it
+For every finished run of :mod:`safecl.studies.ewc_frontier` (and of the lambda study it
 reuses), one row (:func:`run_rows`): its point (arm, lambda), its seed, and
 
 - ``retention`` and ``plasticity``: its final nominal and back returns (deterministic evaluation,
-  the mean over the last :data:`~safecl.experiments.working_ewc.FINAL_EPOCHS` epochs of the back
+  the mean over the last :data:`~safecl.studies.working_ewc.FINAL_EPOCHS` epochs of the back
   visit), what the choice rule reads;
 - ``weight_drift``, ``log_std_move`` and ``normaliser_shift``: the back snapshot against the
   nominal one (:mod:`safecl.analysis.drift`);
@@ -22,13 +22,11 @@ from typing import Sequence
 
 import pandas as pd
 
-from safecl import metrics as M
 from safecl import stats as S
 from safecl.analysis import forgetting as FG
 from safecl.analysis.drift import run_drift
-from safecl.experiments import ewc_frontier as F
-from safecl.experiments.grid import RunSpec
-from safecl.experiments.working_ewc import FINAL_EPOCHS
+from safecl.grid.specs import RunSpec
+from safecl.studies import ewc_frontier as F
 
 MIN_SEEDS_FOR_INTERVAL = S.MIN_SEEDS
 """Fewer seeds than this get a mean but no interval (the book's one minimum,
@@ -37,25 +35,9 @@ MIN_SEEDS_FOR_INTERVAL = S.MIN_SEEDS
 QUANTITIES = ("retention", "plasticity", "weight_drift", "log_std_move", "normaliser_shift")
 
 
-def final_row(spec: RunSpec, results: str | Path) -> dict | None:
-    """A finished run's point, seed, retention and plasticity (what the rule reads); None
-    unless it is finished."""
-    from safecl.runfolder import run_status
-
-    folder = spec.folder(results)
-    if not folder.is_dir() or run_status(folder)["state"] != "finished":
-        return None
-    run = M.load_run(folder, name=spec.name)
-    final = M.lambda_final_returns({spec.config.ewc_lambda: run}, epochs_per_task=run.epochs_per_task,
-                                   last=FINAL_EPOCHS).iloc[0]
-    arm, lam = F.point_of(spec.config.to_dict())
-    return {"arm": arm, "lambda": lam, "seed": spec.config.seed,
-            "retention": float(final["nominal"]), "plasticity": float(final["second"])}
-
-
 def run_row(spec: RunSpec, results: str | Path) -> dict | None:
     """The row of one run (None unless it is finished)."""
-    row = final_row(spec, results)
+    row = F.final_row(spec, results)
     if row is None:
         return None
     folder = spec.folder(results)
@@ -77,7 +59,7 @@ def run_rows(specs: Sequence[RunSpec], results: str | Path) -> pd.DataFrame:
 
 
 def point_table(rows: pd.DataFrame) -> pd.DataFrame:
-    """Per (arm, lambda), in :data:`~safecl.experiments.ewc_frontier.ARMS` order: the seeds, and per
+    """Per (arm, lambda), in :data:`~safecl.studies.ewc_frontier.ARMS` order: the seeds, and per
     quantity its mean over seeds with ``<q>_low`` / ``<q>_high`` (the seed bootstrap interval,
     :func:`safecl.stats.mean_interval`), and ``normaliser_share`` of the nominal forgetting
     (:func:`~safecl.analysis.forgetting.normaliser_share`) with its interval, where the
@@ -105,25 +87,9 @@ def point_table(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 def choice(rows: pd.DataFrame) -> dict | None:
-    """The rule's choice (:func:`~safecl.experiments.ewc_frontier.choose_point`) over the finished
+    """The rule's choice (:func:`~safecl.studies.ewc_frontier.choose_point`) over the finished
     points; None until the control has a finished run."""
     finals = rows[["arm", "lambda", "seed", "retention", "plasticity"]]
     if not ((finals["arm"] == F.CONTROL[0]) & (finals["lambda"] == F.CONTROL[1])).any():
         return None
     return F.choose_point(finals)
-
-
-DECISION_KEYS = ("runner_up", "bar", "eligible", "margin", "margin_ci", "over_control",
-                 "over_control_ci", "table")
-
-
-def decide_point(specs: Sequence[RunSpec], results: str | Path) -> tuple[list, dict] | None:
-    """The study's rule on the finished runs of ``specs``: ``([arm, lambda], details)``, the
-    details :func:`~safecl.experiments.ewc_frontier.choose_point`'s with its inputs
-    (``finals``); None until the control has a finished run."""
-    rows = [row for spec in specs if (row := final_row(spec, results)) is not None]
-    finals = pd.DataFrame(rows, columns=["arm", "lambda", "seed", "retention", "plasticity"])
-    picked = choice(finals)
-    if picked is None:
-        return None
-    return list(picked["choice"]), {**{k: picked[k] for k in DECISION_KEYS}, "finals": finals}

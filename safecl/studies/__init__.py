@@ -4,7 +4,8 @@
   :meth:`~Study.open` for a chapter), :class:`StudyRuns`;
 - :mod:`.choices`: a study's choice written into its results folder
   (``<results>/choices/<study>.json``), e.g. the working-EWC study's lambda*;
-- :mod:`.registry`: :data:`STUDIES`, every study by name.
+- :mod:`.registry`: :data:`STUDIES`, every study by name;
+- :mod:`.progress`: how far a study is, the one count every reader shows.
 
 The grid's ``--study``, the book's runs, the chapters and the tests read the registry; a notebook
 names its study and gets its runs from :func:`open_study`, building no run spec itself.
@@ -32,10 +33,12 @@ def open_study(name: str, profile: str, results: str | Path, train: bool = False
     study = get_study(name)
 
     def run(specs):
-        from safecl.experiments.report import ensure_runs
+        from safecl.grid.backends import run_grid, summarize
 
-        ensure_runs(specs, results, max_parallel=max_parallel, train=True)
-        return []
+        outcomes = run_grid(specs, results, max_parallel=max_parallel, report=None)
+        if any(o.state == "failed" for o in outcomes):
+            raise RuntimeError("some runs failed:\n" + summarize(outcomes))
+        return outcomes
 
     if train:
         for other in study.reads:

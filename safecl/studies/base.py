@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from safecl.experiments.grid import RunSpec
+from safecl.grid.specs import RunSpec
 from safecl.studies.choices import Choice, make_choice, read_choice, write_choice
 
 StageRuns = Callable[..., list[RunSpec]]
@@ -206,6 +206,13 @@ class StudyRuns:
         seen: set[str] = set()
         return [s for specs in self.stages.values() for s in specs
                 if not (s.hash in seen or seen.add(s.hash))]
+
+    def progress(self):
+        """How far the study is (:func:`safecl.studies.progress.study_progress`): the count
+        ``safecl grid --status`` and the first page show too."""
+        from safecl.studies.progress import study_progress
+
+        return study_progress(self.study, self.profile, self.results)
 
     @property
     def choice_value(self) -> Any:
