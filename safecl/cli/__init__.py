@@ -5,6 +5,11 @@ or the file (exit status 2) rather than a traceback from deep inside MuJoCo or P
 values, OS errors (read-only folder, full disk), corrupt run files, a busy run folder, a
 non-finite loss. ``--debug`` (on every subcommand) shows the traceback as well.
 
+Robots and algorithms added outside the package (``register_robot``, ``register_algorithm``; the
+README's "Extending") are known to a command once their modules are imported: name them, a comma
+list, in ``$SAFECL_IMPORT`` (``SAFECL_IMPORT=mylab.robots safecl train --robot hopper ...``;
+:func:`safecl.config.import_extensions`).
+
 Exit statuses: 0 done; 1 a grid finished with failed or busy runs; 2 an error (one line on
 stderr); 130 / 143 ``safecl train`` stopped by SIGINT / SIGTERM after checkpointing (``--resume``
 continues), or another command interrupted.
@@ -22,6 +27,7 @@ import sys
 
 from safecl.cli import bench, grid, results, train, watch
 from safecl.cli.common import Parser, UsageError
+from safecl.config import import_extensions
 from safecl.reference import add_command as add_reference
 
 __all__ = ["EXIT_ERROR", "UsageError", "build_parser", "error_line", "main"]
@@ -41,7 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
             "Errors are one line naming the problem and the file (add --debug to a subcommand "
             "for the traceback). Exit statuses: 0 done; 1 a grid with failed or busy runs; 2 an "
             "error; 130 / 143 stopped by SIGINT / SIGTERM (train: after a checkpoint, --resume "
-            "continues)."
+            "continues). Robots and algorithms registered by other modules: name the modules in "
+            "$SAFECL_IMPORT (a comma list)."
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -90,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run one subcommand; expected failures become one line on stderr and ``SystemExit(2)``."""
     command, debug = "safecl", False
     try:
+        import_extensions()  # $SAFECL_IMPORT's robots and algorithms, in the help texts too
         parser = build_parser()
         args = parser.parse_args(argv)
         command, debug = f"safecl {args.command}", args.debug
