@@ -8,7 +8,7 @@ script, run once from the repository root:
   paper/study`` (the same grid layout and folder names: ``frozen`` is left out of the config hash);
 - forks each such run whose checkpoint is still in its first task visit (epoch <= 50), or whose
   epoch-50 checkpoint is in the commit ``--history`` (the validation runs' commit), into the live
-  run's folder of ``results/paper/study`` (:func:`safecl.experiments.fork.fork_run`: those epochs
+  run's folder of ``results/paper/study`` (:func:`safecl.grid.fork.fork_run`: those epochs
   are the same for both anchors); a moved frozen run still at epoch 50 is then dropped, its fork
   holding the same epochs.
 
@@ -28,8 +28,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from safecl.algorithms import uses_ewc  # noqa: E402
-from safecl.experiments.fork import fork_run  # noqa: E402
-from safecl.experiments.grid import study_specs  # noqa: E402
+from safecl.grid.fork import fork_run  # noqa: E402
+from safecl.grid.specs import study_specs  # noqa: E402
 from safecl.runfolder import read_checkpoint, read_run_config  # noqa: E402
 
 STUDY = Path("results/paper/study")
