@@ -64,11 +64,17 @@ class StudyProgress:
         return text + f"; {self.run_hours:.1f} run-hours"
 
     def banner(self) -> str:
-        """Markdown: a warning that the study is unfinished (empty when it is complete)."""
+        """A warning that the study is unfinished (empty when it is complete), as the HTML of the
+        book's admonitions: a notebook's Markdown output is CommonMark, which passes HTML through
+        but knows no directives."""
         if self.complete:
             return ""
-        return (":::{warning}\n" f"**{self.title} is unfinished**: {self.line()}. What follows is "
-                "computed from the finished runs only, and may change as the others finish.\n:::")
+        from html import escape
+
+        return ('<div class="admonition warning"><p class="admonition-title">Unfinished study</p>'
+                f"<p><strong>{escape(self.title)} is unfinished</strong>: {escape(self.line())}. What "
+                "follows is computed from the finished runs only, and may change as the others "
+                "finish.</p></div>")
 
 
 def study_progress(study, profile: str, results: str | Path) -> StudyProgress:

@@ -91,3 +91,19 @@ def test_selection_and_stages_restrict_what_trains(tmp_path):
 def test_open_with_train_needs_a_runner(tmp_path):
     with pytest.raises(ValueError, match="needs a way to run"):
         TOY.open("smoke", tmp_path, train=True)
+
+
+def test_the_count_of_a_study_and_its_banner(tmp_path):
+    from safecl.studies.progress import study_progress
+
+    run, _ = _finish(tmp_path)
+    run(_first("smoke", tmp_path, seeds=(0,)))
+    count = study_progress(TOY, "smoke", tmp_path)
+    assert (count.total, count.finished, count.partial, count.missing) == (2, 1, 0, 1)
+    assert count.waiting == ("second",) and not count.complete
+    assert count.line() == ("1 of 2 runs finished (1 not started); the second stage waits for the "
+                            "study's choice; 0.0 run-hours")
+    assert 'class="admonition warning"' in count.banner() and "a toy study is unfinished" in count.banner()
+    TOY.train("smoke", tmp_path, run)
+    done = study_progress(TOY, "smoke", tmp_path)
+    assert done.complete and done.total == 4 and done.banner() == ""
