@@ -13,7 +13,7 @@ import math
 import multiprocessing
 import traceback
 import weakref
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import torch
 
@@ -24,6 +24,8 @@ from safecl.config import TrainConfig
 from safecl.fast.networks import StackedMLP, stacked_mlp_backward, stacked_mlp_forward, unflatten
 from safecl.fast.steps import (
     UNROLL,
+    AdamSettings,
+    AdamState,
     CompiledStep,
     FlatAdam,
     adam_update_,
@@ -33,50 +35,71 @@ from safecl.fast.steps import (
 )
 
 
-def critic_pair_gradients(
-    theta: torch.Tensor, obs: torch.Tensor, targets: torch.Tensor, shapes: tuple, l2: float,
-) -> tuple[list[torch.Tensor], torch.Tensor]:
-    """Both critics' losses and gradients on a minibatch, not yet clipped: (gradients, losses).
+class CriticSettings(NamedTuple):
+    """The constants of a critic pair's minibatch step (Python numbers and shapes: constants of a
+    compiled graph)."""
 
-    ``targets`` is ``(2, B)`` (reward then cost lambda-returns). Loss_j = mean((V_j - target_j)^2)
-    + l2 * sum of squared weights; its gradient by hand (:func:`stacked_mlp_backward`), one
-    tensor per layer with the two critics on the leading dimension.
+    shapes: tuple
+    """The pair's :class:`~safecl.fast.networks.StackedMLP` layout (k = 2)."""
+    l2: float
+    """``TrainConfig.critic_l2``: the weight of the squared weights in each critic's loss."""
+    max_grad_norm: float
+    """Each critic's gradient is clipped to this norm on its own."""
+    adam: AdamSettings
+
+
+def stacked_critic_gradients(
+    params: list[torch.Tensor], obs: torch.Tensor, targets: torch.Tensor, l2: float,
+) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """``k`` stacked critics' losses and gradients on a minibatch, not yet clipped: (gradients, losses).
+
+    ``params`` are the critics' layer blocks (:func:`stacked_mlp_forward`), ``targets`` is
+    ``(k, B)``, ``obs`` shared ``(B, in)`` or one per critic ``(k, B, in)``. Loss_j =
+    mean((V_j - target_j)^2) + l2 * sum of squared weights; its gradient by hand
+    (:func:`stacked_mlp_backward`): 2 (V_j - target_j) / B at the output, plus 2 l2 W on each
+    weight. One tensor per layer, the critics on its leading dimension; losses ``(k,)``.
     """
-    params = unflatten(theta, shapes)
     acts = stacked_mlp_forward(params, obs)
     err = acts[-1].squeeze(-1) - targets
     weights = params[0::2]
     losses = (err**2).mean(1) + l2 * torch.stack([(w**2).sum((1, 2)) for w in weights]).sum(0)
-    grads = stacked_mlp_backward(params, acts, (2.0 / obs.shape[0]) * err.unsqueeze(-1))
+    grads = stacked_mlp_backward(params, acts, (2.0 / targets.shape[-1]) * err.unsqueeze(-1))
     for j in range(0, len(grads), 2):
         grads[j] = grads[j] + (2.0 * l2) * params[j]
     return grads, losses
 
 
+def critic_pair_gradients(
+    theta: torch.Tensor, obs: torch.Tensor, targets: torch.Tensor, shapes: tuple, l2: float,
+) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """Both critics' losses and gradients on a minibatch, not yet clipped: (gradients, losses).
+
+    :func:`stacked_critic_gradients` of the flat pair ``theta`` laid out as ``shapes``;
+    ``targets`` is ``(2, B)`` (reward then cost lambda-returns).
+    """
+    return stacked_critic_gradients(unflatten(theta, shapes), obs, targets, l2)
+
+
 def critic_pair_update_(
-    theta: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor, obs: torch.Tensor,
-    targets: torch.Tensor, schedule: torch.Tensor, shapes: tuple, l2: float, max_norm: float,
-    betas: tuple[float, float], eps: float,
+    state: AdamState, obs: torch.Tensor, targets: torch.Tensor, schedule: torch.Tensor,
+    settings: CriticSettings,
 ) -> torch.Tensor:
-    """:meth:`safecl.agents.base.Agent.critic_step` on the flat critic pair: returns both losses, steps ``theta``.
+    """:meth:`safecl.agents.base.Agent.critic_step` on the flat critic pair: returns both losses, steps ``state``.
 
     :func:`critic_pair_gradients`, each critic clipped on its own norm, then Adam with
     ``schedule``, one row of :meth:`FlatAdam.schedule`.
     """
-    grads, losses = critic_pair_gradients(theta, obs, targets, shapes, l2)
-    grad = torch.cat([g.reshape(-1) for g in clip_grad_norms(grads, max_norm)])
-    adam_update_(theta, grad, exp_avg, exp_avg_sq, schedule[0], schedule[1], betas, eps)
+    grads, losses = critic_pair_gradients(state.theta, obs, targets, settings.shapes, settings.l2)
+    grad = torch.cat([g.reshape(-1) for g in clip_grad_norms(grads, settings.max_grad_norm)])
+    adam_update_(state, grad, schedule[0], schedule[1], settings.adam)
     return losses
 
 
 def critic_minibatch_update_(
-    mb: torch.Tensor, schedule: torch.Tensor, theta: torch.Tensor, exp_avg: torch.Tensor,
-    exp_avg_sq: torch.Tensor, shapes: tuple, l2: float, max_norm: float,
-    betas: tuple[float, float], eps: float,
+    mb: torch.Tensor, schedule: torch.Tensor, state: AdamState, settings: CriticSettings,
 ) -> torch.Tensor:
     """:func:`critic_pair_update_` on a packed minibatch: observation, reward and cost return."""
-    return critic_pair_update_(theta, exp_avg, exp_avg_sq, mb[:, :-2], mb[:, -2:].t(), schedule,
-                               shapes, l2, max_norm, betas, eps)
+    return critic_pair_update_(state, mb[:, :-2], mb[:, -2:].t(), schedule, settings)
 
 
 def critic_minibatch_updates_(mbs: torch.Tensor, schedules: torch.Tensor, *rest: Any) -> torch.Tensor:
@@ -104,9 +127,9 @@ class CriticPair:
         self.net = StackedMLP([obs_dim, *cfg.hidden_sizes, 1], k=2)
         slots = [(optimizers[net], p, index, net) for p, index, net in self.net.slots(nets)]
         self.adam = FlatAdam(self.net.layout, slots)
-        self.settings = (self.net.layout.shapes, cfg.critic_l2, cfg.max_grad_norm,
-                         self.adam.betas, self.adam.eps)
-        """The constant arguments of :func:`critic_minibatch_update_` after the state."""
+        self.settings = CriticSettings(self.net.layout.shapes, cfg.critic_l2, cfg.max_grad_norm,
+                                       self.adam.settings)
+        """The constants of :func:`critic_minibatch_update_`."""
         self.compiled = cfg.compute_backend == "compiled"
         self.unroll = UNROLL if self.compiled else 1
         self.steps = CompiledStep(critic_minibatch_updates_, self.compiled)
@@ -149,10 +172,9 @@ class CriticPair:
             self._process.run_passes(passes, minibatch_size)
             self._results += [None] * len(passes)
             return
-        state = (self.adam.theta, self.adam.exp_avg, self.adam.exp_avg_sq)
         for perm, schedule in passes:
             self._results.append(run_minibatches(self.steps, self._data[perm], minibatch_size,
-                                                 schedule, self.unroll, *state, *self.settings))
+                                                 schedule, self.unroll, self.adam.state, self.settings))
 
     def pass_sums(self) -> torch.Tensor:
         """Both losses summed over the steps of the oldest pass not yet collected (float64)."""
@@ -198,7 +220,7 @@ class CriticPair:
             self._process = None
 
 
-def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int,
+def _critic_process_main(conn: Any, settings: CriticSettings, compiled: bool, unroll: int,
                          warmup_shapes: Sequence[tuple[int, int, int]]) -> None:
     """The loop of :class:`CriticProcess`'s process: begin, passes, end, until close.
 
@@ -209,26 +231,26 @@ def _critic_process_main(conn: Any, settings: tuple, compiled: bool, unroll: int
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)  # this process only updates critics: see safecl.fast.base.subnormals_flushed
     steps = CompiledStep(critic_minibatch_updates_, compiled)
-    state: list[torch.Tensor] = []
+    state = AdamState(torch.zeros(0), torch.zeros(0), torch.zeros(0))
     data = torch.zeros(0)
     with torch.no_grad():
         if compiled:
-            size = sum(math.prod(shape) for shape in settings[0])
+            size = sum(math.prod(shape) for shape in settings.shapes)
             for shape in dict.fromkeys(warmup_shapes):
-                scratch = [torch.zeros(size) for _ in range(3)]
-                steps(torch.zeros(shape), torch.ones(shape[0], 2), *scratch, *settings)
+                scratch = AdamState(*(torch.zeros(size) for _ in range(3)))
+                steps(torch.zeros(shape), torch.ones(shape[0], 2), scratch, settings)
         try:
             while True:
                 message = conn.recv()
                 try:
                     if message[0] == "begin":
-                        state = [torch.from_numpy(a) for a in message[1]]
+                        state = AdamState(*(torch.from_numpy(a) for a in message[1]))
                         data = torch.from_numpy(message[2])
                     elif message[0] == "passes":
                         minibatch_size, passes = message[1:]
                         for perm, schedule in passes:
                             sums = run_minibatches(steps, data[torch.from_numpy(perm)], minibatch_size,
-                                                   torch.from_numpy(schedule), unroll, *state, *settings)
+                                                   torch.from_numpy(schedule), unroll, state, settings)
                             conn.send(("ok", sums.numpy()))
                     elif message[0] == "end":
                         conn.send(("ok", [t.numpy() for t in state]))
@@ -252,7 +274,7 @@ class CriticProcess:
     function as the one-process path, so the results are the same.
     """
 
-    def __init__(self, settings: tuple, compiled: bool, unroll: int,
+    def __init__(self, settings: CriticSettings, compiled: bool, unroll: int,
                  warmup_shapes: Sequence[tuple[int, int, int]]) -> None:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
@@ -275,8 +297,7 @@ class CriticProcess:
         return value
 
     def begin(self, adam: FlatAdam, data: torch.Tensor) -> None:
-        state = [adam.theta.numpy(), adam.exp_avg.numpy(), adam.exp_avg_sq.numpy()]
-        self._conn.send(("begin", state, data.numpy()))
+        self._conn.send(("begin", [flat.numpy() for flat in adam.state], data.numpy()))
 
     def run_passes(self, passes: Sequence[tuple[torch.Tensor, torch.Tensor]],
                    minibatch_size: int) -> None:
@@ -289,7 +310,7 @@ class CriticProcess:
 
     def end(self, adam: FlatAdam) -> None:
         self._conn.send(("end",))
-        for flat, value in zip((adam.theta, adam.exp_avg, adam.exp_avg_sq), self._reply()):
+        for flat, value in zip(adam.state, self._reply()):
             flat.copy_(torch.from_numpy(value))
 
     def close(self) -> None:

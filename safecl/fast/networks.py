@@ -48,15 +48,22 @@ def unflatten(flat: torch.Tensor, shapes: Sequence[tuple[int, ...]]) -> list[tor
     return views
 
 
-def stacked_mlp_forward(params: Sequence[torch.Tensor], x: torch.Tensor) -> list[torch.Tensor]:
-    """Forward of ``k`` stacked tanh MLPs (see :class:`StackedMLP`) on the shared input ``x``.
+def per_network(x: torch.Tensor, k: int) -> torch.Tensor:
+    """``x`` as ``(k, B, in)``: a shared input ``(B, in)`` expanded (no copy), a per-network one as it is."""
+    return x if x.dim() == 3 else x.expand(k, *x.shape)
 
-    ``params`` alternate weight blocks ``(k, out, in)`` and bias blocks ``(k, out)``. Returns the
-    input of every layer and the output: ``[x (B, in), h_1 (k, B, .), ..., out (k, B, .)]``.
+
+def stacked_mlp_forward(params: Sequence[torch.Tensor], x: torch.Tensor) -> list[torch.Tensor]:
+    """Forward of ``k`` stacked tanh MLPs (see :class:`StackedMLP`) on the input ``x``.
+
+    ``params`` alternate weight blocks ``(k, out, in)`` and bias blocks ``(k, out)``; ``x`` is
+    either one input ``(B, in)`` shared by the ``k`` networks (the two critics of one agent) or
+    one per network, ``(k, B, in)`` (the actors of ``k`` seeds, :mod:`safecl.fast.seeds`).
+    Returns the input of every layer and the output: ``[x, h_1 (k, B, .), ..., out (k, B, .)]``.
     """
     acts = [x]
     depth = len(params) // 2
-    h = x.expand(params[0].shape[0], *x.shape)
+    h = per_network(x, params[0].shape[0])
     for layer in range(depth):
         weight, bias = params[2 * layer], params[2 * layer + 1]
         h = torch.baddbmm(bias.unsqueeze(1), h, weight.transpose(1, 2))
@@ -94,7 +101,7 @@ def stacked_mlp_backward(
     grads: list[torch.Tensor] = []
     dz = d_out
     for layer in range(depth - 1, -1, -1):
-        inp = acts[layer] if layer > 0 else acts[0].expand(dz.shape[0], *acts[0].shape)
+        inp = acts[layer] if layer > 0 else per_network(acts[0], dz.shape[0])
         if per_sample_squares:
             sq = dz * dz
             if sample_weights is not None:
@@ -123,7 +130,7 @@ def stacked_mlp_jvp(
     d_h: torch.Tensor | None = None
     for layer in range(depth):
         weight, d_weight, d_bias = params[2 * layer], tangents[2 * layer], tangents[2 * layer + 1]
-        inp = acts[layer] if layer > 0 else acts[0].expand(weight.shape[0], *acts[0].shape)
+        inp = acts[layer] if layer > 0 else per_network(acts[0], weight.shape[0])
         dz = torch.baddbmm(d_bias.unsqueeze(1), inp, d_weight.transpose(1, 2))
         if d_h is not None:
             dz = torch.baddbmm(dz, d_h, weight.transpose(1, 2))

@@ -11,13 +11,33 @@ from __future__ import annotations
 
 import warnings
 from types import MappingProxyType
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 import torch
 from torch import nn
 
 from safecl.fast.networks import FlatLayout
+
+
+class AdamState(NamedTuple):
+    """A flat group's Adam state: parameters, first and second moments, one flat vector each.
+
+    The minibatch steps update all three in place. The same structure holds a batch of seeds'
+    states, each field then ``(S, P)`` (:mod:`safecl.fast.seeds`).
+    """
+
+    theta: torch.Tensor
+    exp_avg: torch.Tensor
+    exp_avg_sq: torch.Tensor
+
+
+class AdamSettings(NamedTuple):
+    """An Adam group's constants: (beta1, beta2) and eps (Python numbers, constants of a compiled
+    graph)."""
+
+    betas: tuple[float, float]
+    eps: float
 
 
 class FlatAdam:
@@ -43,7 +63,13 @@ class FlatAdam:
         settings = {(tuple(g["betas"]), g["eps"]) for g in groups}
         if len(settings) != 1 or any(g["weight_decay"] or g["amsgrad"] or g["maximize"] for g in groups):
             raise ValueError("the fast backend supports plain Adam with one (betas, eps) per group only")
-        (self.betas, self.eps), = settings
+        (betas, eps), = settings
+        self.settings = AdamSettings(betas, eps)
+
+    @property
+    def state(self) -> AdamState:
+        """The flat vectors the minibatch steps update in place."""
+        return AdamState(self.theta, self.exp_avg, self.exp_avg_sq)
 
     def _slot_views(self, flat: torch.Tensor) -> list[torch.Tensor]:
         views = self.layout.views(flat)
@@ -103,23 +129,27 @@ class FlatAdam:
         (lr / (1 - beta1^t) and (1 - beta2^t)^0.5), then used as float32 tensor operands, as
         Adam's Python scalars are.
         """
-        beta1, beta2 = self.betas
+        beta1, beta2 = self.settings.betas
         t = np.arange(self.step + 1, self.step + count + 1, dtype=np.float64)
         rows = np.stack([-(lr / (1 - beta1**t)), (1 - beta2**t) ** 0.5], 1)
         return torch.from_numpy(rows.astype(np.float32))
 
 
 def adam_update_(
-    theta: torch.Tensor, grad: torch.Tensor, exp_avg: torch.Tensor, exp_avg_sq: torch.Tensor,
-    neg_step_size: torch.Tensor, bias_correction2_sqrt: torch.Tensor, betas: tuple[float, float],
-    eps: float,
+    state: AdamState, grad: torch.Tensor, neg_step_size: torch.Tensor,
+    bias_correction2_sqrt: torch.Tensor, settings: AdamSettings,
 ) -> None:
-    """One Adam step on flat vectors, the operations of ``torch.optim.Adam`` (single-tensor form)."""
-    beta1, beta2 = betas
-    exp_avg.lerp_(grad, 1 - beta1)
-    exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-    denom = (exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(eps)
-    theta.add_(neg_step_size * exp_avg / denom)
+    """One Adam step of ``state`` in place, the operations of ``torch.optim.Adam`` (single-tensor form).
+
+    m <- beta1 m + (1 - beta1) g,  v <- beta2 v + (1 - beta2) g^2,
+    theta <- theta - (lr / (1 - beta1^t)) m / (sqrt(v) / sqrt(1 - beta2^t) + eps),
+    the step's two scalars from :meth:`FlatAdam.schedule`.
+    """
+    beta1, beta2 = settings.betas
+    state.exp_avg.lerp_(grad, 1 - beta1)
+    state.exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+    denom = (state.exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(settings.eps)
+    state.theta.add_(neg_step_size * state.exp_avg / denom)
 
 
 def clip_grad_norms(grads: Sequence[torch.Tensor], max_norm: float) -> list[torch.Tensor]:
