@@ -19,6 +19,8 @@ module                       what
 :mod:`.steps`                Adam and gradient clipping on flat vectors, ``torch.compile``
 :mod:`.networks`             stacked MLPs with a hand-written backward, the fused acting forward
 :mod:`.ewc`                  the EWC Fisher by layers
+:mod:`.seeds`                the PPO family's minibatch steps for S seeds in one call, stacked
+                             on a seed axis (:class:`~.seeds.SeedBatch`; not yet in training)
 ============================ ================================================================
 
 ``compute_backend="fast"`` runs the minibatch steps eagerly, ``"compiled"`` through

@@ -35,10 +35,11 @@ from safecl.fast.steps import AdamState
 
 SEEDS = (0, 1, 2)
 ROBOTS = {"halfcheetah": (17, 6), "ant": (27, 8)}
-ADVANTAGE_SCALES = (0.3, 1.0, 3.0)
-"""Each seed's advantages at a different scale, so that the seeds' KL early stops fire at
-different passes (with the defaults of :func:`_config`: after passes 1, 2 and never in 8 at
-HalfCheetah's sizes)."""
+SEED_BATCHES = ((0.3, 0.0), (1.0, 0.1), (3.0, 0.3))
+"""Each seed's (advantage scale, tilt) for :func:`_batch`: different, so that the seeds' KL
+grows at different rates and their early stops fire at different passes. Each test's
+``target_kl`` lies at least 5% away from every KL its seeds measure after a pass, so that
+float rounding cannot move a stop."""
 TOL = 1e-5
 PROGRESS = UpdateProgress(3, 10)
 """An epoch after the first: the annealed actor learning rate is not the initial one."""
@@ -50,15 +51,21 @@ def _config(algo, backend="fast", **overrides):
     return profile_config("smoke", **{**values, **overrides})
 
 
-def _batch(agent, obs_dim, seed, scale, n=2000):
-    """A batch drawn from ``agent``'s policy; advantages (reward and cost) scaled by ``scale``."""
+def _batch(agent, obs_dim, seed, scale=1.0, tilt=0.0, n=2000):
+    """A batch drawn from ``agent``'s policy, advantages (reward and cost) scaled by ``scale``.
+
+    The behaviour log-probabilities are the policy's plus noise plus ``tilt`` times the
+    (unscaled) reward advantage: the more tilted against the advantage the starting ratios, the
+    faster PPO's steps move the policy. (Adam's steps do not grow with the advantage's scale,
+    but the scale sets the surrogate's weight against the EWC penalty's.)
+    """
     g = torch.Generator().manual_seed(seed)
     obs = torch.randn(n, obs_dim, generator=g)
     act, logp, _, _ = agent.model.step(obs, g)
     noise, adv_r, adv_c, ret_r, ret_c = (torch.randn(n, generator=g) for _ in range(5))
     step_cost = (torch.rand(n, generator=g) < 0.3).float()
-    return RolloutBatch(obs, act, logp + 0.05 * noise, scale * adv_r, scale * adv_c, ret_r, ret_c,
-                        mean_episode_cost=30.0, cost=step_cost)
+    return RolloutBatch(obs, act, logp + 0.05 * noise + tilt * adv_r, scale * adv_r, scale * adv_c,
+                        ret_r, ret_c, mean_episode_cost=30.0, cost=step_cost)
 
 
 def _agents(cfg, robot):
@@ -67,7 +74,7 @@ def _agents(cfg, robot):
     agents = [make_agent(cfg.replace(seed=seed), obs_dim, act_dim) for seed in SEEDS]
     for seed, agent in zip(SEEDS, agents):
         if agent.ewc is not None:
-            batch = _batch(agent, obs_dim, 100 + seed, 1.0, n=500)
+            batch = _batch(agent, obs_dim, 100 + seed, n=500)
             agent.on_task_end("nominal", batch)
             with torch.no_grad():
                 for p in agent.model.actor.parameters():
@@ -91,8 +98,8 @@ def _alone_and_together(algo, robot, backend="fast", **overrides):
     cfg = _config(algo, **overrides)
     alone, together = _agents(cfg, robot), _agents(cfg.replace(compute_backend=backend), robot)
     obs_dim = ROBOTS[robot][0]
-    batches = [_batch(agent, obs_dim, 10 + seed, scale)
-               for seed, agent, scale in zip(SEEDS, alone, ADVANTAGE_SCALES)]
+    batches = [_batch(agent, obs_dim, 10 + seed, *shape)
+               for seed, agent, shape in zip(SEEDS, alone, SEED_BATCHES)]
     results_alone = [agent.minibatch_passes(batch, _advantage(agent, batch), PROGRESS)
                      for agent, batch in zip(alone, batches)]
     seed_batch = SeedBatch(together)
@@ -119,23 +126,29 @@ def _assert_same_updates(results_alone, results_together, alone, together):
 
 def test_each_seed_of_a_batch_of_three_takes_the_update_it_takes_alone():
     """PPO+EWC with frozen anchors (a two-task memory) at HalfCheetah's sizes, the seeds' KL
-    stopping after different passes: the stopped seeds wait while the others go on."""
-    results_alone, results_together, alone, together = _alone_and_together("ppo-ewc", "halfcheetah")
+    stopping after different passes: the stopped seeds wait while the others go on, and the
+    last runs every pass."""
+    results_alone, results_together, alone, together = _alone_and_together(
+        "ppo-ewc", "halfcheetah", update_iters=3, target_kl=0.03)
     _assert_same_updates(results_alone, results_together, alone, together)
     passes = [result[2] for result in results_alone]
-    assert len(set(passes)) == 3 and max(passes) == 8  # three different stops, one never
+    assert len(set(passes)) == 3 and max(passes) == 3  # three different stops, one at the end
     assert all(result[0]["ewc"] > 0 for result in results_together)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("algo, robot, overrides", [
-    ("ppo", "halfcheetah", {}), ("ppo", "ant", {}), ("ppo-ewc", "ant", {}),
-    ("safe-ewc", "halfcheetah", {}), ("safe-ewc", "ant", {}),
-    ("ppo-lag", "halfcheetah", {}), ("ppo-lag", "ant", {}),
-    ("ppo-lag-ewc", "halfcheetah", {"grad_clip": "joint", "max_grad_norm": 0.5}),
-    ("ppo-ewc", "halfcheetah", {"ewc_anchor": "live"}),
+    ("ppo", "halfcheetah", {"target_kl": 0.017}), ("ppo", "ant", {"target_kl": 0.02}),
+    ("ppo-ewc", "ant", {"target_kl": 0.035}),
+    ("safe-ewc", "halfcheetah", {"target_kl": 0.03}), ("safe-ewc", "ant", {"target_kl": 0.035}),
+    ("ppo-lag", "halfcheetah", {"target_kl": 0.017}), ("ppo-lag", "ant", {"target_kl": 0.02}),
+    ("ppo-lag-ewc", "halfcheetah", {"target_kl": 0.03, "grad_clip": "joint", "max_grad_norm": 0.5}),
+    ("ppo-ewc", "halfcheetah", {"target_kl": 0.017, "ewc_anchor": "live"}),
 ])
 def test_seed_batches_of_the_ppo_family_take_each_seeds_own_update(algo, robot, overrides):
+    """PPO, PPO+EWC, Safe EWC, PPO-Lagrangian (and with EWC, clipped jointly), at both robots'
+    sizes; live anchors (an EWC penalty without gradient) too. The seeds stop at different
+    passes (8 at most)."""
     results_alone, results_together, alone, together = _alone_and_together(algo, robot, **overrides)
     _assert_same_updates(results_alone, results_together, alone, together)
     assert len({result[2] for result in results_alone}) > 1  # the mask is used
@@ -144,10 +157,11 @@ def test_seed_batches_of_the_ppo_family_take_each_seeds_own_update(algo, robot, 
 @pytest.mark.slow
 def test_a_compiled_seed_batch_takes_each_seeds_own_update():
     """The compiled seed step (four minibatches per call, one graph whatever the mask) against
-    the single-seed eager path; compiled kernels round differently, within the same tolerance."""
+    the single-seed eager path; compiled kernels round differently, within the same tolerance.
+    A fallback to eager would warn, which :func:`_alone_and_together` turns into an error."""
     results_alone, results_together, alone, together = _alone_and_together(
-        "safe-ewc", "halfcheetah", backend="compiled")
-    assert SeedBatch(together).steps.compiled is not None
+        "safe-ewc", "halfcheetah", backend="compiled", update_iters=3, target_kl=0.03)
+    assert all(agent.compiled for agent in together)
     _assert_same_updates(results_alone, results_together, alone, together)
 
 
@@ -161,7 +175,7 @@ def _stacked_step_inputs(joint=False):
     for seed, agent in zip(SEEDS, agents):
         agent.flat_actor.adam.load()
         agent.critic_pair.adam.load()
-        batch = _batch(agent, 17, 10 + seed, ADVANTAGE_SCALES[seed], n=64)
+        batch = _batch(agent, 17, 10 + seed, *SEED_BATCHES[seed], n=64)
         mbs.append(pack_minibatch_columns(batch, batch.adv_r))
         schedules.append(torch.cat([agent.flat_actor.adam.schedule(1e-3 * (seed + 1), 1),
                                     agent.critic_pair.adam.schedule(1e-3, 1)], 1)[0])
@@ -228,6 +242,6 @@ def test_a_seed_batch_takes_fast_agents_that_differ_in_their_seed_only():
     finally:
         remote.close()
     batch = SeedBatch(fast[:2])
-    batches = [_batch(agent, 17, seed, 1.0, n=n) for agent, seed, n in zip(fast, SEEDS, (300, 200))]
+    batches = [_batch(agent, 17, seed, n=n) for agent, seed, n in zip(fast, SEEDS, (300, 200))]
     with pytest.raises(ValueError, match="same number of rows"):
         batch.minibatch_passes(batches, [b.adv_r for b in batches], PROGRESS)
