@@ -70,3 +70,37 @@ def test_the_table_of_contents_lists_every_chapter_the_book_executes():
             assert name in generated, f"{name} is in _toc.yml but no notebook job writes it"
         else:
             assert (project_root() / f"{name}.md").exists(), f"{name} is in _toc.yml but missing"
+
+
+@pytest.mark.slow  # starts a Jupyter kernel
+def test_a_new_chapter_is_a_notebook_and_one_entry_that_the_book_executes(tmp_path, monkeypatch):
+    """The README's chapter recipe on a toy: a notebook whose tagged first cell assigns its
+    parameters and whose runs come from one registry call, and one ``Chapter`` entry naming the
+    study it reads; the book executes it with the parameters it declares, and not again while its
+    inputs are unchanged. (The toy skips ``chapters.check``, which runs in the kernel and so needs
+    the entry in ``safecl/book/chapters.py`` itself.)"""
+    from safecl.book import build
+
+    notebook = nbformat.v4.new_notebook(metadata={"kernelspec": {"name": "python3", "language": "python",
+                                                                 "display_name": "Python 3"}})
+    notebook.cells = [
+        nbformat.v4.new_code_cell('profile = "smoke"\nresults_dir = None', metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell('from safecl import studies\n'
+                                  'opened = studies.open_study("paper", profile, results_dir)\n'
+                                  'print(f"{len(opened.specs)} runs of the {opened.study.name} study in {results_dir}")'),
+    ]
+    (tmp_path / "notebooks").mkdir()
+    nbformat.write(notebook, tmp_path / "notebooks" / "toy.ipynb")
+    toy = CH.Chapter("toy", (PA.PROFILE, PA.RESULTS_DIR),
+                     lambda profile: (CH.NotebookJob("toy", "toy", {}, ("paper",)),))
+    monkeypatch.setattr(CH, "CHAPTERS", {"toy": toy})
+    results = tmp_path / "results" / "smoke"
+    assert CH.book_studies("smoke") == ("paper",)
+    assert build.execute_notebooks("smoke", results, None, tmp_path, log=lambda _: None) == ["toy"]
+    executed = nbformat.read(tmp_path / "book" / "generated" / "toy.ipynb", as_version=4)
+    printed = "".join(o.get("text", "") for c in executed.cells for o in c.get("outputs", []))
+    from safecl.studies import get_study
+
+    expected = len(get_study("paper").runs("smoke", results))
+    assert f"{expected} runs of the paper study in ../results/smoke" in printed
+    assert build.execute_notebooks("smoke", results, None, tmp_path, log=lambda _: None) == []
