@@ -118,8 +118,11 @@ def _run_grid(args: argparse.Namespace) -> None:
         if study.rule is not None:
             print(_choice_note(study, args.profile, results))
         return
-    print(f"study {study.name!r}, profile {args.profile!r}, in {results} ({args.backend} backend, "
-          f"{max_parallel} at once, {processes} process{'es' if processes > 1 else ''} each)")
+    total = sum(len(study.runs(args.profile, results, stages, **_with(selection, sweep_key, value)))
+                for _, value in sweep)
+    print(f"{total} runs of the {study.name} study, profile {args.profile!r}, in {results} "
+          f"({args.backend} backend, {max_parallel} at once, {processes} "
+          f"process{'es' if processes > 1 else ''} each)")
     if study.rule is not None:
         print(_choice_note(study, args.profile, results))
 
@@ -127,7 +130,6 @@ def _run_grid(args: argparse.Namespace) -> None:
     for text, value in sweep:
         def run(specs, text=text):
             named = _named(specs, sweep_key, text)
-            print(f"{len(named)} runs")
             return run_grid(named, results, backend=args.backend, max_parallel=max_parallel,
                             address=args.address, report_every=args.report_every)
         outcomes += study.train(args.profile, results, run, stages,

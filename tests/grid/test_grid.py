@@ -218,7 +218,7 @@ def test_ctrl_c_while_workers_start_stops_cleanly(tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     first = proc.stdout.readline()
-    assert "runs of profile" in first
+    assert "runs of the paper study, profile" in first
     time.sleep(0.3)  # the workers' interpreters are starting
     os.killpg(proc.pid, signal.SIGINT)
     out, _ = proc.communicate(timeout=180)
