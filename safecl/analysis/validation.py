@@ -195,6 +195,24 @@ def gap_table(ours: Sequence[M.Run], theirs: Sequence[M.Run], quantity: str = "r
     return pd.DataFrame(rows)
 
 
+def gap_display(table: pd.DataFrame) -> pd.DataFrame:
+    """:func:`gap_table` as a chapter shows it: each side's mean ± std (seeds), the difference with
+    its 95% interval, Welch's t (df), and whether the interval excludes 0."""
+    def side(mean, std, n):
+        return f"{mean:.0f} ± {std:.0f} ({int(n)})"
+
+    return pd.DataFrame({
+        "epoch": table["epoch"].astype(int),
+        "ours, mean ± std (seeds)": [side(*r) for r in table[["ours", "ours std", "seeds"]].to_numpy()],
+        "authors, mean ± std (seeds)": [side(*r) for r in
+                                        table[["authors", "authors std", "authors seeds"]].to_numpy()],
+        "difference [95% interval]": [f"{d:+.0f} [{lo:.0f}, {hi:.0f}]" for d, lo, hi in
+                                      table[["difference", "ci_low", "ci_high"]].to_numpy()],
+        "Welch t (df)": [f"{t:.2f} ({df:.1f})" for t, df in table[["welch t", "welch df"]].to_numpy()],
+        "beyond chance": ["yes" if b else "no" for b in table["beyond_chance"]],
+    })
+
+
 def gap_is_real(table: pd.DataFrame) -> bool:
     """The rule, fixed before seeds 5-14 ran: the gap is real when the interval of the difference
     excludes 0 at most of the checked epochs (more than half of them)."""

@@ -108,7 +108,7 @@ class Table:
                        f"{e(g)}</th>")
             tr += f'<td style="text-align:left">{e(lab)}</td>'
             for c, bb in zip(cells, b):
-                c = e(c)
+                c = e(c).replace(" ± ", " ±&nbsp;")  # a narrow cell breaks before "±", not after
                 tr += f'<td style="text-align:right">{"<strong>" + c + "</strong>" if bb else c}</td>'
             out.append(tr + "</tr>")
         out.append("</tbody></table>")

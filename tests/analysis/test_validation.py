@@ -135,3 +135,6 @@ def test_gap_table_tells_a_real_gap_from_chance():
     assert not overlapping["beyond_chance"].any() and not V.gap_is_real(overlapping)
     assert not V.gap_is_real(V.gap_table(runs([1]), runs([2, 3])))  # too few seeds: no rows
     assert V.gap_table(runs([100, 110]), runs([200, 210, 190, 205, 195])).empty  # fewer than 3
+    shown = V.gap_display(apart).iloc[0]
+    assert shown["ours, mean ± std (seeds)"] == "100 ± 8 (5)" and shown["beyond chance"] == "yes"
+    assert shown["Welch t (df)"] == "-20.00 (8.0)" and shown["difference [95% interval]"].startswith("-100 [")

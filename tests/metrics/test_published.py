@@ -68,7 +68,7 @@ def test_paper_tables_render(published):
     assert r"\toprule" in tex and r"\midrule" in tex and r"\bottomrule" in tex
     assert r"\textbf{17.4 $\pm$ 19.9}" in tex and r"Forget \% $\downarrow$" in tex
     page = table.to_html()
-    assert page.startswith("<table") and "<strong>17.4 ± 19.9</strong>" in page
+    assert page.startswith("<table") and "<strong>17.4 ±&nbsp;19.9</strong>" in page
     assert 'rowspan="3"' in page
     assert table._repr_html_() == page
     cmp = M.comparison_table(published, "halfcheetah")
