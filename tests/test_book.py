@@ -258,7 +258,8 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
 
 # Run in the page: what a reader would see wrong. Each "Figure" caption needs an image or a video
 # in its cell or the cell before; nothing may reach past the right edge of the content column,
-# except inside an element that scrolls sideways on its own and itself fits.
+# and nothing but code or a formula may need a sideways scroll bar (a table behind one hides its
+# last columns).
 PAGE_CHECKS = """
 const article = document.querySelector('article.bd-article') || document.querySelector('main');
 if (!article) return [[], [], ''];  // a redirect page (index.html)
@@ -279,6 +280,12 @@ for (const el of article.querySelectorAll('*')) {
   let p = el.parentElement, inside = false;
   while (p && p !== article) { if (scrolls(p)) { inside = true; break; } p = p.parentElement; }
   if (!inside) wide.push(el.tagName + '.' + el.className + ' ' + Math.round(box.right - right) + 'px');
+}
+// A box that scrolls sideways fits only when its content does: a table behind a scroll bar hides columns.
+for (const el of article.querySelectorAll('*')) {
+  if (!scrolls(el) || el.closest('mjx-container') || el.closest('.highlight') || el.closest('pre')) continue;  // code and formulas may scroll
+  const over = el.scrollWidth - el.clientWidth;
+  if (over > 2) wide.push(el.tagName + '.' + el.className + ' scrolls ' + over + 'px: ' + el.innerText.slice(0, 60).replace(/\s+/g, ' '));
 }
 return [uncaptioned, wide.slice(0, 5), article.innerText.slice(0, 1500)];
 """

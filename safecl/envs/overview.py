@@ -58,11 +58,10 @@ def task_table(fault_model: str = "paper"):
                 {
                     "robot": spec.name,
                     "task": task,
-                    "gymnasium base": spec.base_label,
-                    "observation": int(obs.shape[0]),
-                    "action": int(env.action_space.shape[0]),
-                    "velocity": "forward x" if spec.velocity_kind == "x" else "planar speed",
-                    "threshold": spec.velocity_threshold,
+                    "base": spec.base_label,
+                    "obs / act": f"{int(obs.shape[0])} / {int(env.action_space.shape[0])}",
+                    "speed limit": f"{spec.velocity_threshold:g} "
+                                   + ("(forward x)" if spec.velocity_kind == "x" else "(planar)"),
                     "episode steps": spec.max_episode_steps,
                     "model edits": describe_edits(edits),
                 }

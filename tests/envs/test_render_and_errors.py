@@ -105,8 +105,8 @@ def test_overview_tables_and_figure():
 
     table = task_table("clean")
     assert len(table) == 6
-    assert table.loc[("ant", "back"), "observation"] == 27
-    assert table.loc[("halfcheetah", "front"), "action"] == 6
+    assert table.loc[("ant", "back"), "obs / act"] == "27 / 8"
+    assert table.loc[("halfcheetah", "front"), "speed limit"].endswith("(forward x)")
     assert table.loc[("halfcheetah", "nominal"), "model edits"] == "none"
     assert "bodies of these geoms and their descendants" in table.loc[("ant", "front"), "model edits"]
     contacts = lost_leg_contacts(steps=100, seed=0)
