@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import time
@@ -171,6 +172,12 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
 def build_html(root: Path) -> Path:
     """``jupyter-book build`` with warnings as errors; returns the path of ``index.html``."""
     (root / "book" / "generated" / "media").mkdir(parents=True, exist_ok=True)  # html_extra_path
+    # A page that glues values from the executed notebooks is read again on every build: Sphinx
+    # rebuilds only the pages whose own file changed, which would leave it showing the numbers
+    # (and linking the images) of an earlier execution.
+    for page in sorted((root / "book").glob("*.md")):
+        if "{glue}" in page.read_text():
+            os.utime(page)
     exe = Path(sys.executable).with_name("jupyter-book")
     cmd = [str(exe), "build", str(root), "-W", "-q"]
     result = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
