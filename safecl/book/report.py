@@ -154,8 +154,14 @@ def per_seed_metrics(runs_by_label: Mapping[str, Sequence[M.Run]],
 
 def download(frame: pd.DataFrame, name: str, what: str) -> str:
     """Write ``frame`` as ``<name>.csv`` among the book's downloads; a Markdown link to it from a
-    chapter page (``book/generated/<page>.html``)."""
-    folder = project_root() / "book" / "generated" / "media" / DOWNLOADS
+    chapter page (``book/generated/<page>.html``).
+
+    The book is the one whose ``notebooks/`` the chapter runs in (the book executes every notebook
+    there), else the repository of this package: a copy of the repository built with another
+    checkout's installed package still gets its own downloads."""
+    here = Path.cwd().parent
+    book = here if (here / "_config.yml").exists() and (here / "notebooks").is_dir() else project_root()
+    folder = book / "book" / "generated" / "media" / DOWNLOADS
     folder.mkdir(parents=True, exist_ok=True)
     frame.to_csv(folder / f"{name}.csv", index=False)
     return f"[{what} (CSV, {len(frame):,} rows)](../../{DOWNLOADS}/{name}.csv)"
