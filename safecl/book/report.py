@@ -18,7 +18,8 @@ from safecl.algorithms import uses_ewc
 from safecl.config import TrainConfig
 from safecl.grid.specs import RunSpec
 from safecl.paths import project_root
-from safecl.runfolder import RunFolder, SafeclError
+from safecl.runfolder import RunFolder
+from safecl.studies.progress import logged_seconds
 
 
 def default_results_dir(profile: str) -> Path:
@@ -254,14 +255,6 @@ def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
     rate = steps / step_through(env, random_actions(env, steps, seed))
     env.close()
     return rate
-
-
-def logged_seconds(run_dir: str | Path) -> float:
-    """The wall seconds a run's epochs took, the sum of its log's ``Time/Total`` (0 if none)."""
-    try:
-        return float(RunFolder(run_dir).progress([C.TIME_TOTAL])[C.TIME_TOTAL].sum())
-    except (SafeclError, OSError):
-        return 0.0
 
 
 def run_times(results: str | Path, group: str = "study") -> pd.DataFrame:

@@ -50,6 +50,12 @@ class RunSpec:
         return Path(results) / self.group / c.robot / c.algo / f"seed{c.seed}-{self.hash}"
 
 
+def unique_specs(groups) -> list[RunSpec]:
+    """The specs of ``groups`` (lists of specs) in order, each run (config hash) once, at its
+    first place."""
+    return list({spec.hash: spec for specs in groups for spec in specs}.values())
+
+
 def parse_seeds(text: str) -> tuple[int, ...]:
     """``"0-4"`` -> (0, 1, 2, 3, 4); ``"0,2"`` -> (0, 2)."""
     seeds: list[int] = []

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from safecl.grid.specs import RunSpec
+from safecl.grid.specs import RunSpec, unique_specs
 from safecl.studies.choices import Choice, make_choice, read_choice, write_choice
 
 StageRuns = Callable[..., list[RunSpec]]
@@ -97,14 +97,7 @@ class Study:
              **selection) -> list[RunSpec]:
         """Every run of the study's stages, each once (a run two stages share is listed at the
         first), in the order they train."""
-        seen: set[str] = set()
-        out = []
-        for specs in self.stage_runs(profile, results, stages, **selection).values():
-            for spec in specs:
-                if spec.hash not in seen:
-                    seen.add(spec.hash)
-                    out.append(spec)
-        return out
+        return unique_specs(self.stage_runs(profile, results, stages, **selection).values())
 
     # --- the choice -----------------------------------------------------------------------
 
@@ -203,9 +196,7 @@ class StudyRuns:
     @property
     def specs(self) -> list[RunSpec]:
         """Every run of every stage, each once, in stage order."""
-        seen: set[str] = set()
-        return [s for specs in self.stages.values() for s in specs
-                if not (s.hash in seen or seen.add(s.hash))]
+        return unique_specs(self.stages.values())
 
     def progress(self):
         """How far the study is (:func:`safecl.studies.progress.study_progress`): the count

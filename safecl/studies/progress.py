@@ -15,6 +15,7 @@ from pathlib import Path
 
 from safecl import columns as C
 from safecl.runfolder import CorruptFileError, RunFolder
+from safecl.grid.specs import unique_specs
 
 
 def logged_seconds(folder: Path, counted: frozenset[str] = frozenset()) -> float:
@@ -84,7 +85,7 @@ def study_progress(study, profile: str, results: str | Path) -> StudyProgress:
 
     results = Path(results)
     stages = study.stage_runs(profile, results)
-    specs = list({spec.hash: spec for runs in stages.values() for spec in runs}.values())
+    specs = unique_specs(stages.values())
     counted = frozenset(spec.hash for spec in specs)
     states = [run_status(spec.folder(results))["state"] for spec in specs]
     seconds = sum(logged_seconds(spec.folder(results), counted) for spec in specs)
