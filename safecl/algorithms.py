@@ -47,6 +47,10 @@ class Algorithm:
         replays: whether it mixes transitions of past epochs, kept in a reservoir, into its
             minibatches (the follow-up's experience-replay PPO; reads ``replay_capacity`` and
             ``replay_share``).
+        seed_batched: whether runs of it that differ only in seed can train in one process,
+            their updates as one call (:mod:`safecl.training.seed_batch`): its fast variant is
+            :class:`~safecl.fast.ppo.FastPPO` or a subclass, whose passes
+            :class:`~safecl.fast.seeds.SeedBatch` runs for many seeds.
     """
 
     name: str
@@ -60,6 +64,7 @@ class Algorithm:
     paper_row: int | None = None
     extra_agent: bool = False
     replays: bool = False
+    seed_batched: bool = False
 
     @property
     def has_fast_variant(self) -> bool:
@@ -82,14 +87,15 @@ _CPO, _FAST_CPO = "safecl.agents.cpo:CPO", "safecl.fast.cpo:FastCPO"
 
 # Colours: seaborn's colour-blind-safe "colorblind" palette, one hue per algorithm.
 _STUDY: tuple[Algorithm, ...] = (
-    Algorithm("ppo", "PPO", "#d55e00", _PPO, _FAST_PPO),
-    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True, paper_row=1),
+    Algorithm("ppo", "PPO", "#d55e00", _PPO, _FAST_PPO, seed_batched=True),
+    Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True, paper_row=1,
+              seed_batched=True),
     Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC",
-              "safecl.fast.ppo:FastSafeEWC", uses_ewc=True, paper_row=2),
+              "safecl.fast.ppo:FastSafeEWC", uses_ewc=True, paper_row=2, seed_batched=True),
     Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, _FAST_LAG, constrained=True,
-              extra_agent=True),
+              extra_agent=True, seed_batched=True),
     Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#ca9161", _LAG, _FAST_LAG, uses_ewc=True,
-              constrained=True, extra_agent=True),
+              constrained=True, extra_agent=True, seed_batched=True),
     Algorithm("cpo", "CPO", "#0173b2", _CPO, _FAST_CPO, trust_region=True, constrained=True,
               paper_row=0),
     Algorithm("cpo-ewc", "CPO+EWC", "#56b4e9", _CPO, _FAST_CPO, uses_ewc=True, trust_region=True,
@@ -97,7 +103,7 @@ _STUDY: tuple[Algorithm, ...] = (
     Algorithm("trpo", "TRPO", "#949494", "safecl.agents.cpo:TRPO", "safecl.fast.cpo:FastTRPO",
               trust_region=True),
     Algorithm("cppo-pid", "CPPO-PID", "#ece133", "safecl.agents.cppo_pid:CPPOPID",
-              "safecl.fast.ppo:FastCPPOPID", constrained=True),
+              "safecl.fast.ppo:FastCPPOPID", constrained=True, seed_batched=True),
     Algorithm("replay-ppo", "Replay PPO", "#fbafe4", "safecl.agents.replay_ppo:ReplayPPO",
               replays=True),
 )

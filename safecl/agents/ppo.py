@@ -50,11 +50,25 @@ class PPO(Agent):
         return self.cfg.actor_lr * (1.0 - progress.epoch / progress.total_epochs)
 
     def update(self, batch: RolloutBatch, progress: UpdateProgress) -> dict[str, float]:
+        advantage, logs = self.begin_update(batch, progress)
+        return self.end_update(self.minibatch_passes(batch, advantage, progress), logs, progress)
+
+    def begin_update(self, batch: RolloutBatch,
+                     progress: UpdateProgress) -> tuple[torch.Tensor, dict[str, float]]:
+        """An update's first half: the epoch's actor learning rate, then the advantage the passes
+        maximise (:meth:`policy_advantage`); returns it with the values to log. Split from
+        :meth:`update` so that a batch of seeds (:class:`safecl.fast.seeds.SeedBatch`) runs
+        every seed's passes in one call between the two halves."""
         lr = self.actor_learning_rate(progress)
         for group in self.actor_opt.param_groups:
             group["lr"] = lr
         advantage, logs = self.policy_advantage(batch)
-        sums, steps, passes, kl = self.minibatch_passes(batch, advantage, progress)
+        return advantage, {C.LR: lr, **logs}
+
+    def end_update(self, passes: tuple[dict[str, float], int, int, float], logs: dict[str, float],
+                   progress: UpdateProgress) -> dict[str, float]:
+        """An update's second half: the log row of the passes' results (mean losses per step)."""
+        sums, steps, passes_run, kl = passes
         if not all(map(lambda v: v == v and abs(v) != float("inf"), sums.values())):
             raise FloatingPointError(f"non-finite loss at epoch {progress.epoch}: {sums}")
         return {
@@ -63,10 +77,10 @@ class PPO(Agent):
             C.LOSS_REWARD_CRITIC: sums["reward_critic"] / steps,
             C.LOSS_COST_CRITIC: sums["cost_critic"] / steps,
             C.KL: kl,
-            C.STOP_ITER: float(passes),
-            C.LR: lr,
+            C.STOP_ITER: float(passes_run),
+            C.LR: logs[C.LR],
             C.POLICY_STD: self.model.actor.log_std.exp().mean().item(),
-            **logs,
+            **{k: v for k, v in logs.items() if k != C.LR},
         }
 
     def minibatch_rows(self, batch: RolloutBatch, advantage: torch.Tensor) -> Iterator[Transitions]:

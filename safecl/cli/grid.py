@@ -56,6 +56,10 @@ def add_grid(sub: argparse._SubParsersAction) -> None:
                    "with 2 or more, its critics updated in a second one (default: the layout "
                    "measured fastest for this many cores, see benchmarks/grid_layout.py; speed "
                    "only, a run's results and folder do not depend on it)")
+    p.add_argument("--seeds-per-process", type=int, default=1, metavar="S",
+                   help="train up to S runs that differ only in seed in one process, their "
+                   "updates batched over seeds (PPO family on the fast backend; other runs one "
+                   "per process); a run's results and folder do not depend on it (default 1)")
     p.add_argument("--status", action="store_true",
                    help="print the grid's progress (runs finished, epochs done, the estimated "
                    "time left at the rate in the logs) and exit; runs nothing")
@@ -82,7 +86,8 @@ def _run_grid(args: argparse.Namespace) -> None:
     seeds = parse_seeds(args.seeds) if args.seeds else None
     overrides = dict(parse_override(text) for text in args.overrides)
     algos = comma_list(args.algos) if args.algos is not None else None
-    for name, value in (("--max-parallel", args.max_parallel), ("--processes", args.processes)):
+    for name, value in (("--max-parallel", args.max_parallel), ("--processes", args.processes),
+                        ("--seeds-per-process", args.seeds_per_process)):
         if value is not None and value < 1:
             raise UsageError(f"{name} must be at least 1")
     from safecl.config import profile_config
@@ -122,7 +127,9 @@ def _run_grid(args: argparse.Namespace) -> None:
                 for _, value in sweep)
     print(f"{total} runs of the {study.name} study, profile {args.profile!r}, in {results} "
           f"({args.backend} backend, {max_parallel} at once, {processes} "
-          f"process{'es' if processes > 1 else ''} each)")
+          f"process{'es' if processes > 1 else ''} each"
+          + (f", up to {args.seeds_per_process} seeds a process" if args.seeds_per_process > 1 else "")
+          + ")")
     if study.rule is not None:
         print(_choice_note(study, args.profile, results))
 
@@ -131,7 +138,8 @@ def _run_grid(args: argparse.Namespace) -> None:
         def run(specs, text=text):
             named = _named(specs, sweep_key, text)
             return run_grid(named, results, backend=args.backend, max_parallel=max_parallel,
-                            address=args.address, report_every=args.report_every)
+                            address=args.address, report_every=args.report_every,
+                            seeds_per_process=args.seeds_per_process)
         outcomes += study.train(args.profile, results, run, stages,
                                 **_with(selection, sweep_key, value))
     if study.rule is not None and study.recorded_choice(results) is not None:

@@ -20,7 +20,8 @@ module                       what
 :mod:`.networks`             stacked MLPs with a hand-written backward, the fused acting forward
 :mod:`.ewc`                  the EWC Fisher by layers
 :mod:`.seeds`                the PPO family's minibatch steps for S seeds in one call, stacked
-                             on a seed axis (:class:`~.seeds.SeedBatch`; not yet in training)
+                             on a seed axis (:class:`~.seeds.SeedBatch`, which
+                             :mod:`safecl.training.seed_batch` trains with)
 ============================ ================================================================
 
 ``compute_backend="fast"`` runs the minibatch steps eagerly, ``"compiled"`` through

@@ -22,7 +22,9 @@ as they were: every update is theta <- where(active_s, theta', theta), so the co
 one whichever seeds run. :class:`SeedBatch` drives the passes for S
 :class:`~safecl.fast.ppo.FastPPO` agents (PPO, PPO+EWC, Safe EWC, PPO-Lagrangian, CPPO-PID:
 they differ only in the advantage, computed before the passes), each seed's minibatch order
-drawn from its own generator, so that each seed's update is the one it takes alone.
+drawn from its own generator, so that each seed's update is the one it takes alone;
+:meth:`SeedBatch.update` is the agents' whole update, which training's seed batches call
+(:mod:`safecl.training.seed_batch`).
 """
 
 from __future__ import annotations
@@ -116,6 +118,23 @@ def seed_critic_gradients(
     return grads, losses.view(seeds, 2)
 
 
+def seed_clip_critic_gradients(blocks: Sequence[torch.Tensor], max_norm: float,
+                               seeds: int) -> list[torch.Tensor]:
+    """:func:`~safecl.fast.steps.clip_grad_norms` of S seeds' 2S critics, each on its own norm,
+    every seed's norms summed over its layers exactly as its pair's alone.
+
+    A critic's squared norm is the sum over its layers of their squared sums, a reduction over
+    the layer axis of an ``(L, 2)`` block for one agent's pair. Over the ``(L, 2S)`` block of all
+    seeds at once the same sums round differently (the reduction is vectorised across more
+    columns), which a norm near ``max_norm`` turns into a different clip; reduced per seed on its
+    own ``(L, 2)`` block, a seed's clipped gradients are bit for bit those of its step alone.
+    """
+    squares = torch.stack([g.reshape(2 * seeds, -1).square().sum(1) for g in blocks])
+    norm = torch.cat([squares[:, 2 * s : 2 * s + 2].contiguous().sum(0) for s in range(seeds)]).sqrt()
+    coef = torch.clamp(max_norm / (norm + 1e-6), max=1.0)
+    return [g * coef.view(2 * seeds, *([1] * (g.dim() - 1))) for g in blocks]
+
+
 def masked_adam_update_(
     state: AdamState, grad: torch.Tensor, neg_step_size: torch.Tensor,
     bias_correction2_sqrt: torch.Tensor, settings: AdamSettings, active: torch.Tensor,
@@ -148,8 +167,9 @@ def seed_minibatch_update_(
     actor and critic Adam scalars (:meth:`~safecl.fast.steps.FlatAdam.schedule`); ``active``
     (S,) bool: the seeds that take the step (:func:`masked_adam_update_`). Per network
     (``joint_clip`` false) each seed's actor and each of its critics is clipped on its own norm,
-    g <- g min(1, max_norm / (||g|| + 1e-6)); joint, seed s's three gradients share one factor,
-    ||g_s|| the norm of all three. The losses (surrogate, EWC penalty, reward critic, cost
+    g <- g min(1, max_norm / (||g|| + 1e-6)) (:func:`seed_clip_critic_gradients`); joint, seed
+    s's three gradients share one factor, ||g_s|| the norm of all three, its squares added in the
+    order the single-seed step adds them. The losses (surrogate, EWC penalty, reward critic, cost
     critic) of an inactive seed are computed too: the caller drops them.
     """
     constants, critic_settings, seeds = settings.constants, settings.critics, mb.shape[0]
@@ -159,13 +179,16 @@ def seed_minibatch_update_(
     critic_blocks, critic_losses = seed_critic_gradients(critics.theta, fields.obs, fields.returns,
                                                          critic_settings)
     if constants.joint_clip:
-        critic_grad = seed_flat(critic_blocks, seeds)
-        norm = (actor_grad.square().sum(1) + critic_grad.square().sum(1)).sqrt()
+        critic_squares = 0
+        for block in critic_blocks:  # layer by layer, as the single-seed step adds them
+            critic_squares = critic_squares + block.reshape(seeds, -1).square().sum(1)
+        norm = (actor_grad.square().sum(1) + critic_squares).sqrt()
         coef = torch.clamp(constants.max_grad_norm / (norm + 1e-6), max=1.0).unsqueeze(1)
-        actor_grad, critic_grad = actor_grad * coef, critic_grad * coef
+        actor_grad, critic_grad = actor_grad * coef, seed_flat(critic_blocks, seeds) * coef
     else:
         actor_grad = clip_grad_norms([actor_grad], constants.max_grad_norm)[0]
-        critic_grad = seed_flat(clip_grad_norms(critic_blocks, critic_settings.max_grad_norm), seeds)
+        critic_grad = seed_flat(seed_clip_critic_gradients(critic_blocks, critic_settings.max_grad_norm,
+                                                           seeds), seeds)
     masked_adam_update_(actor, actor_grad, schedule[:, 0], schedule[:, 1], settings.actor_adam, active)
     masked_adam_update_(critics, critic_grad, schedule[:, 2], schedule[:, 3], critic_settings.adam,
                         active)
@@ -211,6 +234,14 @@ def _stacked(states: Sequence[tuple[torch.Tensor, ...]], kind: type) -> Any:
     return kind(*(torch.stack(parts) for parts in zip(*states)))
 
 
+class SeedBatchNonFinite(FloatingPointError):
+    """A non-finite loss in a seed batch's passes; ``seeds`` are the seeds whose losses were."""
+
+    def __init__(self, message: str, seeds: Sequence[int]) -> None:
+        super().__init__(f"{message} (seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))})")
+        self.seeds = tuple(seeds)
+
+
 class SeedBatch:
     """S :class:`~safecl.fast.ppo.FastPPO` agents that differ only in seed, their minibatch passes run as one.
 
@@ -240,6 +271,19 @@ class SeedBatch:
 
     def __len__(self) -> int:
         return len(self.agents)
+
+    def update(self, batches: Sequence[RolloutBatch], progress: UpdateProgress) -> list[dict[str, float]]:
+        """Every agent's :meth:`~safecl.agents.ppo.PPO.update` on its own batch, the passes run as one.
+
+        Each agent's first half (:meth:`~safecl.agents.ppo.PPO.begin_update`: its learning rate,
+        its advantage, its Lagrange multiplier's step), then :meth:`minibatch_passes` for all,
+        then each agent's second half (:meth:`~safecl.agents.ppo.PPO.end_update`): per seed, the
+        log values its own ``update`` returns."""
+        with subnormals_flushed():
+            begun = [agent.begin_update(batch, progress) for agent, batch in zip(self.agents, batches)]
+            results = self.minibatch_passes(batches, [advantage for advantage, _ in begun], progress)
+            return [agent.end_update(result, logs, progress)
+                    for agent, result, (_, logs) in zip(self.agents, results, begun)]
 
     @torch.no_grad()
     def minibatch_passes(
@@ -302,8 +346,8 @@ class SeedBatch:
                                      seed_log_std(actor.theta, shapes).unsqueeze(1)).mean(-1).tolist()
                 failed = [s for s in range(seeds) if running[s] and not torch.isfinite(sums[s]).all()]
                 if failed:
-                    raise FloatingPointError(f"non-finite loss in pass {pass_index} at epoch "
-                                             f"{progress.epoch} (seeds {[agents[s].cfg.seed for s in failed]})")
+                    raise SeedBatchNonFinite(f"non-finite loss in pass {pass_index} at epoch "
+                                             f"{progress.epoch}", [agents[s].cfg.seed for s in failed])
                 for s in (s for s in range(seeds) if running[s]):
                     steps[s] += per_pass
                     passes[s] = pass_index

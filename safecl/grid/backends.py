@@ -69,8 +69,9 @@ def _seconds_per_epoch(folder: Path, last: int = 20) -> float:
 
 def grid_status(specs: Sequence[RunSpec], results: str | Path, parallel: int) -> tuple[pd.DataFrame, str]:
     """What a grid has done, read from its run folders (nothing is run): one row per run (state,
-    epochs done, the wall seconds per epoch of its last 20 epochs) and a summary line with the
-    estimated time left.
+    epochs done, the wall seconds per epoch of its last 20 epochs, the seeds of the batch its last
+    sitting trained in, :mod:`safecl.training.seed_batch`) and a summary line with the estimated
+    time left.
 
     The estimate charges every missing epoch at the mean seconds per epoch measured on runs of
     the same robot and algorithm (else of the same robot, else of any run), and divides by
@@ -88,10 +89,13 @@ def grid_status(specs: Sequence[RunSpec], results: str | Path, parallel: int) ->
         state = status.get("state", "missing")
         if state == "running":
             state = "partial"  # the grid is not asked whether it runs; the folder says how far
+        sittings = status.get("sittings") or [{}]
+        batch = sittings[-1].get("seed_batch") if isinstance(sittings[-1], dict) else None
         rows.append({"run": spec.name, "group": spec.group, "robot": spec.config.robot,
                      "algo": spec.config.algo, "state": state, "epochs": epoch,
                      "of": spec.config.total_epochs,
-                     "s/epoch": _seconds_per_epoch(folder) if epoch else float("nan")})
+                     "s/epoch": _seconds_per_epoch(folder) if epoch else float("nan"),
+                     "seed batch": ",".join(map(str, batch)) if batch else "-"})
     table = pd.DataFrame(rows)
     if table.empty:
         return table, "no runs"
@@ -120,15 +124,17 @@ def run_grid(
     address: str | None = None,
     report: Callable[[str], None] | None = print,
     report_every: float = 30.0,
+    seeds_per_process: int = 1,
 ) -> list[RunOutcome]:
-    """Run what is missing, resume what is half-done, skip what is finished."""
+    """Run what is missing, resume what is half-done, skip what is finished; runs that differ
+    only in seed ``seeds_per_process`` to a process (:func:`~safecl.grid.driver.seed_batches`)."""
     if backend == "local":
-        return run_local(specs, results, max_parallel, report, report_every)
+        return run_local(specs, results, max_parallel, report, report_every, seeds_per_process)
     if backend == "ray":
         from safecl.grid.ray_backend import run_ray
 
         return run_ray(specs, results, address=address, max_parallel=max_parallel, report=report,
-                       report_every=report_every)
+                       report_every=report_every, seeds_per_process=seeds_per_process)
     raise ValueError(f"unknown backend {backend!r}; choose from {BACKENDS}")
 
 

@@ -24,6 +24,7 @@ import pandas as pd
 
 from safecl import columns as C
 from safecl.grid.fork import fork_spec
+from safecl.identity import config_hash
 from safecl.grid.specs import RunSpec
 from safecl.runfolder import GRID_LOCK_NAME, FolderLock, RunFolder, SafeclError
 
@@ -41,15 +42,18 @@ class RunOutcome:
 
 
 class Executor(Protocol):
-    """Where the runs of a grid execute; the driver names each run by its index in the grid."""
+    """Where the runs of a grid execute; the driver names each run by its index in the grid.
 
-    def start(self, key: int, spec: RunSpec, folder: Path) -> None:
-        """Start training ``spec`` into ``folder`` (resuming it)."""
+    A job is one run, or a batch of runs that differ only in seed trained in one process
+    (:mod:`safecl.training.seed_batch`); its keys are its runs' indices."""
+
+    def start(self, keys: tuple[int, ...], specs: Sequence[RunSpec], folders: Sequence[Path]) -> None:
+        """Start one job: training ``specs`` into ``folders`` (resuming them), one process."""
 
     def wait(self, stopping: bool) -> list[tuple[int, str, str]]:
-        """The runs that ended since the last call, as ``(key, state, message)``; when none has,
-        block a little first (the loop's pace). ``stopping``: the grid was interrupted, which
-        explains a run that ended without a word."""
+        """The runs whose jobs ended since the last call, as ``(key, state, message)``; when none
+        has, block a little first (the loop's pace). ``stopping``: the grid was interrupted,
+        which explains a job that ended without a word."""
 
     def stop(self) -> None:
         """Ask every running run to stop after its current epoch; called again on every pass."""
@@ -88,9 +92,35 @@ def format_status_table(rows: list[dict]) -> str:
     return pd.DataFrame(rows).to_string(index=False) if rows else "(no runs)"
 
 
+def seed_batches(specs: Sequence[RunSpec], keys: Sequence[int], size: int) -> list[tuple[int, ...]]:
+    """The runs ``keys`` of ``specs`` as jobs: runs that differ only in seed, and can train as
+    one batch (:func:`~safecl.training.seed_batch.seed_batch_refusal`), in batches of at most
+    ``size`` (in the order of their first run); every other run a job of its own."""
+    if size <= 1:
+        return [(key,) for key in keys]
+    from safecl.training.seed_batch import seed_batch_refusal
+
+    groups: dict[object, list[int]] = {}
+    jobs: list[list[int]] = []
+    for key in keys:
+        cfg = specs[key].config
+        if seed_batch_refusal([cfg]) is not None:
+            jobs.append([key])
+            continue
+        group = groups.setdefault(config_hash(cfg.replace(seed=0)), [])
+        if not group or len(jobs[group[-1]]) >= size:
+            jobs.append([])
+            group.append(len(jobs) - 1)
+        jobs[group[-1]].append(key)
+    return [tuple(job) for job in jobs]
+
+
 def drive(specs: Sequence[RunSpec], results: Path, executor: Executor, limit: int | None,
-          report: Callable[[str], None] | None, report_every: float) -> list[RunOutcome]:
-    """Run the unfinished specs on ``executor``, at most ``limit`` at once (None: all at once).
+          report: Callable[[str], None] | None, report_every: float,
+          seeds_per_process: int = 1) -> list[RunOutcome]:
+    """Run the unfinished specs on ``executor``, at most ``limit`` jobs at once (None: all at
+    once), runs that differ only in seed packed ``seeds_per_process`` to a job
+    (:func:`seed_batches`).
 
     The caller holds the results folder's lock (:func:`lock_results`). Returns one outcome per
     spec, in the specs' order; the status table goes to ``report`` every ``report_every``
@@ -104,8 +134,9 @@ def drive(specs: Sequence[RunSpec], results: Path, executor: Executor, limit: in
             outcomes[i] = RunOutcome(spec, folder, "cached")
         else:
             pending.append(i)
-    limit = limit or len(pending) or 1
-    running: set[int] = set()
+    jobs = seed_batches(specs, pending, seeds_per_process)
+    limit = limit or len(jobs) or 1
+    running: list[set[int]] = []  # the jobs started, each the runs of it not yet ended
     interrupted = {"flag": False}
 
     def on_signal(signum, frame):  # noqa: ARG001
@@ -114,25 +145,29 @@ def drive(specs: Sequence[RunSpec], results: Path, executor: Executor, limit: in
     previous = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
     last_report = 0.0
     try:
-        while pending or running:
-            while pending and len(running) < limit and not interrupted["flag"]:
-                i = pending.pop(0)
-                forked = fork_spec(specs[i], results)
-                if forked and report is not None:
-                    report(forked)
-                executor.start(i, specs[i], specs[i].folder(results))
-                running.add(i)
+        while jobs or running:
+            while jobs and len(running) < limit and not interrupted["flag"]:
+                job = jobs.pop(0)
+                for i in job:
+                    forked = fork_spec(specs[i], results)
+                    if forked and report is not None:
+                        report(forked)
+                executor.start(job, [specs[i] for i in job], [specs[i].folder(results) for i in job])
+                running.append(set(job))
             if interrupted["flag"]:
                 executor.stop()
-                pending.clear()
+                jobs.clear()
             if running:
                 for i, state, message in executor.wait(interrupted["flag"]):
                     outcomes[i] = RunOutcome(specs[i], specs[i].folder(results), state, message)
-                    running.discard(i)
+                    for job in running:
+                        job.discard(i)
+                running = [job for job in running if job]
             now = time.monotonic()
-            if report is not None and (now - last_report >= report_every or not (pending or running)):
+            if report is not None and (now - last_report >= report_every or not (jobs or running)):
+                busy = set().union(*running)
                 rows = [live_row(spec, spec.folder(results), outcomes[i].state if i in outcomes
-                                 else ("running" if i in running else "pending"))
+                                 else ("running" if i in busy else "pending"))
                         for i, spec in enumerate(specs)]
                 report(format_status_table(rows))
                 last_report = now

@@ -1,7 +1,9 @@
-"""The local backend: one worker process per run, at most ``max_parallel`` at once.
+"""The local backend: one worker process per job, at most ``max_parallel`` at once.
 
-Each worker is a spawned interpreter pinned to one torch thread, so runs do not fight over cores,
-and trains with ``train(..., resume=True)`` into its run folder, holding that folder's lock
+A job is one run, or several runs that differ only in seed trained as one batch
+(:func:`~safecl.training.seed_batch.train_seed_batch`). Each worker is a spawned interpreter
+pinned to one torch thread, so jobs do not fight over cores, and trains with
+``train(..., resume=True)`` into its run folder (or folders), holding each folder's lock
 (:mod:`safecl.runfolder`). A worker that dies (killed, out of memory) is reported as failed and
 the other runs go on. Workers die with the driver (SIGTERM through ``PR_SET_PDEATHSIG``, and a
 parent check after every epoch), so a killed driver leaves no orphan writing into the results.
@@ -34,13 +36,29 @@ def _pin_threads() -> None:
         os.environ[var] = "1"
 
 
-def _worker(config: dict, folder: str, conn, parent_pid: int | None = None) -> None:
-    """Train one run in a child process; stop cleanly (checkpoint first) on SIGTERM/SIGINT.
+def _train_job(configs: list[dict], folders: list[str], should_stop) -> list[tuple[str, str]]:
+    """Train one job, a run or a batch of seeds (:mod:`safecl.training.seed_batch`): its runs'
+    outcomes ``(state, message)``."""
+    cfgs = [TrainConfig.from_dict(config) for config in configs]
+    if len(cfgs) == 1:
+        from safecl.training.train import train
+
+        result = train(cfgs[0], folders[0], resume=True, progress_bar=False, should_stop=should_stop)
+        return [("finished" if result.finished else "stopped", "")]
+    from safecl.training.seed_batch import train_seed_batch
+
+    results = train_seed_batch(cfgs, folders, resume=True, progress_bar=False, should_stop=should_stop)
+    return [("failed", r.failure) if r.failure else ("finished" if r.finished else "stopped", "")
+            for r in results]
+
+
+def _worker(configs: list[dict], folders: list[str], conn, parent_pid: int | None = None) -> None:
+    """Train one job in a child process; stop cleanly (checkpoint first) on SIGTERM/SIGINT.
 
     The driver starts workers with SIGINT and SIGTERM ignored (a disposition that survives the
     exec of the spawned interpreter), so a Ctrl-C that reaches the worker before its handlers
     exist does not end it with a traceback; the driver then asks it to stop with SIGTERM until
-    it does.
+    it does. Sends one outcome per run of the job.
     """
     stop = {"requested": False}
 
@@ -53,20 +71,19 @@ def _worker(config: dict, folder: str, conn, parent_pid: int | None = None) -> N
         die_with_parent(parent_pid)  # SIGTERM when the driver dies: checkpoint and exit
     _pin_threads()
     alive = (lambda: parent_alive(parent_pid)) if parent_pid is not None else (lambda: True)
+    every = len(configs)
     try:
-        from safecl.training.train import train
-
-        result = train(TrainConfig.from_dict(config), folder, resume=True, progress_bar=False,
-                       should_stop=lambda: stop["requested"] or not alive())
-        conn.send(("finished" if result.finished else "stopped", ""))
+        outcomes = _train_job(configs, folders, lambda: stop["requested"] or not alive())
     except RunBusyError as exc:
-        conn.send(("busy", str(exc)))
+        outcomes = [("busy", str(exc))] * every
     except (SafeclError, NonFiniteLossError, ValueError) as exc:
-        conn.send(("failed", str(exc)))
+        outcomes = [("failed", str(exc))] * every
     except OSError as exc:
-        conn.send(("failed", describe_os_error(exc)))
+        outcomes = [("failed", describe_os_error(exc))] * every
     except Exception as exc:  # reported to the driver, which keeps going with the other runs
-        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        outcomes = [("failed", f"{type(exc).__name__}: {exc}")] * every
+    try:
+        conn.send(outcomes)
     finally:
         conn.close()
 
@@ -80,8 +97,9 @@ def _exit_description(code: int | None) -> str:
     return f"exited with status {code}"
 
 
-def _collect(proc, conn, interrupted: bool) -> tuple[str, str]:
-    """The outcome a finished worker sent, or what its death says when it sent nothing."""
+def _collect(proc, conn, interrupted: bool, runs: int) -> list[tuple[str, str]]:
+    """The outcomes a finished worker sent (one per run of its job), or what its death says
+    when it sent nothing."""
     try:
         if conn.poll():
             return conn.recv()
@@ -90,20 +108,21 @@ def _collect(proc, conn, interrupted: bool) -> tuple[str, str]:
     finally:
         conn.close()
     if interrupted:  # e.g. Ctrl-C reached it while it started: nothing was trained
-        return "stopped", f"worker {_exit_description(proc.exitcode)} while stopping"
-    return "failed", (f"worker {_exit_description(proc.exitcode)} before reporting; the next grid "
-                      "call resumes it from its last checkpoint")
+        return [("stopped", f"worker {_exit_description(proc.exitcode)} while stopping")] * runs
+    return [("failed", (f"worker {_exit_description(proc.exitcode)} before reporting; the next grid "
+                        "call resumes it from its last checkpoint"))] * runs
 
 
-def _start_worker(ctx, spec: RunSpec, folder: Path):
+def _start_worker(ctx, specs: Sequence[RunSpec], folders: Sequence[Path]):
     """Start one worker that ignores the stop signals until it has its handlers (see _worker).
 
     The driver ignores them for the few milliseconds of the fork and exec; its own handlers are
     back before the worker's interpreter has even started.
     """
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_worker, args=(spec.config.to_dict(), str(folder), child, os.getpid()),
-                       name=spec.name)
+    proc = ctx.Process(target=_worker, args=([spec.config.to_dict() for spec in specs],
+                                             [str(folder) for folder in folders], child, os.getpid()),
+                       name=" + ".join(spec.name for spec in specs))
     previous = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
     try:
         proc.start()
@@ -119,18 +138,19 @@ class LocalExecutor:
 
     def __init__(self, ctx=None) -> None:
         self.ctx = ctx or mp.get_context("spawn")
-        self.workers: dict[int, tuple] = {}  # key -> (process, the read end of its pipe)
+        self.workers: dict[tuple[int, ...], tuple] = {}  # job's keys -> (process, read end of its pipe)
 
-    def start(self, key: int, spec: RunSpec, folder: Path) -> None:
-        self.workers[key] = _start_worker(self.ctx, spec, folder)
+    def start(self, keys: tuple[int, ...], specs: Sequence[RunSpec], folders: Sequence[Path]) -> None:
+        self.workers[keys] = _start_worker(self.ctx, specs, folders)
 
     def wait(self, stopping: bool) -> list[tuple[int, str, str]]:
         ended = []
-        for key, (proc, conn) in list(self.workers.items()):
+        for keys, (proc, conn) in list(self.workers.items()):
             if not proc.is_alive():
                 proc.join()
-                ended.append((key, *_collect(proc, conn, stopping)))
-                del self.workers[key]
+                outcomes = _collect(proc, conn, stopping, len(keys))
+                ended += [(key, *outcome) for key, outcome in zip(keys, outcomes)]
+                del self.workers[keys]
         if not ended:
             time.sleep(POLL_SECONDS)
         return ended
@@ -147,13 +167,15 @@ def run_local(
     max_parallel: int | None = None,
     report: Callable[[str], None] | None = print,
     report_every: float = 30.0,
+    seeds_per_process: int = 1,
 ) -> list[RunOutcome]:
-    """Run the specs in worker processes, at most ``max_parallel`` at once."""
+    """Run the specs in worker processes, at most ``max_parallel`` at once, runs that differ
+    only in seed ``seeds_per_process`` to a worker (:func:`~safecl.grid.driver.seed_batches`)."""
     results = Path(results)
     max_parallel = max_parallel or os.cpu_count() or 1
     executor = LocalExecutor()
     lock = lock_results(results)
     try:
-        return drive(specs, results, executor, max_parallel, report, report_every)
+        return drive(specs, results, executor, max_parallel, report, report_every, seeds_per_process)
     finally:
         lock.release()

@@ -1,4 +1,5 @@
-"""The Ray backend: each run is a Ray task declaring one CPU, retried from its checkpoint.
+"""The Ray backend: each job (a run, or a batch of seeds) is a Ray task declaring one CPU, retried
+from its checkpoints.
 
 Storage: runs write their folders straight into the results folder, which must be a path every
 node sees (NFS, a cluster file system, or one machine). This keeps the run folder the single
@@ -16,7 +17,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, Sequence
 
-from safecl.config import TrainConfig
 from safecl.grid.driver import RunOutcome, drive, lock_results
 from safecl.grid.specs import RunSpec
 
@@ -26,24 +26,23 @@ WAIT_SECONDS = 1.0
 INSTALL_HINT = "the ray backend needs Ray: pip install 'safecl[ray]' (or pip install -r requirements-ray.txt)"
 
 
-def _train_task(config: dict, folder: str, stop_file: str) -> tuple[str, str]:
-    """Body of the Ray task: train (resuming) until finished or asked to stop."""
+def _train_task(configs: list[dict], folders: list[str], stop_file: str) -> list[tuple[str, str]]:
+    """Body of the Ray task: train one job (a run or a batch of seeds), resuming, until finished
+    or asked to stop; one outcome per run."""
     import os
 
     import torch
 
-    from safecl.training.train import train
+    from safecl.grid.local_backend import _train_job
 
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
     from safecl.runfolder import RunBusyError
 
     try:
-        result = train(TrainConfig.from_dict(config), folder, resume=True, progress_bar=False,
-                       should_stop=lambda: Path(stop_file).exists())
+        return _train_job(configs, folders, lambda: Path(stop_file).exists())
     except RunBusyError as exc:  # another process writes this run: not a failure to retry
-        return ("busy", str(exc))
-    return ("finished" if result.finished else "stopped", "")
+        return [("busy", str(exc))] * len(configs)
 
 
 def run_ray(
@@ -54,8 +53,10 @@ def run_ray(
     report: Callable[[str], None] | None = print,
     report_every: float = 30.0,
     max_retries: int = 5,
+    seeds_per_process: int = 1,
 ) -> list[RunOutcome]:
-    """Submit every unfinished spec as a Ray task; wait, reporting a live table."""
+    """Submit every unfinished job (a run, or ``seeds_per_process`` runs that differ only in
+    seed) as a Ray task; wait, reporting a live table."""
     try:
         import ray
     except ImportError:
@@ -66,7 +67,8 @@ def run_ray(
     try:
         executor = RayExecutor(ray, results, address, max_retries)
         try:
-            return drive(specs, results, executor, max_parallel, report, report_every)
+            return drive(specs, results, executor, max_parallel, report, report_every,
+                         seeds_per_process)
         finally:
             executor.close()
     finally:
@@ -90,22 +92,23 @@ class RayExecutor:
             ray.init(address=address, include_dashboard=False, log_to_driver=False,
                      configure_logging=False)
         self.remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_train_task)
-        self.refs: dict = {}  # Ray object ref -> key
+        self.refs: dict = {}  # Ray object ref -> its job's keys
 
-    def start(self, key: int, spec: RunSpec, folder: Path) -> None:
-        ref = self.remote.remote(spec.config.to_dict(), str(folder), str(self.stop_file))
-        self.refs[ref] = key
+    def start(self, keys: tuple[int, ...], specs: Sequence[RunSpec], folders: Sequence[Path]) -> None:
+        ref = self.remote.remote([spec.config.to_dict() for spec in specs],
+                                 [str(folder) for folder in folders], str(self.stop_file))
+        self.refs[ref] = keys
 
     def wait(self, stopping: bool) -> list[tuple[int, str, str]]:  # noqa: ARG002
         ready, _ = self.ray.wait(list(self.refs), num_returns=1, timeout=WAIT_SECONDS)
         ended = []
         for ref in ready:
-            key = self.refs.pop(ref)
+            keys = self.refs.pop(ref)
             try:
-                state, message = self.ray.get(ref)
+                outcomes = self.ray.get(ref)
             except Exception as exc:  # the task failed for good (after its retries)
-                state, message = "failed", f"{type(exc).__name__}: {exc}"
-            ended.append((key, state, message))
+                outcomes = [("failed", f"{type(exc).__name__}: {exc}")] * len(keys)
+            ended += [(key, *outcome) for key, outcome in zip(keys, outcomes)]
         return ended
 
     def stop(self) -> None:

@@ -65,6 +65,7 @@ from safecl.runfolder.files import (
     LOCK_NAME,
     POLICY_DIR,
     PROGRESS_NAME,
+    STAGED_CHECKPOINT_NAME,
     STATUS_NAME,
     TENSORBOARD_DIR,
     FolderLock,
@@ -81,6 +82,12 @@ from safecl.runfolder.contents import (
     clear_run_skeleton,
     is_run_skeleton,
 )
+from safecl.runfolder.staging import (
+    commit_staged_checkpoints,
+    settle_staged_checkpoints,
+    stage_checkpoint,
+    staged_checkpoint_path,
+)
 from safecl.runfolder.opening import OpenedRun, is_finished_run, open_run
 from safecl.runfolder.progress import EPOCH_COLUMN, ProgressLog, read_log, read_progress_frame, split_log
 from safecl.runfolder.folder import RunFolder
@@ -88,14 +95,16 @@ from safecl.runfolder.folder import RunFolder
 __all__ = [
     "CHECKPOINT_DIR", "CHECKPOINT_FORMAT", "CONFIG_NAME", "EPOCH_COLUMN", "GRID_LOCK_NAME",
     "LAST_CHECKPOINT_NAME", "LOCK_NAME", "POLICY_DIR", "PROGRESS_NAME", "RUN_ENTRIES",
-    "RUN_SUBFOLDERS", "STATUS_NAME", "TENSORBOARD_DIR", "Checkpoint", "CorruptFileError",
+    "RUN_SUBFOLDERS", "STAGED_CHECKPOINT_NAME", "STATUS_NAME", "TENSORBOARD_DIR", "Checkpoint", "CorruptFileError",
     "FolderLock", "OpenedRun", "ProgressLog", "RunBusyError", "RunFolder", "RunFolderError",
     "SafeclError", "arrays_to_tensors", "atomic_write_bytes",
     "atomic_write_text", "check_out_path", "clear_run_folder", "clear_run_skeleton",
+    "commit_staged_checkpoints",
     "config_from_document", "describe_os_error", "encode_checkpoint", "is_finished_run",
     "is_run_document", "is_run_skeleton", "kept_checkpoint_path", "load_run_config",
     "lock_run_folder", "new_sitting", "open_run",
     "read_checkpoint", "read_json_object", "read_log", "read_progress_frame", "read_run_config",
-    "run_config_document", "run_sittings", "run_status", "sittings_before", "split_log",
+    "run_config_document", "run_sittings", "run_status", "settle_staged_checkpoints",
+    "sittings_before", "split_log", "stage_checkpoint", "staged_checkpoint_path",
     "tensors_to_arrays", "this_machine", "upgrade_legacy_checkpoint", "write_status",
 ]

@@ -15,7 +15,7 @@ import subprocess
 from datetime import datetime, timezone
 from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -134,11 +134,17 @@ def this_machine() -> dict[str, Any]:
             "torch_threads": torch.get_num_threads()}
 
 
-def new_sitting(from_epoch: int) -> dict[str, Any]:
+def new_sitting(from_epoch: int, seed_batch: Sequence[int] | None = None) -> dict[str, Any]:
     """One sitting of a run: the epoch it starts from, when, on what machine and at what commit.
-    A sitting's epochs are ``from_epoch`` up to the next sitting's ``from_epoch``."""
-    return {"from_epoch": from_epoch, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "machine": this_machine(), "git_commit": _git_commit()}
+    A sitting's epochs are ``from_epoch`` up to the next sitting's ``from_epoch``. A run trained
+    in a batch of seeds (:mod:`safecl.training.seed_batch`) records the batch's seeds
+    (``seed_batch``): how it was computed, not what it is, so its config hash is its own."""
+    sitting = {"from_epoch": from_epoch,
+               "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+               "machine": this_machine(), "git_commit": _git_commit()}
+    if seed_batch is not None:
+        sitting["seed_batch"] = [int(seed) for seed in seed_batch]
+    return sitting
 
 
 def run_sittings(run_dir: str | Path) -> list[dict[str, Any]]:

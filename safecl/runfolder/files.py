@@ -37,6 +37,8 @@ CHECKPOINT_DIR = "checkpoints"
 (:func:`~safecl.runfolder.kept_checkpoint_path`)."""
 LAST_CHECKPOINT_NAME = "last.pt"
 """The checkpoint a resume starts from, in :data:`CHECKPOINT_DIR`."""
+STAGED_CHECKPOINT_NAME = "last.pt.next"
+"""A checkpoint of a batch of runs written and not yet committed (:mod:`safecl.runfolder.staging`)."""
 POLICY_DIR = "policies"
 """The run's small policy snapshots, one per task visit and the last (what a trained run is
 used from)."""

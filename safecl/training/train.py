@@ -109,11 +109,14 @@ class TrainOptions:
 
 @dataclass
 class RunResult:
-    """What :func:`train` did: the run folder, the epochs done, and whether the run is finished."""
+    """What :func:`train` did: the run folder, the epochs done, and whether the run is finished.
+    ``failure``: why a run of a seed batch stopped on non-finite values (:mod:`safecl.training.
+    seed_batch`; a single run raises :class:`NonFiniteLossError` instead), else empty."""
 
     run_dir: Path
     epochs: int
     finished: bool
+    failure: str = ""
 
 
 # --- building the run ---------------------------------------------------------------------------
@@ -209,12 +212,33 @@ def visit_learned(cfg: TrainConfig, window_return: float) -> bool:
     return cfg.ewc_learned_return is None or window_return >= cfg.ewc_learned_return
 
 
+@dataclass
+class _Collected:
+    """An epoch's experience, collected and not yet learned from (:meth:`_Run.collect`)."""
+
+    epoch: int
+    """0-based."""
+    task: str
+    visit: int
+    index: int
+    """The task's index in the sequence (``Task/Index``)."""
+    batch: Any
+    row_stats: dict[str, float]
+    """The collector's log values (episode windows and the rollout's clocks)."""
+    t_rollout: float
+    """Seconds of steps 1-2."""
+
+
 class _Run:
     """One run being trained, built once: its envs, agent and collector, its log, and what it
     writes (policy snapshots, checkpoints). :meth:`epoch` trains one epoch and returns its log
-    row; the loop in :func:`_train_locked` decides when to snapshot, checkpoint and stop."""
+    row (:meth:`collect`, the agent's update, :meth:`finish`: a batch of seeds,
+    :mod:`safecl.training.seed_batch`, runs the update of several runs between the two);
+    :meth:`save` records it and writes what is due. ``seed_batch``: the seeds of the batch
+    this run trains in, recorded in its sitting."""
 
-    def __init__(self, cfg: TrainConfig, out: Path, opened: Any) -> None:
+    def __init__(self, cfg: TrainConfig, out: Path, opened: Any,
+                 seed_batch: tuple[int, ...] | None = None) -> None:
         self.cfg, self.out, self.folder = cfg, out, RunFolder(out)
         self.key = config_hash(cfg)  # the run's identity, stamped on what it writes
         torch.set_num_threads(cfg.torch_threads)
@@ -233,7 +257,8 @@ class _Run:
         if opened.state is not None:
             self.state.restore(opened.state)
         # the machines the kept epochs trained on, and this one (written with each checkpoint)
-        self.sittings = [*sittings_before(run_sittings(out), self.state.epoch), new_sitting(self.state.epoch)]
+        self.sittings = [*sittings_before(run_sittings(out), self.state.epoch),
+                         new_sitting(self.state.epoch, seed_batch)]
         self.log = ProgressLog(self.folder.progress_path, opened.log_lines)
         self.log.rewrite()
         self.ckpt_path = self.folder.checkpoint_path
@@ -246,33 +271,45 @@ class _Run:
 
     def epoch(self, epoch: int) -> dict[str, Any]:
         """Train epoch ``epoch`` (0-based) and return its log row (not yet written)."""
-        cfg, agent = self.cfg, self.agent
+        collected = self.collect(epoch)
+        with _NonFiniteGuard(self.agent, self.ckpt_path, epoch + 1):
+            t0 = time.perf_counter()
+            update_logs = self.agent.update(collected.batch, UpdateProgress(epoch, self.cfg.total_epochs))
+            t_update = time.perf_counter() - t0
+        return self.finish(collected, update_logs, t_update)
+
+    def collect(self, epoch: int) -> "_Collected":
+        """Steps 1-2 of epoch ``epoch`` (0-based): the schedule, then the epoch's experience."""
+        cfg = self.cfg
         # 1. the schedule: a new task visit switches and resets every env.
         t_start = time.perf_counter()
         step = epoch * cfg.steps_per_epoch
         task, visit = self.schedule.visit_at(step)
-        index = self.schedule.index_at(step)
-        first_of_visit = epoch % cfg.epochs_per_task == 0
-        last_of_visit = (epoch + 1) % cfg.epochs_per_task == 0
-        if first_of_visit and epoch > 0:
+        if epoch % cfg.epochs_per_task == 0 and epoch > 0:
             set_vec_task(self.envs, task)
             self.collector.reset()
         # the normaliser learns in every epoch, or in the first visit's only (cfg.obs_normalizer);
         # a function of the epoch, so a resumed run sets it as the uninterrupted one did.
         self.collector.normalizer_learns = (cfg.obs_normalizer == "running"
                                             or epoch < cfg.epochs_per_task)
-
-        with _NonFiniteGuard(agent, self.ckpt_path, epoch + 1):
-            # 2.-3. collect the epoch, then update.
+        # 2. collect the epoch.
+        with _NonFiniteGuard(self.agent, self.ckpt_path, epoch + 1):
             batch, row_stats = self.collector.collect(self.visit_ids[(task, visit)])
-            t_rollout = time.perf_counter() - t_start
-            update_logs = agent.update(batch, UpdateProgress(epoch, cfg.total_epochs))
-            t_update = time.perf_counter() - t_start - t_rollout
+        return _Collected(epoch, task, visit, self.schedule.index_at(step), batch, row_stats,
+                          time.perf_counter() - t_start)
+
+    def finish(self, collected: "_Collected", update_logs: dict[str, float],
+               t_update: float) -> dict[str, Any]:
+        """Steps 4-6 of the epoch ``collected`` holds, after its update (3., which took
+        ``t_update`` seconds and logged ``update_logs``): the log row."""
+        cfg, agent, epoch, task = self.cfg, self.agent, collected.epoch, collected.task
+        last_of_visit = (epoch + 1) % cfg.epochs_per_task == 0
+        with _NonFiniteGuard(agent, self.ckpt_path, epoch + 1):
             # 4. a visit's end: EWC's Fisher and anchors.
             t_fisher = 0.0
-            if last_of_visit and visit_learned(cfg, row_stats[C.RETURN]):
+            if last_of_visit and visit_learned(cfg, collected.row_stats[C.RETURN]):
                 t0 = time.perf_counter()
-                agent.on_task_end(task, batch)
+                agent.on_task_end(task, collected.batch)
                 t_fisher = time.perf_counter() - t0
             # 5. evaluation on every task, when due.
             evals = eval_columns(cfg)
@@ -282,15 +319,16 @@ class _Run:
                 t0 = time.perf_counter()
                 evals.update(evaluate(cfg, self.eval_env, agent, self.normalizer, epoch))
                 t_eval = time.perf_counter() - t0
-        t_total = time.perf_counter() - t_start
+        t_rollout, row_stats = collected.t_rollout, collected.row_stats
+        t_total = t_rollout + t_update + t_fisher + t_eval
 
         # 6. the log row.
         return {
             C.EPOCH: epoch + 1,
             C.TOTAL_STEPS: (epoch + 1) * cfg.steps_per_epoch,
             C.TASK_NAME: task,
-            C.TASK_INDEX: index,
-            C.TASK_VISIT: visit,
+            C.TASK_INDEX: collected.index,
+            C.TASK_VISIT: collected.visit,
             **{k: v for k, v in row_stats.items() if not C.is_timing(k)},
             **update_logs,
             **evals,
@@ -322,8 +360,16 @@ class _Run:
 
     def checkpoint(self) -> None:
         """Everything a resume needs, then the ``last`` snapshot and the status."""
+        atomic_write_bytes(self.ckpt_path, self.checkpoint_bytes())
+        self.checkpointed()
+
+    def checkpoint_bytes(self) -> bytes:
+        """The checkpoint of the state now, encoded (:func:`safecl.runfolder.encode_checkpoint`)."""
+        return encode_checkpoint(self.state.to_checkpoint(self.key, self.log.text()))
+
+    def checkpointed(self) -> None:
+        """What follows a checkpoint: the ``last`` snapshot and the status."""
         cfg = self.cfg
-        atomic_write_bytes(self.ckpt_path, encode_checkpoint(self.state.to_checkpoint(self.key, self.log.text())))
         self.snapshot("last")
         write_status(self.out, "finished" if self.state.epoch == cfg.total_epochs else "running",
                      self.state.epoch, cfg.total_epochs, self.sittings)
@@ -331,6 +377,30 @@ class _Run:
     def keep_checkpoint(self) -> None:
         """A copy of the checkpoint just written, kept past later ones (``cfg.keep_checkpoint``)."""
         atomic_write_bytes(kept_checkpoint_path(self.out, self.state.epoch), self.ckpt_path.read_bytes())
+
+    def save(self, row: dict[str, Any], stopping: bool) -> bool:
+        """Record ``row``, then write what is due after its epoch (:meth:`record_epoch`,
+        :meth:`checkpoint_due`); returns whether the run is finished."""
+        self.record_epoch(row)
+        if self.checkpoint_due(row, stopping):
+            self.checkpoint()
+        if row[C.EPOCH] == self.cfg.keep_checkpoint:
+            self.keep_checkpoint()
+        return row[C.EPOCH] == self.cfg.total_epochs
+
+    def record_epoch(self, row: dict[str, Any]) -> None:
+        """:meth:`record`, then the visit's snapshot at a visit's end."""
+        self.record(row)
+        if row[C.EPOCH] % self.cfg.epochs_per_task == 0:
+            self.snapshot(snapshot_name(row[C.TASK_INDEX], row[C.TASK_NAME]))
+
+    def checkpoint_due(self, row: dict[str, Any], stopping: bool) -> bool:
+        """Whether a checkpoint follows ``row``'s epoch: at the run's end, a visit's end, every
+        ``checkpoint_every`` epochs, at ``keep_checkpoint`` (kept, :meth:`keep_checkpoint`) and
+        when the call is ``stopping``."""
+        cfg, epoch = self.cfg, row[C.EPOCH]
+        return (stopping or epoch == cfg.total_epochs or epoch % cfg.epochs_per_task == 0
+                or epoch == cfg.keep_checkpoint or epoch % cfg.checkpoint_every == 0)
 
     def close(self) -> None:
         self.envs.close()
@@ -360,18 +430,9 @@ def _train_locked(cfg: TrainConfig, out: Path, options: TrainOptions) -> RunResu
     try:
         for epochs_run, epoch in enumerate(range(start_epoch, cfg.total_epochs), start=1):
             row = run.epoch(epoch)
-            run.record(row)
-            done = row[C.EPOCH] == cfg.total_epochs
-            last_of_visit = row[C.EPOCH] % cfg.epochs_per_task == 0
             stopping = (stop_after_epochs is not None and epochs_run >= stop_after_epochs) or (
                 should_stop is not None and should_stop())
-            if last_of_visit:
-                run.snapshot(snapshot_name(row[C.TASK_INDEX], row[C.TASK_NAME]))
-            kept = row[C.EPOCH] == cfg.keep_checkpoint
-            if done or last_of_visit or stopping or kept or row[C.EPOCH] % cfg.checkpoint_every == 0:
-                run.checkpoint()
-            if kept:
-                run.keep_checkpoint()
+            done = run.save(row, stopping)
             if options.on_epoch is not None:
                 options.on_epoch(row)
             if bar is not None:

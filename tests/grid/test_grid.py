@@ -100,6 +100,36 @@ def test_sigterm_to_the_driver_then_rerun_equals_an_uninterrupted_grid(tmp_path)
                                       deterministic_part(tmp_path / "reference" / spec.name))
 
 
+def test_runs_that_differ_only_in_seed_are_packed_into_seed_batches():
+    from safecl.grid.driver import seed_batches
+
+    specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo-ewc", "cpo"), seeds=(0, 1, 2),
+                        compute_backend="fast")
+    names = [f"{s.config.algo}/{s.config.seed}" for s in specs]
+    assert names == ["ppo-ewc/0", "ppo-ewc/1", "ppo-ewc/2", "cpo/0", "cpo/1", "cpo/2"]
+    assert seed_batches(specs, range(6), 2) == [(0, 1), (2,), (3,), (4,), (5,)]  # CPO is not batched
+    assert seed_batches(specs, [0, 2, 4], 8) == [(0, 2), (4,)]
+    assert seed_batches(specs, range(6), 1) == [(i,) for i in range(6)]
+    plain = study_specs("smoke", robots=("halfcheetah",), algos=("ppo",), seeds=(0, 1), compute_backend="plain")
+    assert seed_batches(plain, range(2), 4) == [(0,), (1,)]
+
+
+@pytest.mark.slow
+def test_a_grid_of_seed_batches_equals_its_runs_trained_one_by_one(tmp_path):
+    specs = study_specs("smoke", robots=("halfcheetah",), algos=("ppo-lag", "cpo"), seeds=(0, 1),
+                        compute_backend="fast", tasks=("nominal", "back"))
+    outcomes = run_grid(specs, tmp_path / "grid", max_parallel=2, report=None, seeds_per_process=2)
+    assert [o.state for o in outcomes] == ["finished"] * 4
+    from safecl.runfolder import run_sittings
+
+    for spec in specs:
+        batched = [s.get("seed_batch") for s in run_sittings(spec.folder(tmp_path / "grid"))]
+        assert batched == ([[0, 1]] if spec.config.algo == "ppo-lag" else [None])
+        train(spec.config, tmp_path / "apart" / spec.name, progress_bar=False)
+        pd.testing.assert_frame_equal(deterministic_part(spec.folder(tmp_path / "grid")),
+                                      deterministic_part(tmp_path / "apart" / spec.name))
+
+
 # --- one driver, dead workers, no orphans -------------------------------------------------------
 
 
@@ -121,9 +151,10 @@ def test_a_worker_that_dies_without_a_word_is_reported_not_raised():
         def close(self):
             self.closed = True
 
-    state, message = _collect(DeadProcess(), ClosedPipe(), interrupted=False)
+    (state, message), = _collect(DeadProcess(), ClosedPipe(), interrupted=False, runs=1)
     assert state == "failed" and "killed by SIGKILL" in message
-    assert _collect(DeadProcess(), ClosedPipe(), interrupted=True)[0] == "stopped"
+    # a batch of seeds: every run of the job gets the outcome
+    assert [o[0] for o in _collect(DeadProcess(), ClosedPipe(), interrupted=True, runs=3)] == ["stopped"] * 3
 
 
 def test_a_second_driver_on_one_results_folder_is_refused(tmp_path, capsys):
