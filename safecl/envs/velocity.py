@@ -64,6 +64,18 @@ def _compiler_warnings_filtered() -> Iterator[None]:
         mujoco.set_mju_user_warning(previous)
 
 
+def _sum_of_squares(action: Any) -> Any:
+    """``np.sum(np.square(action))``, the same number: a float64 vector of fewer than eight
+    entries is summed left to right in Python (numpy's own order for so few), anything else by
+    numpy itself."""
+    if isinstance(action, np.ndarray) and action.dtype == np.float64 and action.ndim == 1 and action.size < 8:
+        total = 0.0
+        for x in action.tolist():
+            total += x * x
+        return np.float64(total)
+    return np.sum(np.square(action))
+
+
 class VelocityTaskMixin:
     """Task switching and bookkeeping shared by the two robots (put it first in the bases)."""
 
@@ -136,10 +148,32 @@ class HalfCheetahVelocityEnv(VelocityTaskMixin, HalfCheetahEnv):
         self._start_tasks(table, task)
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = super().step(action)
-        # HalfCheetah-v5 measures x_velocity from qpos[0] (rootx) before and after the step.
-        info["cost"] = self.robot.cost(info["x_velocity"])
-        return obs, reward, terminated, truncated, info
+        """HalfCheetah-v5's step, value for value, with the cost, in fewer Python operations.
+
+        As v5: the controls for ``frame_skip`` MuJoCo steps, x_velocity = (rootx after - rootx
+        before) / dt, the observation qpos[1:] then qvel, reward = forward_reward_weight *
+        x_velocity - ctrl_cost_weight * sum(a^2), never terminated (the time limit is
+        ``TimeLimit``'s). Written out because v5's own step spends about as long in small numpy
+        calls (a reduction of six squares, two ``flatten`` copies) as MuJoCo spends stepping;
+        the sum of squares is added left to right, as numpy adds fewer than eight numbers, so
+        every value is the one v5 computes (``tests/envs/test_vector.py`` holds them equal).
+        """
+        data = self.data
+        x_before = data.qpos[0]
+        self.do_simulation(action, self.frame_skip)
+        x_after = data.qpos[0]
+        x_velocity = (x_after - x_before) / self.dt
+        if self._exclude_current_positions_from_observation:
+            observation = np.concatenate((data.qpos[1:], data.qvel))
+        else:
+            observation = np.concatenate((data.qpos, data.qvel))
+        forward_reward = self._forward_reward_weight * x_velocity
+        ctrl_cost = self._ctrl_cost_weight * _sum_of_squares(action)
+        info = {"x_position": x_after, "x_velocity": x_velocity, "reward_forward": forward_reward,
+                "reward_ctrl": -ctrl_cost, "cost": self.robot.cost(x_velocity)}
+        if self.render_mode == "human":
+            self.render()
+        return observation, forward_reward - ctrl_cost, False, False, info
 
 
 ANT_VERSION_KWARGS: Mapping[str, Mapping[str, Any]] = {
