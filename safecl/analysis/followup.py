@@ -32,24 +32,8 @@ from safecl import metrics as M
 from safecl.grid.specs import RunSpec, study_specs
 from safecl.analysis.working_ewc_verdicts import mean_difference
 from safecl.reporting.ranks import mann_whitney_u, smallest_p
+from safecl.sigfig import sig
 from safecl.study import TASKS
-
-def sig3(value: float) -> str:
-    """``value`` rounded to three significant figures, written out (no exponent; thousands
-    separated; below 0.001 as 3.10e-07): 20006.8 -> "20,000", 89.43 -> "89.4", 0.00794 ->
-    "0.00794"; "-" for NaN."""
-    if value != value:
-        return "-"
-    if value == 0 or math.isinf(value):
-        return "0" if value == 0 else str(value)
-    exponent = int(math.floor(math.log10(abs(value))))
-    if exponent < -3:
-        return f"{value:.2e}"
-    rounded = round(value, 2 - exponent)
-    if exponent >= 2:
-        return f"{rounded:,.0f}"
-    return f"{rounded:.{2 - exponent}f}"
-
 
 ALPHA = 0.05
 """The level of their tests, before Bonferroni's correction."""
@@ -143,7 +127,7 @@ def equal_in_words(table: pd.DataFrame, a: str, b: str) -> str:
     return (f"{a} and {b} log the same values in every compared column up to epoch "
             f"{min(firsts) - 1} in {n - int(equal.sum())} of {n} seeds, and part at epoch{'s' * (len(firsts) > 1)} "
             f"{shown}, first in {_first_columns(table)}, by a median relative difference of "
-            f"{sig3(float(np.nanmedian(table['relative difference'])))}"
+            f"{sig(float(np.nanmedian(table['relative difference'])))}"
             + (f"; {int(equal.sum())} seed(s) never part" if equal.any() else ""))
 
 
@@ -213,13 +197,13 @@ def pairwise(scores: Mapping[str, pd.DataFrame], metric: str, alpha: float = ALP
 def pairwise_table(table: pd.DataFrame) -> pd.DataFrame:
     """:func:`pairwise` as the chapter shows it: human column names, three significant figures."""
     def interval(row) -> str:
-        return "-" if row.ci_low != row.ci_low else f"[{sig3(row.ci_low)}, {sig3(row.ci_high)}]"
+        return "-" if row.ci_low != row.ci_low else f"[{sig(row.ci_low)}, {sig(row.ci_high)}]"
 
     return pd.DataFrame({
         "pair": table["pair"], "seeds": table["seeds"], "U": table["U"].map(lambda u: f"{u:g}"),
-        "p": table["p"].map(sig3),
+        "p": table["p"].map(sig),
         "passes": table["below threshold"].map({True: "yes", False: "no"}),
-        "difference": table["difference"].map(sig3),
+        "difference": table["difference"].map(sig),
         "95% interval": [interval(r) for r in table.itertuples()],
         "excludes 0": table["interval excludes 0"].map({True: "yes", False: "no"}),
     })
@@ -234,8 +218,8 @@ def tests_summary(tables: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
         if table.empty:
             continue
         columns[TESTED_METRICS.get(metric, metric)] = [
-            str(len(table)), sig3(table.attrs["threshold"]), sig3(float(table["smallest p"].min())),
-            sig3(float(table["p"].min())), str(int((table["p"] < ALPHA).sum())),
+            str(len(table)), sig(table.attrs["threshold"]), sig(float(table["smallest p"].min())),
+            sig(float(table["p"].min())), str(int((table["p"] < ALPHA).sum())),
             str(int(table["below threshold"].sum())), str(int(table["interval excludes 0"].sum()))]
     names = ["pairs", "threshold (0.05 / pairs)", "smallest p possible", "smallest p found",
              "pairs with p under 0.05", "pairs passing the threshold", "intervals excluding 0"]
@@ -268,7 +252,7 @@ def metric_table(theirs: pd.DataFrame, ours: pd.DataFrame, robot: str, metric: s
             shown = []
             for task in TASKS:
                 mean, std = cells.get((agent, task), (math.nan, math.nan))
-                shown.append("-" if mean != mean else f"{sig3(mean)} ± {sig3(std)}")
+                shown.append("-" if mean != mean else f"{sig(mean)} ± {sig(std)}")
             rows.append(shown)
             bold.append([False] * 3)
     return M.Table(columns=list(TASKS), groups=groups, labels=labels, rows=rows,
@@ -287,7 +271,7 @@ def told_apart_in_words(cells: pd.DataFrame) -> str:
     cells whose interval excludes 0, each with the difference of the means (first minus second),
     and the max-T test of the whole table; "no cell" when none is told apart."""
     told = cells[~cells["same"]]
-    parts = [f"{r.metric} on {r.task} ({'+' if r.difference > 0 else ''}{sig3(r.difference)})"
+    parts = [f"{r.metric} on {r.task} ({'+' if r.difference > 0 else ''}{sig(r.difference)})"
              for r in told.itertuples()]
     text = (f"{len(told)} of {len(cells)} cells told apart"
             + (f": {'; '.join(parts)}" if parts else ""))
@@ -296,7 +280,7 @@ def told_apart_in_words(cells: pd.DataFrame) -> str:
         splits = f"all {tested.splits}" if tested.exact else f"{tested.splits - 1} random"
         adjusted = int((cells["p (max-T)"] < ALPHA).sum())
         text += (f"; the whole table as one max-T test over {splits} splits of the seeds: "
-                 f"p = {sig3(tested.p_value)}, "
+                 f"p = {sig(tested.p_value)}, "
                  + ("consistent with one agent" if tested.p_value >= ALPHA
                     else f"{adjusted} cell{'s' * (adjusted != 1)} told apart after the adjustment"))
     return text

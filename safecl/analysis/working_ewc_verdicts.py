@@ -47,13 +47,14 @@ def questions():
 
 def judge_questions(values) -> pd.DataFrame:
     """Each question's claim judged on ``values`` (:func:`safecl.analysis.findings.seed_values`
-    of the rows), one row per question."""
+    of the rows), one row per question; ``note`` says where its Forget % divided by a return
+    near 0, with the return-unit measurement (:func:`safecl.analysis.findings.near_zero_note`)."""
     rows = []
     for question, claim in questions():
         verdict = judge(claim, values)
         rows.append({"question": question, "claim": claim.text(), "statistic": verdict["statistic"],
                      "95% CI": interval_text(verdict),
-                     "verdict": verdict["verdict"]})
+                     "verdict": verdict["verdict"], "note": verdict["note"]})
     return pd.DataFrame(rows)
 
 

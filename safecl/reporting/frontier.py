@@ -8,6 +8,8 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from safecl.sigfig import sig
+
 ARM_STYLES: Mapping[str, dict] = {
     "today": {"color": "#de8f05", "marker": "o", "linestyle": "-"},
     "normaliser-anchored": {"color": "#0173b2", "marker": "s", "linestyle": "--"},
@@ -53,19 +55,6 @@ def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], ax=None, choic
     ax.grid(alpha=0.3)
     ax.legend(fontsize=10, loc="best")
     return ax
-
-
-def sig(value: float, digits: int = 3) -> str:
-    """``value`` to ``digits`` significant figures, plainly: no exponent for |value| >= 1e-3, and
-    a value of 10**digits or more as a whole number (2843.6 -> "2844")."""
-    if value != value:
-        return "-"
-    if value == 0:
-        return "0"
-    text = f"{value:.{digits}g}"
-    if "e" in text and abs(value) >= 1e-3:
-        text = f"{value:.{max(digits - 1 - int(np.floor(np.log10(abs(value)))), 0)}f}"
-    return text
 
 
 def _with_interval(row: pd.Series, name: str, digits: int = 3) -> str:

@@ -26,7 +26,7 @@ def test_less_holds_when_the_interval_is_below_zero_and_on_the_means_when_it_rea
     assert F.judge(claim, close)["verdict"] == F.ON_MEANS
     reversed_ = _values(cpo={"total_cost": [5, 6]}, ppo_ewc={"total_cost": [1, 2]})
     assert F.judge(claim, reversed_)["verdict"] == F.FAILS
-    assert F.judge(claim, reversed_)["measured"] == "Total Cost: CPO 5.5 above PPO+EWC 1.5"
+    assert F.judge(claim, reversed_)["measured"] == "Total Cost: CPO 5.50 above PPO+EWC 1.50"
 
 
 def test_with_two_seeds_a_clear_claim_has_no_interval_and_holds_only_on_the_means():
@@ -34,7 +34,7 @@ def test_with_two_seeds_a_clear_claim_has_no_interval_and_holds_only_on_the_mean
     two = _values(cpo={"total_cost": [1, 2]}, ppo_ewc={"total_cost": [100, 101]})
     r = F.judge(claim, two)
     assert r["verdict"] == F.ON_MEANS and np.isnan(r["ci_low"]) and np.isnan(r["ci_high"])
-    assert r["measured"] == "Total Cost: CPO 1.5 below PPO+EWC 100"
+    assert r["measured"] == "Total Cost: CPO 1.50 below PPO+EWC 100"
 
 
 def test_nearer_compares_distances_to_the_two_other_agents():
@@ -72,8 +72,8 @@ def test_a_finding_holds_only_when_every_claim_does():
     bad = {**good, "cpo": {**good["cpo"], "forget_pct": np.array([10.0, 12.0, 11.0])}}
     table = F.claims_table(bad, authors=good)
     v = F.verdicts(table).set_index("finding")["verdict"]
-    assert v[F.FINDINGS[0].statement] == (f"{F.FAILS}: Forget %: PPO+EWC 42.3 above CPO 11; "
-                                          "Forget %: Safe EWC 32.3 above CPO 11")
+    assert v[F.FINDINGS[0].statement] == (f"{F.FAILS}: Forget %: PPO+EWC 42.3 above CPO 11.0; "
+                                          "Forget %: Safe EWC 32.3 above CPO 11.0")
     assert v[F.FINDINGS[1].statement].startswith(F.FAILS)
     assert set(table["authors' verdict"]) == {F.HOLDS}
     missing = F.verdicts(F.claims_table({k: v for k, v in good.items() if k != "cpo"}))
@@ -89,3 +89,59 @@ def test_every_finding_holds_on_the_authors_logs(published_logs, robot):
     # Averaged over tasks, e.g. CPO's HalfCheetah Total Cost = (787.4 + 386 + 629.7) / 3 (Table I).
     if robot == "halfcheetah":
         assert values["cpo"]["total_cost"].mean() == pytest.approx((787.4 + 386 + 629.7) / 3, abs=0.1)
+
+
+def test_a_forget_percent_claim_over_a_return_near_zero_says_so_and_gives_the_return_units():
+    # PPO+EWC left a task at a return of 40 in two of its three seeds (below the threshold, 250),
+    # so its Forget % is large from a small drop; in return units it forgets less than CPO.
+    values = _values(cpo={"forget_pct": [60, 65, 66], "forget": [900, 950, 1000],
+                          F.SMALLEST_LEFT: [2000, 2500, 3000]},
+                     ppo_ewc={"forget_pct": [200, 210, 196], "forget": [80, 90, 100],
+                              F.SMALLEST_LEFT: [40, 40, 1200]})
+    claim = F.less("forget_pct", "ppo-ewc", "cpo")
+    judged = F.judge(claim, values)
+    assert judged["verdict"] == F.FAILS
+    assert judged["measured"] == "Forget %: PPO+EWC 202 above CPO 63.7"
+    assert judged["note"] == ("Forget % divides by a return near 0: a task left at a return below 250 "
+                              "in size by PPO+EWC in 2 of 3 seeds; in return units, "
+                              "Forget (return): PPO+EWC 90.0 below CPO 950: holds")
+    # Where every left return is larger, there is no note; nor for a metric that divides by nothing.
+    far = {**values, "ppo-ewc": {**values["ppo-ewc"], F.SMALLEST_LEFT: np.array([300.0, 251.0, 1e4])}}
+    assert F.judge(claim, far)["note"] == ""
+    assert F.judge(F.less("forget", "ppo-ewc", "cpo"), values)["note"] == ""
+    # The threshold is the one of the metric that leaves such revisits out.
+    assert F.NEAR_ZERO_RETURN == M.definitions.DIVISIBLE_RETURN == 250
+
+
+def test_a_finding_on_forget_percent_near_zero_carries_the_note_in_its_verdict():
+    base = dict(total_cost=[9000, 9100, 9050], forget=[80, 90, 100])
+    values = _values(cpo={"total_cost": [600, 610, 620], "forget_pct": [60, 65, 66], "forget": [900, 950, 1000],
+                          F.SMALLEST_LEFT: [2000, 2500, 3000]},
+                     ppo_ewc={**base, "forget_pct": [200, 210, 196], F.SMALLEST_LEFT: [40, 40, 1200]},
+                     safe_ewc={"total_cost": [350, 360, 355], "forget_pct": [30, 35, 32], "forget": [50, 60, 55],
+                               F.SMALLEST_LEFT: [100, 900, 800]})
+    v = F.verdicts(F.claims_table(values)).set_index("finding")["verdict"]
+    assert v[F.FINDINGS[0].statement].startswith(
+        f"{F.FAILS}: Forget %: PPO+EWC 202 above CPO 63.7 (Forget % divides by a return near 0: "
+        "a task left at a return below 250 in size by PPO+EWC in 2 of 3 seeds; in return units, "
+        "Forget (return): PPO+EWC 90.0 below CPO 950: holds)")
+    # Safe EWC's claim holds, over a return near 0 in one seed: the verdict says so.
+    assert v[F.FINDINGS[2].statement].startswith(f"{F.HOLDS} (Forget % divides by a return near 0")
+    assert "Safe EWC in 1 of 3 seeds" in v[F.FINDINGS[2].statement]
+
+
+def test_smallest_left_reads_the_return_each_task_was_left_at():
+    from safecl.metrics.definitions import Readings
+
+    class _Run:  # task_readings is what smallest_left asks of a run
+        pass
+    readings = {"nominal": Readings(visit_costs=(0.0,) * 4, left=(1500.0, -30.0, 2000.0), returned=(0.0,) * 3,
+                                    cost_left=(0.0,) * 3, cost_returned=(0.0,) * 3, transfer=(),
+                                    final=0.0, first_final=0.0, end_of_run=0.0, visit_returns=()),
+                "back": Readings(visit_costs=(0.0,), left=(), returned=(), cost_left=(), cost_returned=(),
+                                 transfer=(), final=0.0, first_final=0.0, end_of_run=0.0, visit_returns=())}
+    import unittest.mock as mock
+    with mock.patch.object(F.M, "task_readings", lambda run, convention: readings):
+        assert F.smallest_left(_Run()) == 30.0
+    with mock.patch.object(F.M, "task_readings", lambda run, convention: {"back": readings["back"]}):
+        assert np.isnan(F.smallest_left(_Run()))

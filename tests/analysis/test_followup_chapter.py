@@ -12,6 +12,7 @@ import pytest
 from safecl import columns as C
 from safecl import metrics as M
 from safecl.analysis import followup as X
+from safecl.sigfig import sig
 from safecl.study import PAPER_SEQUENCE
 
 
@@ -79,8 +80,8 @@ def test_pairwise_tests_and_their_summary():
     assert summary.loc["pairs passing the threshold", "final reward"] == str(int(table["below threshold"].sum()))
 
 
-def test_sig3_writes_three_significant_figures_out():
-    assert [X.sig3(v) for v in (20006.8, 7115, 832.3, 89.43, 0.5, -17161, 3.1e-7, math.nan, 0.0)] == \
+def test_sig_writes_three_significant_figures_out():
+    assert [sig(v) for v in (20006.8, 7115, 832.3, 89.43, 0.5, -17161, 3.1e-7, math.nan, 0.0)] == \
         ["20,000", "7,120", "832", "89.4", "0.500", "-17,200", "3.10e-07", "-", "0"]
 
 

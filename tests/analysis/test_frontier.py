@@ -10,7 +10,8 @@ import pytest
 from safecl.analysis import frontier as FR
 from safecl.studies import ewc_frontier as F
 from safecl.grid.backends import run_grid
-from safecl.reporting.frontier import frontier_points_table, sig
+from safecl.reporting.frontier import frontier_points_table
+from safecl.sigfig import sig
 
 
 def _rows():
@@ -37,12 +38,12 @@ def test_the_point_table_by_hand():
     assert anchored["normaliser_share"] == pytest.approx(1500 / 5400)
     shown = frontier_points_table(table[table["arm"] == "normaliser-anchored"]).data
     assert list(shown.columns)[:4] == ["lambda", "seeds", "retention", "plasticity"]
-    assert shown.iloc[0]["retention"].startswith("1.2e+03") or shown.iloc[0]["retention"].startswith("1200")
+    assert shown.iloc[0]["retention"].startswith("1,200")
 
 
 def test_sig_is_three_figures_without_exponents():
     assert [sig(x) for x in (2843.6, 0.012345, -0.5, 0.0, float("nan"), 123456.0)] == [
-        "2844", "0.0123", "-0.5", "0", "-", "123456"]
+        "2,840", "0.0123", "-0.500", "0", "-", "123,000"]
 
 
 @pytest.mark.slow
