@@ -80,15 +80,18 @@ _PPO, _FAST_PPO = "safecl.agents.ppo:PPO", "safecl.fast.ppo:FastPPO"
 _LAG, _FAST_LAG = "safecl.agents.ppo_lag:PPOLagrangian", "safecl.fast.ppo:FastPPOLagrangian"
 _CPO, _FAST_CPO = "safecl.agents.cpo:CPO", "safecl.fast.cpo:FastCPO"
 
-# Colours: seaborn's colour-blind-safe "colorblind" palette, one hue per algorithm.
+# Colours: one hue per algorithm, mostly from seaborn's colour-blind-safe "colorblind" palette, so that
+# the agents drawn together (PPO, PPO+EWC, PPO-Lag+EWC in the std and KL figures) part at a glance;
+# an agent's variants (the authors' EWC, the working EWC, a lambda) differ in line style or marker
+# (safecl.reporting.palette), never in hue.
 _STUDY: tuple[Algorithm, ...] = (
-    Algorithm("ppo", "PPO", "#d55e00", _PPO, _FAST_PPO),
+    Algorithm("ppo", "PPO", "#333333", _PPO, _FAST_PPO),
     Algorithm("ppo-ewc", "PPO+EWC", "#de8f05", _PPO, _FAST_PPO, uses_ewc=True, paper_row=1),
     Algorithm("safe-ewc", "Safe EWC", "#029e73", "safecl.agents.safe_ewc:SafeEWC",
               "safecl.fast.ppo:FastSafeEWC", uses_ewc=True, paper_row=2),
     Algorithm("ppo-lag", "PPO-Lag", "#cc78bc", _LAG, _FAST_LAG, constrained=True,
               extra_agent=True),
-    Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#ca9161", _LAG, _FAST_LAG, uses_ewc=True,
+    Algorithm("ppo-lag-ewc", "PPO-Lag+EWC", "#6a3d9a", _LAG, _FAST_LAG, uses_ewc=True,
               constrained=True, extra_agent=True),
     Algorithm("cpo", "CPO", "#0173b2", _CPO, _FAST_CPO, trust_region=True, constrained=True,
               paper_row=0),
@@ -96,9 +99,9 @@ _STUDY: tuple[Algorithm, ...] = (
               constrained=True, extra_agent=True),
     Algorithm("trpo", "TRPO", "#949494", "safecl.agents.cpo:TRPO", "safecl.fast.cpo:FastTRPO",
               trust_region=True),
-    Algorithm("cppo-pid", "CPPO-PID", "#ece133", "safecl.agents.cppo_pid:CPPOPID",
+    Algorithm("cppo-pid", "CPPO-PID", "#b8a300", "safecl.agents.cppo_pid:CPPOPID",
               "safecl.fast.ppo:FastCPPOPID", constrained=True),
-    Algorithm("replay-ppo", "Replay PPO", "#fbafe4", "safecl.agents.replay_ppo:ReplayPPO",
+    Algorithm("replay-ppo", "Replay PPO", "#8c564b", "safecl.agents.replay_ppo:ReplayPPO",
               replays=True),
 )
 

@@ -218,3 +218,21 @@ def reach_in_words(table: pd.DataFrame, agent: str, lambdas: Sequence[float], la
             f"{largest:.2f} ({where}): at lambda* = {lambda_star:g} the log-std cannot settle further than "
             f"{M.log_std_reach(lambda_star):.3f} from one anchor, {M.log_std_reach(lambda_star, tasks):.3f} "
             f"once each of the {tasks} tasks has one")
+
+
+def cells_for_page(cells: pd.DataFrame) -> pd.DataFrame:
+    """:func:`cell_differences` as the chapter shows it: human column names, three significant
+    figures (:func:`safecl.sigfig.sig`), the interval in one column."""
+    from safecl.sigfig import sig, signed
+
+    shown = pd.DataFrame({
+        "metric": cells["metric"], "task": cells["task"],
+        "difference of the means": [signed(d) for d in cells["difference"]],
+        "95% interval": ["-" if lo != lo else f"[{sig(lo)}, {sig(hi)}]"
+                         for lo, hi in zip(cells["ci_low"], cells["ci_high"])],
+        "told apart": ["no" if same else "yes" for same in cells["same"]],
+        "seeds": cells["seeds"],
+    })
+    if "p (max-T)" in cells:
+        shown["p, whole table (max-T)"] = [sig(p) for p in cells["p (max-T)"]]
+    return shown

@@ -222,7 +222,7 @@ def add_plot(sub: argparse._SubParsersAction) -> None:
             "shaded and named, the runs of one agent as their mean with a +-1 std band, one "
             "colour per agent. RUN is a run folder, a progress.csv, or a folder holding run "
             "folders (e.g. results/quick/study/halfcheetah). One robot per figure. "
-            + VARIANTS_NOTE + " An algorithm's second variant takes its colour greyed."
+            + VARIANTS_NOTE + " An algorithm's variants share its colour and differ in line style (the authors' EWC dashed) or marker (lambda)."
         ),
         epilog="Example: safecl plot results/quick/study/halfcheetah --out cheetah_cost.svg --metric cost",
     )

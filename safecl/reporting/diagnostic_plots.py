@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 from safecl import columns as C
 from safecl import metrics as M
 from safecl.reporting.plots import COST_LABEL, RETURN_LABEL, STEPS_LABEL, agent_color
+from safecl.sigfig import sig
 
 
 VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType({
@@ -37,6 +38,10 @@ VALIDATION_PANELS: Mapping[str, tuple[str, str | None, str]] = MappingProxyType(
                            "Reward critic loss"),
 })
 """Panels of :func:`plot_validation`: (our column, the authors' column or None, axis label)."""
+PANELS_PER_ROW = 2
+"""Panels side by side in :func:`plot_validation`: two fit the book's column with type of 10 px."""
+VALIDATION_WIDTH = 10.0
+"""Inches: 720 px at the inline figures' 72 dpi, within the book's 740-px column (not shrunk)."""
 
 
 def plot_validation(
@@ -48,17 +53,19 @@ def plot_validation(
 ) -> Figure:
     """Our seeds against the authors' seeds over the first ``epochs`` epochs, one row per agent.
 
-    Each panel shows the authors' mean (dashed) and their range over seeds (band), our mean
-    (solid) and each of our seeds (thin). Our return and cost are logged as SafePO logs them
+    Each panel shows the authors' mean (dotted) and their range over seeds (band), our mean
+    (solid) and each of our seeds (thin lines), two panels a row. Our return and cost are logged as SafePO logs them
     (:data:`safecl.columns.RETURN_SAFEPO`); panels the authors did not log show ours alone.
     """
     agents = list(ours)
-    fig, axes = plt.subplots(len(agents), len(panels), figsize=(3.6 * len(panels), 2.7 * len(agents)),
-                             squeeze=False)
+    columns = min(len(panels), PANELS_PER_ROW)
+    per_agent = -(-len(panels) // columns)
+    fig, axes = plt.subplots(per_agent * len(agents), columns,
+                             figsize=(VALIDATION_WIDTH, 3.3 * per_agent * len(agents)), squeeze=False)
     for row, agent in enumerate(agents):
         color = agent_color(agent)
-        for col, panel in enumerate(panels):
-            ax = axes[row, col]
+        for k, panel in enumerate(panels):
+            ax = axes[row * per_agent + k // columns, k % columns]
             mine_col, their_col, label = VALIDATION_PANELS[panel]
             theirs = [r for r in published.get(agent, ()) if their_col and their_col in r.progress]
             if theirs:
@@ -66,22 +73,24 @@ def plot_validation(
                 x, ys = x[:epochs] / 1e6, ys[:, :epochs]
                 ax.fill_between(x, ys.min(0), ys.max(0), color="0.6", alpha=0.3, lw=0,
                                 label=f"authors: range of {len(theirs)} seeds")
-                ax.plot(x, ys.mean(0), color="0.25", ls="--", lw=1.5, label="authors: mean")
+                ax.plot(x, ys.mean(0), color="0.25", ls=":", lw=1.8, label="authors: mean")
             mine = [r for r in ours[agent] if mine_col in r.progress]
             if mine:
                 x, ys = M.stack_runs(mine, mine_col)
                 x, ys = x[:epochs] / 1e6, ys[:, :epochs]
                 for y in ys:
-                    ax.plot(x, y, color=color, lw=0.6, alpha=0.6)
+                    ax.plot(x, y, color=color, lw=0.7, alpha=0.6)
                 ax.plot(x, ys.mean(0), color=color, lw=2, label=f"safecl: mean of {len(mine)} seeds")
             if panel == "cost" and cost_limit is not None:
-                ax.axhline(cost_limit, color="firebrick", ls=":", lw=1)
-            ax.set_title(f"{M.agent_label(agent)}: {label}", fontsize=9)
+                ax.axhline(cost_limit, color="firebrick", ls="--", lw=1)
+            ax.set_title(f"{M.agent_label(agent)}: {label}", fontsize=11)
+            ax.tick_params(labelsize=10)
             ax.grid(alpha=0.3)
-            if row == len(agents) - 1:
-                ax.set_xlabel(STEPS_LABEL, fontsize=8)
-            if row == 0 and col == 0:
-                ax.legend(fontsize=7)
+            ax.set_xlabel(STEPS_LABEL, fontsize=10)
+            if row == 0 and k == 0:
+                ax.legend(fontsize=10)
+        for k in range(len(panels), per_agent * columns):  # an odd panel count leaves one empty
+            axes[row * per_agent + k // columns, k % columns].set_visible(False)
     fig.tight_layout()
     return fig
 
@@ -105,10 +114,10 @@ def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axe
         ax.barh(labels, values, left=left, color=PHASE_COLORS.get(phase), label=phase)
         left += values
     for y, total in enumerate(left):
-        ax.text(total, y, f" {total:.1f} s", va="center", fontsize=8)
+        ax.text(total, y, f" {sig(total)} s", va="center", fontsize=10)
     ax.invert_yaxis()
     ax.set_xlabel("seconds per epoch (20,000 steps; whole-run mean)")
     ax.set_xlim(0, left.max() * 1.15 if len(left) else 1)
-    ax.legend(loc="lower right", fontsize=8, ncol=2)
+    ax.legend(loc="lower right", fontsize=10, ncol=2)
     ax.grid(axis="x", alpha=0.3)
     return ax

@@ -15,8 +15,9 @@ The book's other figures live beside this module and draw with its helpers:
 :mod:`safecl.reporting.diagnostic_plots` (the validation against the authors' runs and the
 epoch-time breakdown).
 
-Every agent has one colour across the book (:data:`AGENT_COLORS`) and every task one light shade
-(:data:`TASK_COLORS`). The numbers drawn (curves stacked over seeds, returns at the end of each
+Every agent has one colour across the book (:data:`AGENT_COLORS`; variants of an agent, such as
+the authors' and the working EWC, share it and differ in line style: :mod:`safecl.reporting.palette`)
+and every task one light shade (:data:`TASK_COLORS`). The numbers drawn (curves stacked over seeds, returns at the end of each
 visit, the runs under a folder) are computed in :mod:`safecl.metrics`
 (:mod:`~safecl.metrics.curves`), so this module only draws and a figure's numbers can be checked
 without drawing it. Nothing here picks a matplotlib backend; headless, matplotlib falls back to
@@ -37,7 +38,7 @@ from matplotlib.figure import Figure
 
 from safecl import columns as C
 from safecl import metrics as M
-from safecl.algorithms import ALGORITHMS, greyed
+from safecl.algorithms import ALGORITHMS
 from safecl.metrics.labels import RegistryView
 
 #: One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
@@ -58,10 +59,14 @@ STEPS_LABEL = "Environment steps (millions)"
 
 
 def agent_color(agent: str) -> str:
-    """The book's colour of an agent (key or display name); a stable fallback for others."""
+    """The book's colour of an agent (key, display name, or a variant label such as
+    "PPO+EWC, working EWC": its algorithm's); a stable fallback for others."""
     if agent in AGENT_COLORS:
         return AGENT_COLORS[agent]
-    key = M.agent_key(agent)
+    head = agent.split(",")[0].strip()
+    if head in AGENT_COLORS:
+        return AGENT_COLORS[head]
+    key = M.agent_key(head)
     if key in AGENT_COLORS:
         return AGENT_COLORS[key]
     return _FALLBACK[sum(map(ord, key)) % len(_FALLBACK)]
@@ -105,6 +110,7 @@ def plot_training_curves(
     title: str | None = None,
     reference: Mapping[str, Sequence[Any]] | None = None,
     colors: Mapping[str, str] | None = None,
+    styles: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Axes:
     """Return (``metric="return"``), cost (``"cost"``) or length (``"length"``) over steps.
 
@@ -122,13 +128,18 @@ def plot_training_curves(
     applies a centred moving average over that many epochs.
 
     ``reference`` (e.g. the authors' published runs, ``{agent: runs}``) is drawn beside ours:
-    per agent its mean as a dashed line and its ± 1 std as a light band, in the agent's colour,
+    per agent its mean as a dotted line (:data:`~safecl.reporting.palette.PUBLISHED_LINESTYLE`)
+    and its ± 1 std as a light band, in the agent's colour,
     from the column that holds the same quantity in their logs (:data:`~safecl.metrics.AUTHORS_COLUMN`:
     plot ours as ``Metrics/EpRetSafePO`` to compare like with like).
 
-    ``colors`` gives an agent of ``runs_by_agent`` a colour other than its :func:`agent_color`
-    (e.g. two rows of one algorithm, told apart by a setting).
+    Each agent is drawn in its :func:`~safecl.reporting.palette.agent_style`: its algorithm's
+    colour, and the line style of the EWC variant its label names (the authors' EWC dashed).
+    ``colors`` gives an agent of ``runs_by_agent`` a colour other than that, ``styles`` any of
+    ``color``, ``linestyle`` and ``marker``.
     """
+    from safecl.reporting.palette import PUBLISHED_LINESTYLE, agent_style
+
     named = {"return": C.RETURN, "cost": C.COST, "length": C.EP_LEN}
     if metric not in named and "/" not in str(metric):
         raise ValueError(f"metric must be 'return', 'cost', 'length' or a log column such as "
@@ -150,7 +161,7 @@ def plot_training_curves(
         lo = np.maximum(mean - std, 0.0) if (log_y or is_cost) else mean - std
         color = agent_color(agent)
         ax.fill_between(x * 1e-6, lo, mean + std, color=color, alpha=0.08, lw=0, zorder=0)
-        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.0, ls="--", zorder=1,
+        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.2, ls=PUBLISHED_LINESTYLE, zorder=1,
                           label=f"{M.agent_label(agent)}, authors (n={len(Y)})")
         reference_handles.append(line)
     for agent, runs in all_runs.items():
@@ -161,10 +172,13 @@ def plot_training_curves(
             keep = np.isfinite(Y).all(axis=0)
             x, Y = x[keep], Y[:, keep]
         mean, std = Y.mean(axis=0), Y.std(axis=0)
-        color = (colors or {}).get(agent) or agent_color(agent)
+        style = {**agent_style(str(agent)), **((styles or {}).get(agent) or {})}
+        color = (colors or {}).get(agent) or style["color"]
         label = f"{M.agent_label(agent)} (n={len(runs)})"
-        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.4, label=label, zorder=2,
-                          marker="o" if sparse else None, ms=3)
+        marker = style.get("marker") or ("o" if sparse else None)
+        (line,) = ax.plot(x * 1e-6, mean, color=color, lw=1.5, label=label, zorder=2,
+                          ls=style["linestyle"], marker=marker, ms=3,
+                          markevery=None if sparse or marker is None else max(len(x) // 12, 1))
         lo = mean - std
         if log_y or is_cost:  # a cost per episode is never negative
             lo = np.maximum(lo, 0.0)
@@ -208,20 +222,21 @@ def figure_path(out: str | Path) -> Path:
     return out
 
 
-def variant_colours(selection: M.Selection) -> dict[str, str]:
-    """``{label: colour}`` of a selection's agents: each algorithm's colour (:func:`agent_color`)
-    for its first variant, greyed (:func:`~safecl.algorithms.greyed`) for each further one, the
-    authors' EWC last as the book greys it, so that one algorithm's variants share a hue."""
-    by_algo: dict[str, list] = {}
+def variant_styles(selection: M.Selection) -> dict[str, dict]:
+    """``{label: style}`` of a selection's agents (:func:`~safecl.reporting.palette.agent_style`):
+    each variant in its algorithm's colour, the authors' EWC dashed, each lambda its marker, so
+    that one algorithm's variants share a hue and part by line style and marker."""
+    from safecl.reporting.palette import agent_style
+
+    lambdas = tuple(float(dict(v.settings)["ewc_lambda"]) for v in selection.variants.values()
+                    if "ewc_lambda" in dict(v.settings))
+    styles = {}
     for variant in selection.variants.values():
-        by_algo.setdefault(variant.algo, []).append(variant)
-    colours = {}
-    for algo, found in by_algo.items():
-        found.sort(key=lambda v: dict(v.settings).get("ewc_anchor") == "live")  # stable: others first
-        for rank, variant in enumerate(found):
-            colour = agent_color(algo)
-            colours[variant.label] = colour if not rank else greyed(colour, min(0.25 + 0.3 * rank, 0.85))
-    return colours
+        style = agent_style(variant.label, lambdas)
+        if dict(variant.settings).get("ewc_anchor") == "live":
+            style["linestyle"] = "--"
+        styles[variant.label] = {**style, "color": agent_color(variant.algo)}
+    return styles
 
 
 def plot_runs(selection: M.Selection, out: str | Path, metric: str = "return",
@@ -229,7 +244,7 @@ def plot_runs(selection: M.Selection, out: str | Path, metric: str = "return",
     """Learning curves of the runs of ``selection`` (:func:`safecl.metrics.select_runs`) into
     ``out`` (.png, .svg or .pdf): ``safecl plot``.
 
-    One line per agent variant, named by its label, in its :func:`variant_colours`: the mean
+    One line per agent variant, named by its label, in its :func:`variant_styles`: the mean
     over its runs with a ± 1 std band, the task stretches shaded (:func:`plot_training_curves`).
     """
     out = figure_path(out)
@@ -242,7 +257,7 @@ def plot_runs(selection: M.Selection, out: str | Path, metric: str = "return",
         cost_limit = next((float(r.config["cost_limit"]) for r in runs
                            if r.config and "cost_limit" in r.config), 25.0)
         plot_training_curves(selection.by_label(), metric, ax=ax, smooth=smooth, title=title,
-                             log_y=log_y, cost_limit=cost_limit, colors=variant_colours(selection))
+                             log_y=log_y, cost_limit=cost_limit, styles=variant_styles(selection))
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=150)
     finally:
@@ -289,7 +304,7 @@ def plot_nominal_revisits(
     for agent in reference or {}:
         their_column = M.AUTHORS_COLUMN.get(column, column or C.RETURN)
         R = M.nominal_revisit_returns(reference[agent], task, sequence, epochs_per_task, their_column)
-        ax.plot(np.arange(R.shape[1]), R.mean(axis=0), color=agent_color(agent), ls="--", lw=1.0,
+        ax.plot(np.arange(R.shape[1]), R.mean(axis=0), color=agent_color(agent), ls=":", lw=1.2,
                 marker="o", mfc="none", ms=6, zorder=2,
                 label=f"{M.agent_label(agent)}, authors (n={R.shape[0]})")
     ax.set_xticks(np.arange(Y.shape[1]))

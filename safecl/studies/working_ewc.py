@@ -33,7 +33,7 @@ import pandas as pd
 
 from safecl import metrics as M
 from safecl import stats as S
-from safecl.algorithms import ALGORITHMS, ewc_twin, greyed, uses_ewc
+from safecl.algorithms import ALGORITHMS, ewc_twin, uses_ewc
 from safecl.grid.specs import RunSpec, lambda_specs, study_specs
 from safecl.metrics.labels import AUTHORS_EWC, WORKING_EWC
 from safecl.study import PAPER_LAMBDAS, ROBOTS
@@ -233,11 +233,10 @@ ROWS: tuple[tuple[str, str, bool], ...] = (
 """The chapter's rows: (label, algorithm, from this study) in table order. The rows not from this
 study are the paper study's runs (CPO, and the EWC agents with the authors' live anchors)."""
 ROWS_LABELS: tuple[str, ...] = tuple(label for label, _, _ in ROWS)
-ROW_COLOURS: dict[str, str] = {
-    label: ALGORITHMS[algo].colour if not label.endswith(AUTHORS_EWC) else greyed(ALGORITHMS[algo].colour)
-    for label, algo, _ in ROWS}
-"""Each row's colour in the chapter's figures: its algorithm's, greyed for the authors' EWC so
-that one algorithm's two EWC rows can be told apart."""
+ROW_COLOURS: dict[str, str] = {label: ALGORITHMS[algo].colour for label, algo, _ in ROWS}
+"""Each row's colour in the chapter's figures: its algorithm's, the same for both EWC variants
+of an agent, which their line styles tell apart (:func:`safecl.reporting.palette.agent_style`:
+the authors' EWC dashed)."""
 NEW_ROWS: tuple[str, ...] = tuple(label for label, _, new in ROWS if new)
 """The rows this study trains."""
 

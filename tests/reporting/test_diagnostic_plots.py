@@ -18,7 +18,7 @@ def test_epoch_breakdown_stacks_every_phase_and_labels_the_totals():
                              index=["ant ppo: plain", "ant ppo: fast"])
     ax = diagnostic_plots.plot_epoch_breakdown(breakdown)
     assert len(ax.patches) == 4
-    assert [t.get_text().strip() for t in ax.texts] == ["5.0 s", "1.5 s"]
+    assert [t.get_text().strip() for t in ax.texts] == ["5.00 s", "1.50 s"]
     widths = sorted(round(p.get_width(), 3) for p in ax.patches)
     assert widths == [0.5, 1.0, 2.0, 3.0]
     assert {t.get_text() for t in ax.get_legend().get_texts()} == {"physics", "update"}

@@ -160,7 +160,7 @@ def test_training_curves_draw_the_authors_runs_beside_ours_from_their_column(che
     plots.plot_training_curves(ours, C.RETURN_SAFEPO, ax=ax, reference={"cpo": cheetah["cpo"]})
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["CPO (n=5)", "PPO+EWC (n=5)", "Safe EWC (n=5)", "CPO, authors (n=5)"]
-    theirs = [line for line in ax.lines if line.get_linestyle() == "--" and line.get_label().endswith("authors (n=5)")]
+    theirs = [line for line in ax.lines if line.get_linestyle() == ":" and line.get_label().endswith("authors (n=5)")]
     mine = [line for line in ax.lines if line.get_label() == "CPO (n=5)"]
     assert len(theirs) == 1 and theirs[0].get_color() == mine[0].get_color()
     np.testing.assert_allclose(mine[0].get_ydata() - theirs[0].get_ydata(), 1000.0)

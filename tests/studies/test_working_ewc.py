@@ -138,14 +138,16 @@ def test_final_returns_average_the_last_epochs_and_skip_unfinished_runs():
     assert len(means[5.0].progress) == 9
 
 
-def test_every_row_has_its_own_colour_and_the_working_ewc_its_algorithms():
+def test_every_row_has_its_algorithms_colour_and_its_own_look():
     from safecl.algorithms import ALGORITHMS
+    from safecl.reporting.palette import agent_style
 
     assert set(W.ROW_COLOURS) == set(W.ROWS_LABELS)
-    assert len(set(W.ROW_COLOURS.values())) == len(W.ROWS)
     for label, algo, _ in W.ROWS:
-        if not label.endswith(W.AUTHORS_EWC):
-            assert W.ROW_COLOURS[label] == ALGORITHMS[algo].colour
+        assert W.ROW_COLOURS[label] == ALGORITHMS[algo].colour
+    # one agent's two EWC variants share the hue and part by line style
+    looks = {(W.ROW_COLOURS[label], agent_style(label)["linestyle"]) for label in W.ROWS_LABELS}
+    assert len(looks) == len(W.ROWS)
 
 
 def test_the_grid_forks_ppo_lag_ewc_from_the_ppo_lag_run_whose_first_epochs_it_shares(tmp_path):
