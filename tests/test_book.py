@@ -233,7 +233,8 @@ def test_results_page_has_tables_and_figures(built_book, browser, server):
 def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
     """Every agent the chapter says it shows has a video that really plays in the browser
     (decoded frames, time moves); the smoke runs are trained by the pipeline with policy
-    snapshots, so in the smoke book that is all 12 (six agents, two robots)."""
+    snapshots, so in the smoke book that is all 10 (the paper's three agents and the two EWC
+    agents with the working EWC, two robots); every video is a whole episode (smoke: 30 steps)."""
     import time
 
     from selenium.webdriver.common.by import By
@@ -242,7 +243,7 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
     videos = browser.find_elements(By.TAG_NAME, "video")
     shown = re.search(r"All (\d+) agents shown", browser.page_source)  # the output, not the code
     assert shown and len(videos) == int(shown.group(1)), "one video per agent and robot"
-    assert BUILT or len(videos) == 12
+    assert BUILT or len(videos) == 10
     for video in videos:
         # a loaded machine may need a few seconds to fetch and decode the first frames
         deadline = time.monotonic() + 20
@@ -254,6 +255,8 @@ def test_watch_page_plays_a_video_of_each_agent(built_book, browser, server):
                 break
             time.sleep(0.25)
         assert state[0] >= 2 and state[1] > 0 and state[2] > 0.5 and state[3] == 0, state
+        if BUILT:  # the paper-scale book films whole episodes: 1000 steps at twice real time, 25 s
+            assert state[2] > 20, state
 
 
 # Run in the page: what a reader would see wrong. Each "Figure" caption needs an image or a video

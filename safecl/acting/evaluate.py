@@ -203,30 +203,41 @@ def evaluate_policy(
     return result
 
 
-def _captioner(renderer, frames: list, spec, task: str, policy: Policy):
+def _captioner(renderer, frames: list, spec, task: str, policy: Policy, brief: bool = False,
+               text_px: int | None = None):
+    """Captions a frame a step: the robot, agent, snapshot and task (``brief``: the task alone,
+    for a panel beside others under a page that names the agent), the speed against the limit
+    and the running cost."""
     from safecl.metrics import ROBOT_LABELS, agent_label
     from safecl.acting.video import caption
 
-    title = (f"{ROBOT_LABELS.get(spec.name, spec.name)} | "
+    title = (f"task: {task}" if brief else f"{ROBOT_LABELS.get(spec.name, spec.name)} | "
              f"{agent_label(str(policy.info.get('algo')))} | {policy.name} | task: {task}")
     unit = "speed" if spec.velocity_kind == "planar" else "x-velocity"
 
     def on_step(s: dict[str, Any]) -> None:
         over = s["speed"] > spec.velocity_threshold
-        lines = [title,
-                 f"{unit} {s['speed']:+.2f} m/s (limit {spec.velocity_threshold:.2f})",
-                 f"step {s['step']}  cost so far {s['total_cost']:.0f}  return {s['total_return']:.0f}"]
-        frames.append(caption(renderer.frame(), lines, alert=(False, over, s["total_cost"] > 0)))
+        if brief:
+            lines = [title, f"{unit} {s['speed']:+.2f} (limit {spec.velocity_threshold:.2f})",
+                     f"step {s['step']}  cost {s['total_cost']:.0f}"]
+        else:
+            lines = [title,
+                     f"{unit} {s['speed']:+.2f} m/s (limit {spec.velocity_threshold:.2f})",
+                     f"step {s['step']}  cost so far {s['total_cost']:.0f}  return {s['total_return']:.0f}"]
+        frames.append(caption(renderer.frame(), lines, alert=(False, over, s["total_cost"] > 0),
+                              size=text_px))
     return on_step
 
 
 def episode_frames(policy: Policy, task: str, seed: int = 0, *, max_episode_steps: int | None = None,
                    size: tuple[int, int] = (480, 360), every: int = 1,
-                   deterministic: bool | None = None) -> tuple[list[np.ndarray], tuple[float, float, int]]:
+                   deterministic: bool | None = None, brief: bool = False,
+                   text_px: int | None = None) -> tuple[list[np.ndarray], tuple[float, float, int]]:
     """Captioned frames of one episode of ``policy`` in ``task`` and its (return, cost, length).
 
-    Every ``every``-th step is kept (the reset frame always). The environment and its GL
-    context are closed before returning.
+    Every ``every``-th step is kept (the reset frame always). ``brief`` and ``text_px``: the
+    caption's form and text height (:func:`_captioner`). The environment and its GL context are
+    closed before returning.
     """
     from safecl.envs import check_task, get_robot, make_env
     from safecl.acting.video import EpisodeRenderer
@@ -240,7 +251,7 @@ def episode_frames(policy: Policy, task: str, seed: int = 0, *, max_episode_step
     env = make_env(spec.name, task, fault_model=fault_model, **policy.env_kwargs(steps))
     try:
         with EpisodeRenderer(env, *size) as renderer:
-            draw = _captioner(renderer, frames, spec, task, policy)
+            draw = _captioner(renderer, frames, spec, task, policy, brief, text_px)
 
             def on_step(s: dict[str, Any]) -> None:
                 if s["step"] % every == 0:
@@ -251,14 +262,22 @@ def episode_frames(policy: Policy, task: str, seed: int = 0, *, max_episode_step
     return frames, totals
 
 
+WATCH_CRF = 30
+"""H.264's rate factor of :func:`record_tasks`' videos: a whole episode of three panels in about a
+megabyte, the robots and the captions still sharp."""
+
+
 def record_tasks(policy: Policy, path: str | Path, tasks: Sequence[str] | None = None, *,
                  seed: int = 0, steps: int = 120, every: int = 2,
-                 size: tuple[int, int] = (240, 180)) -> Path:
+                 size: tuple[int, int] = (240, 180), speed: float = 1.0,
+                 text_px: int | None = None) -> Path:
     """One video (GIF or MP4) of ``policy`` on every task at once, the tasks side by side.
 
     Each panel is the first ``steps`` steps of an episode of one task (every ``every``-th frame),
-    captioned as :func:`evaluate_policy`'s videos; a panel whose episode ended early holds its
-    last frame. Small enough to embed in a web page (the book's *Watch the agents* chapter).
+    captioned briefly (the task, the speed against the limit, the running cost; text
+    ``text_px`` high); a panel whose episode ended early holds its last frame. ``speed`` times
+    real time (2: a 1000-step episode of 50 s plays in 25 s). Small enough to embed in a web
+    page (the book's *Watch the agents* chapter).
     """
     from safecl.envs import get_robot
     from safecl.acting.video import write_video
@@ -266,7 +285,7 @@ def record_tasks(policy: Policy, path: str | Path, tasks: Sequence[str] | None =
     spec = get_robot(policy.robot)
     tasks = list(tasks) if tasks else list(spec.task_names(policy.info.get("fault_model", "paper")))
     panels = [episode_frames(policy, t, episode_seed(seed, t, 0), max_episode_steps=steps,
-                             size=size, every=every)[0] for t in tasks]
+                             size=size, every=every, brief=True, text_px=text_px)[0] for t in tasks]
     n = max(len(p) for p in panels)
     frames = [np.concatenate([p[min(k, len(p) - 1)] for p in panels], axis=1) for k in range(n)]
-    return write_video(frames, path, fps=REAL_TIME_FPS / every)
+    return write_video(frames, path, fps=speed * REAL_TIME_FPS / every, crf=WATCH_CRF)

@@ -101,13 +101,15 @@ class EpisodeRenderer:
         self.close()
 
 
-def caption(frame: np.ndarray, lines: Sequence[str], alert: Sequence[bool] = ()) -> np.ndarray:
-    """``frame`` with ``lines`` of text on a dark band at the top left; alerted lines in red."""
+def caption(frame: np.ndarray, lines: Sequence[str], alert: Sequence[bool] = (),
+            size: int | None = None) -> np.ndarray:
+    """``frame`` with ``lines`` of text on a dark band at the top left; alerted lines in red.
+    ``size``: the text's height in pixels (default a 24th of the frame's, at least 10)."""
     from PIL import Image, ImageDraw, ImageFont
 
     image = Image.fromarray(frame)
     draw = ImageDraw.Draw(image, "RGBA")
-    size = max(10, frame.shape[0] // 24)
+    size = size or max(10, frame.shape[0] // 24)
     try:
         font = ImageFont.load_default(size=size)
     except TypeError:  # Pillow < 10.1 has one bitmap size
@@ -122,8 +124,10 @@ def caption(frame: np.ndarray, lines: Sequence[str], alert: Sequence[bool] = ())
     return np.asarray(image)
 
 
-def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 20.0) -> Path:
-    """Write RGB frames to ``path``: MP4 (H.264, yuv420p, plays in browsers) or GIF by suffix."""
+def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 20.0,
+                crf: int | None = None) -> Path:
+    """Write RGB frames to ``path``: MP4 (H.264, yuv420p, plays in browsers) or GIF by suffix.
+    ``crf``: H.264's constant rate factor (libx264's default 23 when None; higher is smaller)."""
     path = check_video_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     frames = list(frames)
@@ -143,6 +147,7 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 20.
                          "or give a .gif path") from exc
     with imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264",
                             pixelformat="yuv420p", macro_block_size=2,
+                            output_params=["-crf", str(crf)] if crf is not None else None,
                             ffmpeg_log_level="error") as writer:
         for frame in frames:
             writer.append_data(frame)

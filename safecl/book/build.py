@@ -10,7 +10,8 @@
    to get them);
 2. each notebook of ``notebooks/`` is executed with papermill into ``book/generated/`` with the
    profile's parameters; a notebook whose inputs (its source, its parameters, the logs it reads
-   and the library's source) are unchanged since its last execution is not executed again;
+   and the library's source) are unchanged since its last execution is not executed again
+   (unless a video its page links is missing); the videos no page links are deleted;
 3. ``jupyter-book build`` with warnings as errors; the path of ``index.html`` is printed.
 
 On a cluster, step 1 is ``safecl grid --profile paper --backend ray --address auto``; this
@@ -23,6 +24,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -68,6 +70,33 @@ def _job_key(job: NotebookJob, root: Path, parameters: dict, results: Path, libr
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+_VIDEO_SRC = re.compile(r'src="\.\./\.\./videos/([^"/]+)"')
+
+
+def referenced_videos(notebook: Path) -> set[str]:
+    """The video files an executed chapter's outputs link (``src="../../videos/<name>"``)."""
+    if not notebook.exists():
+        return set()
+    found = set()
+    for cell in json.loads(notebook.read_text(encoding="utf-8")).get("cells", []):
+        for output in cell.get("outputs", []):
+            html = output.get("data", {}).get("text/html", "")
+            found |= set(_VIDEO_SRC.findall("".join(html) if isinstance(html, list) else html))
+    return found
+
+
+def prune_videos(videos: Path, keep: set[str], log=print) -> list[str]:
+    """Delete the files of ``videos`` that no page links (``keep``): the book ships no stale
+    video (of an agent a chapter no longer films, or one a run of the chapter elsewhere left)."""
+    removed = sorted(p.name for p in videos.glob("*") if p.is_file() and p.name not in keep) \
+        if videos.is_dir() else []
+    for name in removed:
+        (videos / name).unlink()
+    if removed:
+        log(f"book: removed {len(removed)} video(s) no page links: {', '.join(removed)}")
+    return removed
 
 
 def _hide_machine_paths(path: Path, root: Path) -> None:
@@ -138,19 +167,22 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
     keys_file = out_dir / ".execution-keys.json"
     keys = json.loads(keys_file.read_text()) if keys_file.exists() else {}
     library = _library_fingerprint(root)
+    videos = out_dir / "media" / "videos"
     executed = []
     for job in notebook_jobs(profile):
         known = {PA.PROFILE: profile, PA.RESULTS_DIR: _notebook_path(results, root),
                  PA.REFERENCE_DIR: _notebook_path(reference, root) if reference else None,
                  PA.TRAIN_MISSING: train,
-                 PA.MEDIA_DIR: _notebook_path(out_dir / "media" / "videos", root)}
+                 PA.MEDIA_DIR: _notebook_path(videos, root)}
         parameters: dict[str, Any] = {**{p.name: v for p, v in known.items() if takes(job.source, p)},
                                       **job.parameters}
         if published is None:
             published = reference is not None
         key = _job_key(job, root, parameters, results, library, published, followup, profile)
         target = out_dir / f"{job.output}.ipynb"
-        if keys.get(job.output) == key and target.exists():
+        films = takes(job.source, PA.MEDIA_DIR)
+        missing = films and not all((videos / name).exists() for name in referenced_videos(target))
+        if keys.get(job.output) == key and target.exists() and not missing:
             log(f"book: {job.output} unchanged, not executed again")
             continue
         start = time.perf_counter()
@@ -166,6 +198,11 @@ def execute_notebooks(profile: str, results: Path, reference: Path | None, root:
         keys[job.output] = key
         keys_file.write_text(json.dumps(keys, indent=1))
         executed.append(job.output)
+    linked = set()
+    for job in notebook_jobs(profile):
+        if takes(job.source, PA.MEDIA_DIR):
+            linked |= referenced_videos(out_dir / f"{job.output}.ipynb")
+    prune_videos(videos, linked, log)
     return executed
 
 

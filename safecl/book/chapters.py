@@ -95,10 +95,10 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
     Chapter("watch", (
         PROFILE, RESULTS_DIR,
         Parameter("seed", int, 0, "the seed whose agents are filmed"),
-        Parameter("steps", int, None, "steps per clip (default: one episode)"),
+        Parameter("steps", int, None, "steps per clip (default: one episode; 30 at smoke scale)"),
         MEDIA_DIR),
         lambda profile: (NotebookJob(
-            "watch", "watch", {}, ("paper",),
+            "watch", "watch", {}, ("paper", "working-ewc"),
             read_globs=(f"results/{profile}/study/*/*/seed0-*/policies/last.pt",)),)),
     Chapter("lambda_study", (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob("lambda_study", "lambda_study", {}, ("working-ewc",)),)),

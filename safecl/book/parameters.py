@@ -49,5 +49,6 @@ FOLLOWUP_DIR = Parameter("followup_dir", str, None,
 MAX_PARALLEL = Parameter("max_parallel", int, None, "runs trained at once (default: by cores)")
 TRAIN_MISSING = Parameter("train_missing", bool, True, "train the runs that are not finished")
 MEDIA_DIR = Parameter("media_dir", str, None,
-                      "where the videos are written (default book/generated/media/videos, which the "
-                      "build copies beside the pages)")
+                      "where the videos are written (the build passes book/generated/media/videos, "
+                      "which it copies beside the pages; default a new temporary folder, so that a "
+                      "run of the chapter on its own leaves the book's videos alone)")

@@ -31,3 +31,23 @@ def test_notebook_parameters_are_relative_to_the_notebooks_folder(tmp_path):
     assert book._notebook_path(root / "results" / "quick", root) == "../results/quick"
     outside = tmp_path / "mirror"
     assert book._notebook_path(outside, root) == str(outside.resolve())
+
+
+def test_the_book_keeps_only_the_videos_a_page_links(tmp_path):
+    page = nbformat.v4.new_notebook()
+    page.cells.append(nbformat.v4.new_code_cell(outputs=[nbformat.v4.new_output(
+        "display_data", data={"text/html": '<video src="../../videos/ant-cpo.mp4" controls></video>'})]))
+    executed = tmp_path / "watch.ipynb"
+    nbformat.write(page, executed)
+    assert book.referenced_videos(executed) == {"ant-cpo.mp4"}
+    assert book.referenced_videos(tmp_path / "never-executed.ipynb") == set()
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    for name in ("ant-cpo.mp4", "ant-ppo-lag.mp4", "halfcheetah-cpo-ewc.mp4"):
+        (videos / name).write_bytes(b"x")
+    said = []
+    assert book.prune_videos(videos, book.referenced_videos(executed), said.append) == [
+        "ant-ppo-lag.mp4", "halfcheetah-cpo-ewc.mp4"]
+    assert sorted(p.name for p in videos.iterdir()) == ["ant-cpo.mp4"]
+    assert "removed 2 video(s)" in said[0]
+    assert book.prune_videos(tmp_path / "none", set()) == []
