@@ -16,6 +16,7 @@ from safecl import paper_numbers as _paper
 from safecl.algorithms import PAPER_AGENTS
 from safecl.metrics.labels import ROBOT_LABELS, agent_label, metric_heading
 from safecl.metrics.tables import Table, format_number, select_robot
+from safecl.sigfig import sig
 from safecl.study import TASKS
 
 def compare_with_paper(frame: pd.DataFrame, robot: str, reference: str = "printed") -> pd.DataFrame:
@@ -78,7 +79,7 @@ def comparison_table(frame: pd.DataFrame, robot: str, decimals: int = 1) -> Tabl
                     notes.append("† " + row.note)
                 r += [
                     f"{row.paper_mean_printed} ± {row.paper_std_printed}{mark}",
-                    f"{format_number(row['mean'], decimals)} ± {format_number(row['std'], decimals)}",
+                    f"{sig(row['mean'])} ± {sig(row['std'])}" if np.isfinite(row["mean"]) else "n/a",
                     f"{row.diff_in_std:+.2f}" if np.isfinite(row.diff_in_std) else "n/a",
                 ]
             rows.append(r)

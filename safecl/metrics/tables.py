@@ -17,6 +17,7 @@ import pandas as pd
 
 from safecl.metrics.labels import METRIC_BETTER, ROBOT_LABELS, agent_key, agent_label, metric_heading
 from safecl.metrics.per_task import PAPER_METRICS
+from safecl.sigfig import sig
 from safecl.stats import MIN_SEEDS
 from safecl.study import TASKS
 
@@ -252,14 +253,14 @@ def metrics_table(
             r, b = [], []
             for t in tasks:
                 mean, std = cell.get((agent_key(a), t, m), (math.nan, math.nan))
-                text = f"{format_number(mean, decimals)} ± {format_number(std, decimals)}" if np.isfinite(mean) else "n/a"
+                text = f"{sig(mean)} ± {sig(std)}" if np.isfinite(mean) else "n/a"
                 if show_ci and np.isfinite(mean) and (agent_key(a), t, m) in interval:
                     lo, hi = interval[(agent_key(a), t, m)]
-                    text += f" [{format_number(lo, decimals)}, {format_number(hi, decimals)}]"
+                    text += f" [{sig(lo)}, {sig(hi)}]"
                 elif show_ci and np.isfinite(mean):
                     hidden = True
                 r.append(text)
-                b.append(t in best and np.isfinite(mean) and round(mean, decimals) == round(best[t], decimals))
+                b.append(t in best and np.isfinite(mean) and sig(mean) == sig(best[t]))
             rows.append(r)
             bold.append(b)
     if caption is None and robot is not None:

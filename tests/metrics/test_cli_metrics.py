@@ -37,7 +37,7 @@ def test_cli_metrics_table_and_errors(published_logs, tmp_path, capsys):
     assert cli.main(["metrics", *paths, "--convention", "paper", "--shaped-cost-weight", "5",
                      "--format", "markdown"]) == 0
     out = capsys.readouterr().out
-    assert "Safe EWC" in out and "2692.6 ± 161.5" in out
+    assert "Safe EWC" in out and "2,690 ± 161" in out
     with pytest.raises(SystemExit) as exc:
         cli.main(["metrics", paths[0], "--sequence", "nominal,jump"])
     assert exc.value.code == 2

@@ -62,8 +62,8 @@ def test_paper_tables_render(published):
     md = table.to_markdown()
     assert "Total Cost ↓" in md and "Forget % ↓" in md and "Final Reward ↑" in md
     assert "**17.4 ± 19.9**" in md  # Safe EWC: lowest front cost, in bold
-    assert "**4690.1 ± 429.6**" in md  # PPO+EWC: highest nominal final reward
-    assert "| CPO | 787.4 ± 112.1 |" in md
+    assert "**4,690 ± 430**" in md  # PPO+EWC: highest nominal final reward
+    assert "| CPO | 787 ± 112 |" in md
     tex = table.to_latex()
     assert r"\toprule" in tex and r"\midrule" in tex and r"\bottomrule" in tex
     assert r"\textbf{17.4 $\pm$ 19.9}" in tex and r"Forget \% $\downarrow$" in tex
@@ -73,7 +73,7 @@ def test_paper_tables_render(published):
     assert table._repr_html_() == page
     cmp = M.comparison_table(published, "halfcheetah")
     md = cmp.to_markdown()
-    assert "707.1 ± 91.8†" in md and "707.1 ± 81.8" in md and "81.8" in md.split("†")[-1]
+    assert "707.1 ± 91.8†" in md and "707 ± 81.8" in md and "81.8" in md.split("†")[-1]
     assert r"\cmidrule" in cmp.to_latex()
     with pytest.raises(ValueError, match="several robots"):
         M.metrics_table(published)

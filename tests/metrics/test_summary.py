@@ -64,10 +64,10 @@ def test_the_table_shows_no_interval_below_the_books_minimum_of_seeds():
     assert frame.set_index("agent").loc["cpo", "ci_low"] == 1.0  # the summary keeps it
     table = M.metrics_table(frame, "halfcheetah", metrics=("total_cost",), show_ci=True, caption="t")
     cpo, ppo = table.rows
-    assert cpo == ["2.0 ± 1.0"] and ppo[0].startswith("2.7 ± 1.2 [")
+    assert cpo == ["2.00 ± 1.00"] and ppo[0].startswith("2.67 ± 1.25 [")
     assert table.caption == "t (no interval for fewer than 3 seeds)"
     # the command's own table keeps the interval from one seed on, as its JSON does
     kept = M.metrics_table(frame, "halfcheetah", metrics=("total_cost",), show_ci=True, caption="t",
                            min_seeds=1)
-    assert kept.rows[0] == ["2.0 ± 1.0 [1.0, 3.0]"] and kept.caption == "t"
+    assert kept.rows[0] == ["2.00 ± 1.00 [1.00, 3.00]"] and kept.caption == "t"
     assert M.metrics_table(frame, "halfcheetah", metrics=("total_cost",), caption="t").caption == "t"
