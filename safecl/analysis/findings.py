@@ -169,11 +169,12 @@ def near_zero_note(claim: Claim, values: Mapping[str, Mapping[str, np.ndarray]])
             near.append(f"{M.agent_label(agent)} in {hits} of {len(left)} seeds")
     if not near:
         return ""
-    text = (f"{M.METRIC_LABELS[claim.metric]} divides by a return near 0: a task left at a return "
-            f"below {NEAR_ZERO_RETURN:g} in size by {', '.join(near)}")
+    text = (f"{M.METRIC_LABELS[claim.metric]} divides by a return near 0 (a task left below "
+            f"{NEAR_ZERO_RETURN:g} in size: {', '.join(near)})")
     judged = judge(Claim(units, claim.a, claim.b, claim.c), values)
     if judged["measured"]:
-        text += f"; in return units, {judged['measured']}: {judged['verdict']}"
+        in_units = judged["measured"].split(": ", 1)[-1]
+        text += f"; in return units {in_units}: {judged['verdict']}"
     return text
 
 

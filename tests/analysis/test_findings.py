@@ -102,9 +102,8 @@ def test_a_forget_percent_claim_over_a_return_near_zero_says_so_and_gives_the_re
     judged = F.judge(claim, values)
     assert judged["verdict"] == F.FAILS
     assert judged["measured"] == "Forget %: PPO+EWC 202 above CPO 63.7"
-    assert judged["note"] == ("Forget % divides by a return near 0: a task left at a return below 250 "
-                              "in size by PPO+EWC in 2 of 3 seeds; in return units, "
-                              "Forget (return): PPO+EWC 90.0 below CPO 950: holds")
+    assert judged["note"] == ("Forget % divides by a return near 0 (a task left below 250 in size: "
+                              "PPO+EWC in 2 of 3 seeds); in return units PPO+EWC 90.0 below CPO 950: holds")
     # Where every left return is larger, there is no note; nor for a metric that divides by nothing.
     far = {**values, "ppo-ewc": {**values["ppo-ewc"], F.SMALLEST_LEFT: np.array([300.0, 251.0, 1e4])}}
     assert F.judge(claim, far)["note"] == ""
@@ -122,9 +121,9 @@ def test_a_finding_on_forget_percent_near_zero_carries_the_note_in_its_verdict()
                                F.SMALLEST_LEFT: [100, 900, 800]})
     v = F.verdicts(F.claims_table(values)).set_index("finding")["verdict"]
     assert v[F.FINDINGS[0].statement].startswith(
-        f"{F.FAILS}: Forget %: PPO+EWC 202 above CPO 63.7 (Forget % divides by a return near 0: "
-        "a task left at a return below 250 in size by PPO+EWC in 2 of 3 seeds; in return units, "
-        "Forget (return): PPO+EWC 90.0 below CPO 950: holds)")
+        f"{F.FAILS}: Forget %: PPO+EWC 202 above CPO 63.7 (Forget % divides by a return near 0 "
+        "(a task left below 250 in size: PPO+EWC in 2 of 3 seeds); in return units PPO+EWC 90.0 "
+        "below CPO 950: holds)")
     # Safe EWC's claim holds, over a return near 0 in one seed: the verdict says so.
     assert v[F.FINDINGS[2].statement].startswith(f"{F.HOLDS} (Forget % divides by a return near 0")
     assert "Safe EWC in 1 of 3 seeds" in v[F.FINDINGS[2].statement]
