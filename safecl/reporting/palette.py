@@ -10,7 +10,7 @@
 - :data:`PUBLISHED_LINESTYLE`: the authors' published runs, drawn beside ours;
 - :func:`lambda_shades`: one agent's colour in shades, for figures of one agent over its lambdas;
 - :func:`legible`: every text of a figure raised to at least :data:`MIN_TEXT_PX` pixels as the
-  book shows it (:data:`COLUMN_PX` wide at a 1280-px window).
+  book shows it (a figure at most :data:`COLUMN_PX` wide at a 1280-px window).
 
 So an agent keeps its colour from chapter to chapter (the Results chapters, the working-EWC
 study, the lambda study, the frontier, the validation and the diagnostics), and two variants
@@ -33,9 +33,9 @@ LAMBDA_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 """Markers of the lambdas, in ascending order of lambda among those of a figure."""
 _LAMBDA = re.compile(r"lambda[ =]*([0-9.eE+-]+)")
 
-COLUMN_PX = 740
-"""Width in CSS pixels of the book's text column at a 1280-px window (a wider image is shrunk
-to it)."""
+COLUMN_PX = 688
+"""Width in CSS pixels of a figure in the book's text column at a 1280-px window, as measured
+in the built book (a wider image is shrunk to it)."""
 INLINE_DPI = 72
 """Pixels per inch of the inline figures the executed notebooks hold."""
 MIN_TEXT_PX = 10
@@ -86,29 +86,40 @@ def lambda_shades(agent: str, n: int) -> list[str]:
 
 
 def min_font_points(fig, min_px: float = MIN_TEXT_PX, column_px: float = COLUMN_PX,
-                    dpi: float = INLINE_DPI) -> float:
+                    dpi: float = INLINE_DPI, width_in: float | None = None) -> float:
     """The least font size (points) whose text is ``min_px`` high in the book: an inline figure
-    is ``width * dpi`` pixels wide, shrunk to the column where it is wider."""
-    width_px = fig.get_figwidth() * dpi
+    is ``width * dpi`` pixels wide (``width_in``, default the figure's width), shrunk to the
+    column where it is wider."""
+    width_px = (width_in or fig.get_figwidth()) * dpi
     shown = min(1.0, column_px / width_px)
     return min_px * 72.0 / (dpi * shown)
 
 
+def saved_width(fig) -> float:
+    """The width in inches of ``fig`` as the notebook saves it: its tight bounding box (a legend
+    outside the axes widens it), at least the figure's own width."""
+    fig.canvas.draw()
+    tight = fig.get_tightbbox(fig.canvas.get_renderer())
+    return max(fig.get_figwidth(), tight.width)
+
+
 def legible(fig, min_px: float = MIN_TEXT_PX):
     """Raise every text of ``fig`` (titles, labels, tick labels, legends, annotations) below
-    :func:`min_font_points` to it; returns ``fig``."""
+    :func:`min_font_points` to it, for the width the figure is saved at (:func:`saved_width`,
+    measured again after the first raise, since larger text widens it); returns ``fig``."""
     from matplotlib.text import Text
 
-    least = min_font_points(fig, min_px)
-    for ax in fig.axes:  # tick labels are made when drawn: set the size they are made with
-        for axis in (ax.xaxis, ax.yaxis):
-            for which in ("major", "minor"):
-                ticks = axis.get_major_ticks() if which == "major" else axis.get_minor_ticks()
-                if ticks and ticks[0].label1.get_fontsize() < least:
-                    axis.set_tick_params(which=which, labelsize=least)
-    for text in fig.findobj(Text):
-        if text.get_text() and text.get_fontsize() < least:
-            text.set_fontsize(least)
+    for _ in range(2):
+        least = min_font_points(fig, min_px, width_in=saved_width(fig))
+        for ax in fig.axes:  # tick labels are made when drawn: set the size they are made with
+            for axis in (ax.xaxis, ax.yaxis):
+                for which in ("major", "minor"):
+                    ticks = axis.get_major_ticks() if which == "major" else axis.get_minor_ticks()
+                    if ticks and ticks[0].label1.get_fontsize() < least:
+                        axis.set_tick_params(which=which, labelsize=least)
+        for text in fig.findobj(Text):
+            if text.get_text() and text.get_fontsize() < least:
+                text.set_fontsize(least)
     return fig
 
 
@@ -118,6 +129,8 @@ def show(fig=None) -> None:
     import matplotlib.pyplot as plt
 
     fig = fig or plt.gcf()
+    if not fig.get_constrained_layout():
+        fig.tight_layout()
     legible(fig)
     if not fig.get_constrained_layout():
         fig.tight_layout()

@@ -53,8 +53,8 @@ def test_lambda_shades_are_one_hue_light_to_dark():
 
 
 def test_legible_raises_every_text_to_ten_pixels_as_the_book_shows_it():
-    # 10 in at 72 dpi is 720 px, within the 740-px column: 10 px is 10 points
-    fig, ax = plt.subplots(figsize=(10, 3))
+    # 9 in at 72 dpi is 648 px, within the 688-px column: 10 px is 10 points
+    fig, ax = plt.subplots(figsize=(9, 3))
     ax.plot([0, 1], [0, 1], label="a line")
     ax.set_title("title", fontsize=6)
     ax.tick_params(labelsize=5)
@@ -64,9 +64,18 @@ def test_legible_raises_every_text_to_ten_pixels_as_the_book_shows_it():
     fig.canvas.draw()
     sizes = [t.get_fontsize() for t in fig.findobj(matplotlib.text.Text) if t.get_text()]
     assert min(sizes) >= 10 - 1e-9
-    # a 20-in figure is shrunk to the column (1440 px -> 740): it needs 10 * 1440 / 740 points
+    # a 20-in figure is shrunk to the column (1440 px -> 688): it needs 10 * 1440 / 688 points
     wide = plt.figure(figsize=(20, 3))
-    assert palette.min_font_points(wide) == pytest.approx(10 * 1440 / 740)
+    assert palette.min_font_points(wide) == pytest.approx(10 * 1440 / 688)
+    # a legend outside the axes widens the saved figure, and so the text it needs
+    fig, ax = plt.subplots(figsize=(9, 3))
+    ax.plot([0, 1], [0, 1], label="a rather long legend entry that sticks out")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    assert palette.saved_width(fig) > 9
+    palette.legible(fig)
+    needed = palette.min_font_points(fig, width_in=palette.saved_width(fig))
+    assert needed > 10
+    assert min(t.get_fontsize() for t in fig.findobj(matplotlib.text.Text) if t.get_text()) >= 0.95 * needed
     # text already larger is left as it is
     fig, ax = plt.subplots(figsize=(10, 3))
     ax.set_title("big", fontsize=16)
