@@ -27,6 +27,9 @@ from safecl.metrics.labels import AUTHORS_EWC, WORKING_EWC
 
 VARIANT_LINESTYLES: Mapping[str, str] = MappingProxyType({WORKING_EWC: "-", AUTHORS_EWC: "--"})
 """The line style of an EWC variant named in a label; a label naming neither is drawn solid."""
+VARIANT_MARKERS: Mapping[str, dict] = MappingProxyType({
+    WORKING_EWC: {"marker": "o", "filled": True}, AUTHORS_EWC: {"marker": "s", "filled": False}})
+"""Where a figure has points, not lines: the EWC variant by marker (the authors' EWC an open square)."""
 PUBLISHED_LINESTYLE = ":"
 """The authors' published runs, drawn beside ours in our agent's colour."""
 LAMBDA_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -48,6 +51,13 @@ def agent_colour(agent: str) -> str:
 
     head = agent.split(",")[0].strip()
     return agent_color(head)
+
+
+def point_style(label: str) -> dict:
+    """``{"marker", "filled"}`` of a label in a figure of points (:data:`VARIANT_MARKERS`; a
+    filled circle for a label naming no EWC variant)."""
+    return dict(next((style for name, style in VARIANT_MARKERS.items() if name in label),
+                     {"marker": "o", "filled": True}))
 
 
 def agent_style(label: str, lambdas: tuple[float, ...] = ()) -> dict:

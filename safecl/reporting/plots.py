@@ -40,6 +40,7 @@ from safecl import columns as C
 from safecl import metrics as M
 from safecl.algorithms import ALGORITHMS
 from safecl.metrics.labels import RegistryView
+from safecl.reporting.palette import point_style
 
 #: One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
 #: (``"ppo-ewc"``) and its display name (``"PPO+EWC"``).
@@ -326,7 +327,8 @@ def plot_cost_reward(
 ) -> Axes:
     """The study's trade-off in one panel: each agent's total cost (x, log scale) against its
     final reward (y), both the mean over the tasks of a seed; one small dot per seed and the
-    mean over seeds, with its label.
+    mean over seeds, with its label; an EWC variant by its marker
+    (:func:`~safecl.reporting.palette.point_style`: the authors' EWC an open square).
 
     ``values_by_agent``: ``{label: {"total_cost": per-seed values, "final_reward": ...}}`` (as
     :func:`safecl.analysis.findings.seed_values` gives them); ``colours`` per label.
@@ -342,10 +344,14 @@ def plot_cost_reward(
         if not keep.any():
             continue
         cost, reward = np.maximum(cost[keep], 1.0), reward[keep]  # log axis: a zero cost at 1
-        colour = colours.get(label, "#555555")
-        ax.scatter(cost, reward, color=colour, s=12, alpha=0.45, lw=0, zorder=2)
-        ax.scatter([np.exp(np.log(cost).mean())], [reward.mean()], color=colour, s=60,
-                   edgecolor="white", lw=0.8, zorder=3, label=f"{label} (n={len(cost)})")
+        colour = colours.get(label, agent_color(label))
+        look = point_style(label)  # the authors' EWC an open square beside the working EWC's dot
+        face = colour if look["filled"] else "none"
+        ax.scatter(cost, reward, marker=look["marker"], facecolors=face, edgecolors=colour, s=14,
+                   alpha=0.5, lw=0 if look["filled"] else 0.9, zorder=2)
+        ax.scatter([np.exp(np.log(cost).mean())], [reward.mean()], marker=look["marker"], s=70,
+                   facecolors=face, edgecolors=colour if not look["filled"] else "white",
+                   lw=1.8 if not look["filled"] else 0.8, zorder=3, label=f"{label} (n={len(cost)})")
     if cost_limit_total is not None:
         ax.axvline(cost_limit_total, color="#888888", ls=":", lw=1.0, zorder=1)
     ax.set_xscale("log")

@@ -81,3 +81,17 @@ def test_legible_raises_every_text_to_ten_pixels_as_the_book_shows_it():
     ax.set_title("big", fontsize=16)
     palette.legible(fig)
     assert ax.title.get_fontsize() == 16
+
+
+def test_in_a_figure_of_points_the_authors_ewc_is_an_open_square():
+    from safecl.reporting import plots
+
+    assert palette.point_style("PPO+EWC, authors' EWC") == {"marker": "s", "filled": False}
+    assert palette.point_style("PPO+EWC, working EWC") == {"marker": "o", "filled": True}
+    fig, ax = plt.subplots()
+    values = {"total_cost": [10.0, 20.0, 30.0], "final_reward": [1.0, 2.0, 3.0]}
+    plots.plot_cost_reward({"PPO+EWC, authors' EWC": values, "PPO+EWC, working EWC": values}, {}, ax=ax)
+    means = ax.collections[1::2]  # seeds, mean, seeds, mean
+    assert [len(c.get_facecolors()) and c.get_facecolors()[0][3] for c in means] == [0.0, 1.0]
+    assert {tuple(c.get_edgecolors()[0][:3]) for c in means[:1]} == {
+        tuple(int(ALGORITHMS["ppo-ewc"].colour[i:i + 2], 16) / 255 for i in (1, 3, 5))}
