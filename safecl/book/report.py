@@ -18,7 +18,7 @@ from safecl.algorithms import uses_ewc
 from safecl.config import TrainConfig
 from safecl.grid.specs import RunSpec
 from safecl.paths import project_root
-from safecl.runfolder import RunFolder
+from safecl.runfolder import RunFolder, run_sittings
 from safecl.studies.progress import logged_seconds
 
 
@@ -258,9 +258,11 @@ def single_env_rate(robot: str, steps: int = 5000, seed: int = 0) -> float:
 
 
 def run_times(results: str | Path, group: str = "study") -> pd.DataFrame:
-    """The committed runs of a results folder by robot and algorithm: how many finished runs,
-    their wall time each by their own epoch clocks (``Time/Total`` summed; min and max over
-    runs) and their folder size (mean), read from the folders under ``<results>/<group>``."""
+    """The committed runs of a results folder by robot and algorithm: how many finished runs, how
+    many of them trained some epochs in a batch of seeds (their sittings say so,
+    :mod:`safecl.training.seed_batch`), their wall time each by their own epoch clocks
+    (``Time/Total`` summed, a batched epoch's update counted as the run's share; min and max
+    over runs) and their folder size (mean), read from the folders under ``<results>/<group>``."""
     rows = []
     for folder in sorted(Path(results, group).glob("*/*/seed*-*")):
         run = RunFolder(folder)
@@ -269,16 +271,19 @@ def run_times(results: str | Path, group: str = "study") -> pd.DataFrame:
         size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
         frozen = run.document().get("ewc_anchor") == "frozen"
         algo = folder.parts[-2] + (" (working EWC)" if frozen and uses_ewc(folder.parts[-2]) else "")
+        batched = any(s.get("seed_batch") for s in run_sittings(folder) if isinstance(s, dict))
         rows.append({"robot": folder.parts[-3], "algo": algo,
-                     "minutes": logged_seconds(folder) / 60, "MB": size / 1e6})
+                     "minutes": logged_seconds(folder) / 60, "MB": size / 1e6, "batched": batched})
     if not rows:
-        return pd.DataFrame(columns=["robot", "agent", "runs", "minutes per run", "MB per run"])
+        return pd.DataFrame(columns=["robot", "agent", "runs", "in seed batches", "minutes per run",
+                                     "MB per run"])
     frame = pd.DataFrame(rows)
     grouped = frame.groupby(["robot", "algo"], sort=False)
     return pd.DataFrame({
         "robot": [M.ROBOT_LABELS.get(r, r) for r, _ in grouped.groups],
         "agent": [M.agent_label(a.split(" (")[0]) + a[len(a.split(" (")[0]):] for _, a in grouped.groups],
         "runs": grouped.size().to_numpy(),
+        "in seed batches": grouped["batched"].sum().astype(int).to_numpy(),
         "minutes per run": [f"{g.minutes.min():.1f} to {g.minutes.max():.1f}" for _, g in grouped],
         "MB per run": [f"{g.MB.mean():.2f}" for _, g in grouped],
     })

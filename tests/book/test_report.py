@@ -203,22 +203,26 @@ def test_seeds_used_says_shared_seeds_once_and_others_per_agent():
 def test_run_times_read_finished_runs_by_agent_and_tell_the_working_ewc_apart(tmp_path):
     import json
 
-    def run(algo, seed, seconds, anchor="live", finished=True):
+    def run(algo, seed, seconds, anchor="live", finished=True, seed_batch=None):
         folder = tmp_path / "study" / "halfcheetah" / algo / f"seed{seed}-abc{seed}{anchor[0]}"
         folder.mkdir(parents=True)
         (folder / "config.json").write_text(json.dumps({"ewc_anchor": anchor}))
         (folder / "progress.csv").write_text(
             f"{C.EPOCH},{C.TIME_TOTAL}\n" + "".join(f"{e},{seconds / 2}\n" for e in (1, 2)))
+        sitting = {"from_epoch": 0, **({"seed_batch": seed_batch} if seed_batch else {})}
         (folder / "status.json").write_text(json.dumps(
-            {"state": "finished" if finished else "running", "epoch": 2, "total_epochs": 2, "format": 2}))
+            {"state": "finished" if finished else "running", "epoch": 2, "total_epochs": 2, "format": 2,
+             "sittings": [sitting]}))
 
     run("ppo-ewc", 0, 60.0)
-    run("ppo-ewc", 1, 120.0)
+    run("ppo-ewc", 1, 120.0, seed_batch=[1, 2])
     run("ppo-ewc", 0, 600.0, anchor="frozen")
     run("cpo", 0, 30.0, finished=False)  # unfinished: left out
     times = report.run_times(tmp_path).set_index("agent")
     assert sorted(times.index) == ["PPO+EWC", "PPO+EWC (working EWC)"]
     assert times.loc["PPO+EWC", "runs"] == 2 and times.loc["PPO+EWC", "minutes per run"] == "1.0 to 2.0"
+    assert times.loc["PPO+EWC", "in seed batches"] == 1
+    assert times.loc["PPO+EWC (working EWC)", "in seed batches"] == 0
     assert times.loc["PPO+EWC (working EWC)", "minutes per run"] == "10.0 to 10.0"
 
 
