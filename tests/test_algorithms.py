@@ -9,7 +9,7 @@ import pytest
 
 from safecl import algorithms, config, metrics, study
 from safecl.algorithms import ALGORITHMS, get_algorithm
-from safecl.reporting import plots
+from safecl.reporting import palette
 
 
 def test_the_config_accepts_exactly_the_registrys_algorithms():
@@ -22,7 +22,7 @@ def test_the_config_accepts_exactly_the_registrys_algorithms():
         assert algorithms.uses_ewc(a.name) == a.name.endswith("-ewc") == a.uses_ewc
         assert algorithms.uses_trust_region(a.name) == a.trust_region
         assert metrics.AGENT_LABELS[a.name] == a.label and metrics.agent_label(a.name) == a.label
-        assert plots.AGENT_COLORS[a.name] == plots.AGENT_COLORS[a.label] == a.colour
+        assert palette.AGENT_COLORS[a.name] == palette.AGENT_COLORS[a.label] == a.colour
     with pytest.raises(ValueError, match="unknown algorithm 'sac'; choose from"):
         get_algorithm("sac")
 

@@ -183,9 +183,9 @@ def plot_lambda_scores(scores: pd.DataFrame, chosen: float | None = None, ax: Ax
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     x = scores.index.to_numpy(dtype=float)
-    from safecl.reporting.palette import agent_colour
+    from safecl.reporting.palette import agent_color
 
-    colour = agent_colour(LAMBDA_AGENT)
+    colour = agent_color(LAMBDA_AGENT)
     for column, label, style in (("nominal", "final nominal return (remembering)", "--o"),
                                  ("back", "final back return (learning)", ":s"),
                                  ("score", "score: their mean", "-D")):

@@ -1,6 +1,6 @@
 """One look per agent in every figure of the book: its colour, and a line style per EWC variant.
 
-- :func:`agent_colour`: an agent's colour, from its key (``"ppo-ewc"``), its display name
+- :func:`agent_color`: an agent's colour, from its key (``"ppo-ewc"``), its display name
   (``"PPO+EWC"``) or a variant's label (``"PPO+EWC, working EWC, lambda 5"``): the colour of its
   algorithm (:attr:`safecl.algorithms.Algorithm.colour`, one distinct hue each), whatever the
   variant;
@@ -23,7 +23,16 @@ import re
 from types import MappingProxyType
 from typing import Mapping
 
-from safecl.metrics.labels import AUTHORS_EWC, WORKING_EWC
+import seaborn as sns
+
+from safecl.algorithms import ALGORITHMS
+from safecl.metrics.labels import AUTHORS_EWC, WORKING_EWC, RegistryView, agent_key
+
+AGENT_COLORS: Mapping[str, str] = RegistryView(lambda: ALGORITHMS, lambda a: a.colour,
+                                                lambda a: (a.label,))
+"""One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
+(``"ppo-ewc"``) and its display name (``"PPO+EWC"``)."""
+_FALLBACK = sns.color_palette("dark", 10).as_hex()
 
 VARIANT_LINESTYLES: Mapping[str, str] = MappingProxyType({WORKING_EWC: "-", AUTHORS_EWC: "--"})
 """The line style of an EWC variant named in a label; a label naming neither is drawn solid."""
@@ -45,12 +54,19 @@ MIN_TEXT_PX = 10
 """The least height in pixels of a figure's text as the book shows it."""
 
 
-def agent_colour(agent: str) -> str:
-    """The colour of an agent, its display name, or a variant label ("PPO+EWC, working EWC")."""
-    from safecl.reporting.plots import agent_color
-
+def agent_color(agent: str) -> str:
+    """The book's colour of an agent: its key, display name or a variant label ("PPO+EWC,
+    working EWC, lambda 5") gets its algorithm's (:data:`AGENT_COLORS`); another name a stable
+    colour of its own."""
+    if agent in AGENT_COLORS:
+        return AGENT_COLORS[agent]
     head = agent.split(",")[0].strip()
-    return agent_color(head)
+    if head in AGENT_COLORS:
+        return AGENT_COLORS[head]
+    key = agent_key(head)
+    if key in AGENT_COLORS:
+        return AGENT_COLORS[key]
+    return _FALLBACK[sum(map(ord, key)) % len(_FALLBACK)]
 
 
 def point_style(label: str) -> dict:
@@ -75,13 +91,13 @@ def agent_style(label: str, lambdas: tuple[float, ...] = ()) -> dict:
         if lam is not None:
             ranked = sorted(set(lambdas) | {lam})
             marker = LAMBDA_MARKERS[ranked.index(lam) % len(LAMBDA_MARKERS)]
-    return {"color": agent_colour(label), "linestyle": linestyle, "marker": marker}
+    return {"color": agent_color(label), "linestyle": linestyle, "marker": marker}
 
 
 def lambda_shades(agent: str, n: int) -> list[str]:
     """``n`` shades of ``agent``'s colour, light to dark: one agent over ``n`` lambdas in
     ascending order (darker is stronger)."""
-    base = agent_colour(agent)
+    base = agent_color(agent)
     rgb = [int(base[i:i + 2], 16) for i in (1, 3, 5)]
     shades = []
     for k in range(n):

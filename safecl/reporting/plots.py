@@ -15,7 +15,7 @@ The book's other figures live beside this module and draw with its helpers:
 :mod:`safecl.reporting.diagnostic_plots` (the validation against the authors' runs and the
 epoch-time breakdown).
 
-Every agent has one colour across the book (:data:`AGENT_COLORS`; variants of an agent, such as
+Every agent has one colour across the book (:data:`~safecl.reporting.palette.AGENT_COLORS`; variants of an agent, such as
 the authors' and the working EWC, share it and differ in line style: :mod:`safecl.reporting.palette`)
 and every task one light shade (:data:`TASK_COLORS`). The numbers drawn (curves stacked over seeds, returns at the end of each
 visit, the runs under a folder) are computed in :mod:`safecl.metrics`
@@ -32,45 +32,23 @@ from typing import Any, Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
-import seaborn as sns
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from safecl import columns as C
 from safecl import metrics as M
-from safecl.algorithms import ALGORITHMS
-from safecl.metrics.labels import RegistryView
-from safecl.reporting.palette import point_style
+from safecl.reporting.palette import agent_color, point_style
 
-#: One colour per agent (:data:`safecl.algorithms.ALGORITHMS`), under both its key
-#: (``"ppo-ewc"``) and its display name (``"PPO+EWC"``).
-AGENT_COLORS: Mapping[str, str] = RegistryView(lambda: ALGORITHMS, lambda a: a.colour,
-                                                lambda a: (a.label,))
 #: Light background shades of the task stretches.
 TASK_COLORS: Mapping[str, str] = MappingProxyType(
     {"nominal": "#eeeeee", "back": "#fde6c4", "front": "#dcebf7"}
 )
 _EXTRA_TASK_SHADES = ("#e3f1dc", "#f3e0ef", "#f7f3d0")
-_FALLBACK = sns.color_palette("dark", 10).as_hex()
 
 RETURN_LABEL = "Episode return"
 COST_LABEL = "Episode cost (steps above speed limit)"
 LENGTH_LABEL = "Episode length (steps)"
 STEPS_LABEL = "Environment steps (millions)"
-
-
-def agent_color(agent: str) -> str:
-    """The book's colour of an agent (key, display name, or a variant label such as
-    "PPO+EWC, working EWC": its algorithm's); a stable fallback for others."""
-    if agent in AGENT_COLORS:
-        return AGENT_COLORS[agent]
-    head = agent.split(",")[0].strip()
-    if head in AGENT_COLORS:
-        return AGENT_COLORS[head]
-    key = M.agent_key(head)
-    if key in AGENT_COLORS:
-        return AGENT_COLORS[key]
-    return _FALLBACK[sum(map(ord, key)) % len(_FALLBACK)]
 
 
 def task_color(task: str) -> str:

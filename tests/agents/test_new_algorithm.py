@@ -25,7 +25,7 @@ from safecl.algorithms import (
 )
 from safecl.config import TrainConfig, profile_config
 from safecl.identity import config_hash
-from safecl.reporting import plots
+from safecl.reporting import palette, plots
 
 
 # Step 1: the agent class, PPO with one hook overridden: every advantage shifted by a constant
@@ -68,7 +68,7 @@ def test_a_registered_algorithm_is_built_plain_labelled_and_coloured(offset_ppo)
     with pytest.raises(ValueError, match="'compute_backend'.*has no fast variant"):
         cfg.replace(compute_backend="fast")
     assert M.agent_label("ppo-offset") == M.AGENT_LABELS["ppo-offset"] == "PPO+offset"
-    assert plots.AGENT_COLORS["ppo-offset"] == plots.AGENT_COLORS["PPO+offset"] == "#123456"
+    assert palette.AGENT_COLORS["ppo-offset"] == palette.AGENT_COLORS["PPO+offset"] == "#123456"
     assert plots.agent_color("PPO+offset") == "#123456"
 
 

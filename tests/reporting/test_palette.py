@@ -3,6 +3,11 @@ variant, and text that the book shows at least 10 px high."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -24,7 +29,7 @@ def test_a_variant_label_takes_its_algorithms_colour_and_its_variants_line_style
     orange = ALGORITHMS["ppo-ewc"].colour
     for label in ("ppo-ewc", "PPO+EWC", "PPO+EWC, working EWC", "PPO+EWC, authors' EWC",
                   "PPO+EWC, working EWC, lambda 5"):
-        assert palette.agent_colour(label) == orange
+        assert palette.agent_color(label) == orange
     assert palette.agent_style("PPO+EWC, working EWC")["linestyle"] == "-"
     assert palette.agent_style("PPO+EWC, authors' EWC")["linestyle"] == "--"
     assert palette.agent_style("CPO")["linestyle"] == "-" and palette.agent_style("CPO")["marker"] is None
@@ -95,3 +100,25 @@ def test_in_a_figure_of_points_the_authors_ewc_is_an_open_square():
     assert [len(c.get_facecolors()) and c.get_facecolors()[0][3] for c in means] == [0.0, 1.0]
     assert {tuple(c.get_edgecolors()[0][:3]) for c in means[:1]} == {
         tuple(int(ALGORITHMS["ppo-ewc"].colour[i:i + 2], 16) / 255 for i in (1, 3, 5))}
+
+
+def test_agent_colors_read_only_and_complete():
+    for key in ("cpo", "ppo-ewc", "safe-ewc", "ppo", "ppo-lag", "ppo-lag-ewc", "cpo-ewc", "trpo",
+                "CPO", "PPO+EWC", "Safe EWC", "PPO-Lag", "PPO-Lag+EWC", "CPO+EWC"):
+        assert key in palette.AGENT_COLORS
+    assert palette.AGENT_COLORS["PPO+EWC"] == palette.AGENT_COLORS["ppo-ewc"]
+    colours = [a.colour for a in ALGORITHMS.values()]
+    assert len(set(colours)) == len(colours)
+    with pytest.raises(TypeError):
+        palette.AGENT_COLORS["cpo"] = "#000000"
+    assert palette.agent_color("ppo_ewc") == palette.AGENT_COLORS["ppo-ewc"]
+    # An agent the book does not know gets a palette colour that does not depend on the process
+    # (not on Python's salted str hash): the same in a fresh interpreter with another hash seed.
+    fallback = palette.agent_color("my-new-agent")
+    assert fallback in palette._FALLBACK
+    code = "from safecl.reporting import palette; print(palette.agent_color('my-new-agent'))"
+    env = {**os.environ, "PYTHONHASHSEED": "12345", "MPLBACKEND": "Agg"}
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                           cwd=Path(__file__).resolve().parents[2], timeout=120,
+                           check=True).stdout.strip()
+    assert fresh == fallback

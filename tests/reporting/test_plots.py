@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import matplotlib
 
@@ -19,7 +15,7 @@ import pytest  # noqa: E402
 
 from safecl import columns as C  # noqa: E402
 from safecl import metrics as M  # noqa: E402
-from safecl.reporting import plots  # noqa: E402
+from safecl.reporting import palette, plots  # noqa: E402
 from safecl.algorithms import ALGORITHMS  # noqa: E402
 from safecl.study import PAPER_SEQUENCE  # noqa: E402
 
@@ -48,28 +44,6 @@ def _saved(fig, stem):
     return paths
 
 
-def test_agent_colors_read_only_and_complete():
-    for key in ("cpo", "ppo-ewc", "safe-ewc", "ppo", "ppo-lag", "ppo-lag-ewc", "cpo-ewc", "trpo",
-                "CPO", "PPO+EWC", "Safe EWC", "PPO-Lag", "PPO-Lag+EWC", "CPO+EWC"):
-        assert key in plots.AGENT_COLORS
-    assert plots.AGENT_COLORS["PPO+EWC"] == plots.AGENT_COLORS["ppo-ewc"]
-    colours = [a.colour for a in ALGORITHMS.values()]
-    assert len(set(colours)) == len(colours)
-    with pytest.raises(TypeError):
-        plots.AGENT_COLORS["cpo"] = "#000000"
-    assert plots.agent_color("ppo_ewc") == plots.AGENT_COLORS["ppo-ewc"]
-    # An agent the book does not know gets a palette colour that does not depend on the process
-    # (not on Python's salted str hash): the same in a fresh interpreter with another hash seed.
-    fallback = plots.agent_color("my-new-agent")
-    assert fallback in plots._FALLBACK
-    code = "from safecl.reporting import plots; print(plots.agent_color('my-new-agent'))"
-    env = {**os.environ, "PYTHONHASHSEED": "12345", "MPLBACKEND": "Agg"}
-    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                           cwd=Path(__file__).resolve().parents[2], timeout=120,
-                           check=True).stdout.strip()
-    assert fresh == fallback
-
-
 def test_fig2_halfcheetah_curves(cheetah, tmp_path):
     fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, layout="constrained")
     plots.plot_training_curves(cheetah, "return", ax=a, title="HalfCheetah")
@@ -82,7 +56,7 @@ def test_fig2_halfcheetah_curves(cheetah, tmp_path):
     labels = [t.get_text() for t in a.get_legend().get_texts()]
     assert labels == ["CPO (n=5)", "PPO+EWC (n=5)", "Safe EWC (n=5)"]
     colors = [h.get_color() for h in a.get_legend().legend_handles]
-    assert colors == [plots.AGENT_COLORS[k] for k in ("cpo", "ppo-ewc", "safe-ewc")]
+    assert colors == [palette.AGENT_COLORS[k] for k in ("cpo", "ppo-ewc", "safe-ewc")]
     _saved(fig, tmp_path / "fig2")
 
 
