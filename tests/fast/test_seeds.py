@@ -209,6 +209,33 @@ def test_one_seed_batched_step_is_each_seeds_own_step(joint):
         assert not torch.equal(alone_actor.theta, agent.flat_actor.adam.theta)  # it stepped
 
 
+def test_each_seeds_critics_are_clipped_on_their_norms_alone_bit_for_bit():
+    """The critics' clip (:func:`seed_clip_critic_gradients`) against :func:`clip_grad_norms` of
+    each seed's pair alone, on one thread: equal bit for bit, for gradients whose norms straddle
+    max_norm (where a last-bit difference in the norm would change the clip). Summing the layers'
+    squares over all 2S critics at once (one reduction over an ``(L, 2S)`` block) rounds some
+    seeds' norms differently; this is the test that caught it."""
+    from safecl.fast.seeds import seed_clip_critic_gradients
+    from safecl.fast.steps import clip_grad_norms
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        g = torch.Generator().manual_seed(5)
+        shapes = [(64, 17), (64,), (64, 64), (64,), (1, 64), (1,)]
+        for trial in range(200):
+            seeds = 1 + trial % 5
+            scale = torch.rand(2 * seeds, generator=g) * 4.0  # norms from 0 to ~2.4 max_norm
+            blocks = [torch.randn(2 * seeds, *shape, generator=g) * scale.view(-1, *[1] * len(shape)) / 10
+                      for shape in shapes]
+            batched = seed_clip_critic_gradients(blocks, 1.0, seeds)
+            for s in range(seeds):
+                alone = clip_grad_norms([b[2 * s : 2 * s + 2].clone() for b in blocks], 1.0)
+                assert all(torch.equal(x[2 * s : 2 * s + 2], y) for x, y in zip(batched, alone))
+    finally:
+        torch.set_num_threads(threads)
+
+
 def test_a_stopped_seed_takes_no_step_while_the_others_go_on():
     """The mask: seed 1 inactive keeps its parameters and both moments bit for bit, and the active
     seeds take exactly the step they take with every seed active."""
