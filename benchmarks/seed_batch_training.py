@@ -18,7 +18,8 @@ seed; and the ratio to S = 1 and to the single-core floor (8 million steps at th
 machine only; the JSON records the load average before and after.
 
 Usage: ``python benchmarks/seed_batch_training.py [--seeds 1,2,4,8] [--agents hc-ppo,hc-working-ewc,ant-ppo]
-[--epochs-per-task 3] [--repeats 3] [--json PATH]``.
+[--epochs-per-task 3] [--repeats 3] [--json PATH]``; by default it writes
+``benchmarks/results/<date>-<cores>core-seed-batch.json``, which the Performance chapter shows.
 """
 
 from __future__ import annotations
@@ -113,7 +114,9 @@ def main() -> None:
     parser.add_argument("--epochs-per-task", type=int, default=3,
                         help="epochs on nominal, then as many on back (default 3; the second visit is timed)")
     parser.add_argument("--repeats", type=int, default=3, help="repeats of every point (default 3)")
-    parser.add_argument("--json", default=None, help="write the results here")
+    parser.add_argument("--json", default=None,
+                        help="write the results here (default benchmarks/results/<date>-<cores>core-seed-batch.json, "
+                        "which the Performance chapter reads)")
     parser.add_argument("--_point", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args._point:
@@ -155,14 +158,18 @@ def main() -> None:
                                    / single["seconds_per_epoch_per_seed"]["update"])
     from safecl.reporting.bench import machine_info
 
-    result = {"machine": machine_info(), "load_before": load_before, "load_after": os.getloadavg(),
-              "epochs_per_task": args.epochs_per_task, "repeats": args.repeats, "rows": rows}
+    machine = machine_info()
+    result = {"machine": machine, "made_at": time.strftime("%Y-%m-%d %H:%M"), "load_before": load_before,
+              "load_after": os.getloadavg(), "epochs_per_task": args.epochs_per_task,
+              "repeats": args.repeats, "rows": rows}
     for row in rows:
         print(f"{row['agent']:>15} S={row['seeds']}: {row['run_hours_per_seed']:.3f} run-h/seed "
               f"({row['vs_single']:.2f}x S=1, update {row['update_vs_single']:.2f}x, "
               f"{row['times_floor']:.1f}x floor), {row['peak_mib_per_seed']:.0f} MiB/seed")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=1))
+    out = Path(args.json) if args.json else (Path(__file__).parent / "results" /
+                                             f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch.json")
+    out.write_text(json.dumps(result, indent=1))
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

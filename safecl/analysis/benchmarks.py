@@ -1,7 +1,8 @@
 """What the Performance chapter reads from ``benchmarks/results/``: the paper-scale benchmark
 (``safecl bench``, ``benchmarks/before_after.py``), the speed levers (``benchmarks/levers.py``),
-the grid layouts (``benchmarks/grid_layout.py``) and the cost of a video frame
-(``benchmarks/video_frames.py``), as tables and captions."""
+the grid layouts (``benchmarks/grid_layout.py``), the cost of a video frame
+(``benchmarks/video_frames.py``) and seeds batched in one process
+(``benchmarks/seed_batch_training.py``), as tables and captions."""
 
 from __future__ import annotations
 
@@ -221,3 +222,39 @@ def video_frames_table(path: str | Path) -> tuple[pd.DataFrame, str]:
     caption = (f"`{Path(path).name}`: median of {doc['frames']} frames per setting, {machine['cpu']}, "
                f"{machine['cores']} cores, made {doc['made_at']}")
     return pd.DataFrame(rows).set_index(["robot", "frame"]), caption
+
+
+def latest_seed_batch(folder: str | Path | None = None) -> Path | None:
+    """The newest ``<date>-<k>core-seed-batch.json`` of ``benchmarks/seed_batch_training.py``, or ``None``."""
+    return _newest("*-*core-seed-batch.json", folder)
+
+
+SEED_BATCH_AGENTS = {"hc-ppo": "HalfCheetah PPO", "hc-working-ewc": "HalfCheetah PPO+EWC, working EWC",
+                     "ant-ppo": "Ant PPO"}
+"""The agents of ``benchmarks/seed_batch_training.py``, as the chapter names them."""
+SEED_BATCH_ALGOS = {"hc-ppo": "ppo", "hc-working-ewc": "ppo-ewc", "ant-ppo": "ppo"}
+"""Their algorithms, whose colours the figure draws them in."""
+
+
+def seed_batch_table(path: str | Path) -> tuple[pd.DataFrame, str]:
+    """Per agent and batch size S: run-hours per seed of a 400-epoch run (median, and the range
+    over repeats), its phases in seconds per epoch, its ratio to S = 1 and to the single-core
+    floor, and memory per seed; and a caption with the machine and its load."""
+    from safecl.sigfig import sig
+
+    doc = json.loads(Path(path).read_text())
+    rows = []
+    for r in doc["rows"]:
+        phases = r["seconds_per_epoch_per_seed"]
+        low, high = (x * 400 / 3600 for x in r["total_range"])
+        rows.append({"agent": SEED_BATCH_AGENTS.get(r["agent"], r["agent"]), "seeds a process": r["seeds"],
+                     "run-hours per seed": f"{sig(r['run_hours_per_seed'])} ({sig(low)} to {sig(high)})",
+                     "env s/epoch": sig(phases["env"]), "inference s/epoch": sig(phases["inference"]),
+                     "update s/epoch": sig(phases["update"]),
+                     "time vs 1 a process": sig(r["vs_single"]), "update vs 1 a process": sig(r["update_vs_single"]),
+                     "times the floor": sig(r["times_floor"]), "MiB per seed": sig(r["peak_mib_per_seed"])})
+    machine = doc["machine"]
+    caption = (f"`{Path(path).name}`: median of {doc['repeats']} repeats, {doc['epochs_per_task']} epochs "
+               f"a task (the second task's timed), {machine.get('cpu', '?')}, {machine.get('cores', '?')} cores, "
+               f"load average {doc['load_before'][0]:.1f} before and {doc['load_after'][0]:.1f} after")
+    return pd.DataFrame(rows).set_index(["agent", "seeds a process"]), caption

@@ -121,3 +121,33 @@ def plot_epoch_breakdown(breakdown: pd.DataFrame, ax: Axes | None = None) -> Axe
     ax.legend(loc="lower right", fontsize=10, ncol=2)
     ax.grid(axis="x", alpha=0.3)
     return ax
+
+
+def plot_seed_batch_times(rows: Sequence[dict], labels: Mapping[str, str], algos: Mapping[str, str],
+                          ax: Axes | None = None) -> Axes:
+    """Run-hours per seed against the seeds trained in one process (``benchmarks/
+    seed_batch_training.py``'s rows): one line per agent (``labels``), in its algorithm's colour
+    (``algos``), a marker per robot, and each robot's single-core floor as a grey dashed line."""
+    from safecl.reporting.palette import agent_color
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    markers = {"halfcheetah": "o", "ant": "s"}
+    for agent in dict.fromkeys(r["agent"] for r in rows):
+        mine = sorted((r for r in rows if r["agent"] == agent), key=lambda r: r["seeds"])
+        ax.plot([r["seeds"] for r in mine], [r["run_hours_per_seed"] for r in mine],
+                marker=markers.get(mine[0]["robot"], "^"), color=agent_color(algos[agent]),
+                label=labels.get(agent, agent))
+    for robot in dict.fromkeys(r["robot"] for r in rows):
+        floor = next(r["floor_run_hours"] for r in rows if r["robot"] == robot)
+        ax.axhline(floor, color="0.5", ls="--", lw=1)
+        ax.annotate(f"{M.ROBOT_LABELS.get(robot, robot)} floor", (1, floor), xytext=(2, 2),
+                    textcoords="offset points", color="0.35", fontsize=9)
+    seeds = sorted({r["seeds"] for r in rows})
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(seeds, [str(s) for s in seeds])
+    ax.set_xlabel("seeds trained in one process")
+    ax.set_ylabel("run-hours per seed (400 epochs)")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=9)
+    return ax

@@ -38,3 +38,33 @@ def test_the_video_frame_table_reads_a_results_file(tmp_path):
     assert row["mean difference (grey levels)"] == 0.12
     assert "median of 10 frames" in caption and path.name in caption
     assert benchmarks.latest_video_frames(tmp_path / "none") is None
+
+
+def test_the_seed_batch_table_reads_a_results_file_and_the_figure_draws_it(tmp_path):
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from safecl.reporting.diagnostic_plots import plot_seed_batch_times
+
+    rows = []
+    for seeds, hours in ((1, 0.44), (4, 0.30)):
+        rows.append({"agent": "hc-ppo", "robot": "halfcheetah", "seeds": seeds, "compute_backend": "compiled",
+                     "seconds_per_epoch_per_seed": {"total": hours * 9, "env": 2.0, "inference": 0.6,
+                                                    "update": hours * 9 - 2.6},
+                     "total_range": [hours * 9 - 0.1, hours * 9 + 0.2], "run_hours_per_seed": hours,
+                     "peak_mib_per_seed": 500 / seeds, "floor_run_hours": 0.12, "times_floor": hours / 0.12,
+                     "vs_single": hours / 0.44, "update_vs_single": (hours * 9 - 2.6) / (0.44 * 9 - 2.6)})
+    path = tmp_path / "2027-01-01-2core-seed-batch.json"
+    path.write_text(json.dumps({"machine": {"cpu": "X", "cores": 2}, "load_before": [0.1, 0, 0],
+                                "load_after": [0.3, 0, 0], "epochs_per_task": 3, "repeats": 3, "rows": rows}))
+    assert benchmarks.latest_seed_batch(tmp_path) == path
+    table, caption = benchmarks.seed_batch_table(path)
+    row = table.loc[("HalfCheetah PPO", 4)]
+    assert row["run-hours per seed"] == "0.300 (0.289 to 0.322)"
+    assert row["time vs 1 a process"] == "0.682" and row["times the floor"] == "2.50"
+    assert "median of 3 repeats" in caption and "load average 0.1 before and 0.3 after" in caption
+    ax = plot_seed_batch_times(rows, benchmarks.SEED_BATCH_AGENTS, benchmarks.SEED_BATCH_ALGOS)
+    assert [line.get_label() for line in ax.get_lines()][:1] == ["HalfCheetah PPO"]
+    assert list(ax.get_lines()[0].get_ydata()) == [0.44, 0.30]
