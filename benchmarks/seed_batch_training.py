@@ -87,24 +87,19 @@ def _point(agent: str, seeds: int, epochs_per_task: int, out: Path) -> dict:
 
 
 def _floor_steps_per_second(robot: str, steps: int = 20_000) -> float:
-    """Bare ``mj_step`` control steps per second (frame_skip physics steps and the
-    post-constraint pass), random actions, this process."""
-    import mujoco
+    """Bare ``mj_step`` control steps per second (``benchmarks/raw_env_rate.py``'s lowest level:
+    frame_skip physics steps and the post-constraint pass), random actions, this process."""
     import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from raw_env_rate import _rate_mujoco
 
     from safecl.envs import make_env
 
     env = make_env(robot)
     model, data = env.unwrapped.model, env.unwrapped.data
-    frame_skip = env.unwrapped.frame_skip
     actions = np.random.default_rng(0).uniform(-1, 1, (steps, model.nu))
-    mujoco.mj_resetData(model, data)
-    start = time.perf_counter()
-    for action in actions:
-        data.ctrl[:] = action
-        mujoco.mj_step(model, data, nstep=frame_skip)
-        mujoco.mj_rnePostConstraint(model, data)
-    return steps / (time.perf_counter() - start)
+    return _rate_mujoco(model, data, env.unwrapped.frame_skip, actions)
 
 
 def main() -> None:
