@@ -248,6 +248,50 @@ class FusedActorCritic:
         return self.forward(obs)[0]
 
 
+class FusedSeeds:
+    """S seeds' :class:`FusedActorCritic` snapshots as one forward: layer l of their 3S networks
+    one ``(S, 3, in, out)`` stack.
+
+    A batch of seeds (:mod:`safecl.training.seed_batch`) acts for all its seeds at each step in
+    one forward instead of S. Each seed's rows go through its own three networks only, by the
+    same matrix products (numpy multiplies each of the stack's matrices apart, as it does the
+    single snapshot's three), and each seed samples from its own generator (:meth:`FusedActorCritic.sample`),
+    so every seed's step is the one its own snapshot takes.
+    """
+
+    def __init__(self, policies: Sequence[FusedActorCritic]) -> None:
+        self.policies = list(policies)
+        self.act_dim = self.policies[0].act_dim
+        layers = range(len(self.policies[0].weights))
+        self.weights = [np.stack([p.weights[layer] for p in self.policies]) for layer in layers]
+        self.biases = [np.stack([p.biases[layer] for p in self.policies]) for layer in layers]
+
+    def forward(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(action means ``(S, R, A)``, V_r ``(S, R)``, V_c ``(S, R)``) of each seed's float32 rows ``(S, R, obs)``."""
+        h = rows[:, None]
+        last = len(self.weights) - 1
+        for depth, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            h = np.matmul(h, weight)
+            h += bias
+            if depth < last:
+                np.tanh(h, out=h)
+        return h[:, 0, :, : self.act_dim], h[:, 1, :, 0], h[:, 2, :, 0]
+
+    def step(self, obs: Sequence[np.ndarray], generators: Sequence[torch.Generator],
+             bootstraps: Sequence[np.ndarray | None]) -> list[ActingStep]:
+        """Every seed's :meth:`FusedActorCritic.step` on its observations and bootstrap rows
+        (all seeds' of one shape, or all None), in one forward."""
+        n = obs[0].shape[0]
+        rows = np.stack([o if b is None else np.concatenate([o, b]) for o, b in zip(obs, bootstraps)])
+        mean, v_r, v_c = self.forward(rows)
+        steps = []
+        for s, (policy, generator, bootstrap) in enumerate(zip(self.policies, generators, bootstraps)):
+            act, logp = policy.sample(mean[s, :n], generator)
+            next_values = None if bootstrap is None else (v_r[s, n:], v_c[s, n:])
+            steps.append(ActingStep(act, logp, v_r[s, :n], v_c[s, :n], next_values))
+        return steps
+
+
 def gaussian_log_prob(act: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     """log N(act; mean, std^2) summed over action dimensions, term for term as ``Normal.log_prob``."""
     var = std**2

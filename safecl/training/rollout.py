@@ -34,6 +34,7 @@ import torch
 from safecl import columns as C
 from safecl.agents.base import Agent
 from safecl.agents.buffer import RolloutBatch, RolloutBuffer
+from safecl.agents.networks import ActingStep
 from safecl.agents.normalization import RunningMeanStd
 from safecl.config import TrainConfig
 
@@ -200,60 +201,83 @@ class Collector:
         their own, after the loop). The per-step bookkeeping that does not feed the next action
         (reward shaping, the termination mask of the bootstrap values, the episode tracker) runs
         once on the whole epoch, element for element as a step-by-step loop would.
+
+        The loop's three parts are methods of their own (:meth:`begin`, :meth:`observe`,
+        :meth:`act`, then :meth:`end`), so that a batch of seeds
+        (:mod:`safecl.training.seed_batch`) can run them for several collectors in lockstep with
+        one policy forward for all of them.
         """
+        epoch = self.begin()
+        policy = self.agent.acting_policy()
+        for t in range(self.cfg.steps_per_env):
+            obs_t = self.observe(epoch)
+            t0 = time.perf_counter()
+            step = policy.step(obs_t, self.generator, bootstrap=epoch.pending)
+            epoch.t_inference += time.perf_counter() - t0
+            self.act(epoch, t, obs_t, step)
+        return self.end(epoch, policy, visit_id)
+
+    def begin(self) -> "EpochArrays":
+        """The arrays an epoch of :meth:`collect` fills."""
         cfg = self.cfg
         T, N = cfg.steps_per_env, cfg.num_envs
         space = self.envs.single_action_space
-        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-        buf = RolloutBuffer(T, N, self.obs.shape[1], space.shape[0])
-        obs_b, act_b, logp_b = buf.obs.numpy(), buf.act.numpy(), buf.logp.numpy()
-        v_r_b, v_c_b = buf.values_r.numpy(), buf.values_c.numpy()
-        next_v_r, next_v_c = np.zeros((T, N), np.float32), np.zeros((T, N), np.float32)
-        rewards, costs = np.zeros((T, N)), np.zeros((T, N))
-        terminated, done = np.zeros((T, N), bool), np.zeros((T, N), bool)
-        policy = self.agent.acting_policy()
-        pending: np.ndarray | None = None  # normalised true next states of the previous step
-        t_inference = t_env = 0.0
-        for t in range(T):
-            t0 = time.perf_counter()
-            if self.normalizer_learns:
-                self.normalizer.update(self.obs)
-            obs_t = self.normalizer.normalize(self.obs, cfg.obs_clip)
-            step = policy.step(obs_t, self.generator, bootstrap=pending)
-            if pending is not None:
-                next_v_r[t - 1], next_v_c[t - 1] = step.next_values
-            obs_b[t], act_b[t], logp_b[t] = obs_t, step.act, step.logp
-            v_r_b[t], v_c_b[t] = step.value_r, step.value_c
-            env_act = scale_action(step.act, low, high)
-            t1 = time.perf_counter()
-            next_obs, reward, term, trunc, info = self.envs.step(env_act)
-            t2 = time.perf_counter()
-            done[t] = np.logical_or(term, trunc)
-            terminated[t] = term
-            rewards[t] = reward
-            costs[t] = info["cost"]  # the step's own cost in every env (safecl.envs.vector)
-            pending = self.bootstrap_rows(next_obs, done[t], info)
-            self.obs = next_obs
-            t_inference += (t1 - t0) + (time.perf_counter() - t2)
-            t_env += t2 - t1
+        return EpochArrays(RolloutBuffer(T, N, self.obs.shape[1], space.shape[0]),
+                           space.low.astype(np.float64), space.high.astype(np.float64), T, N)
+
+    def observe(self, epoch: "EpochArrays") -> np.ndarray:
+        """A step's first part: the normaliser learns the envs' observations (when it learns),
+        which are then normalised and clipped: the policy's input."""
         t0 = time.perf_counter()
-        next_v_r[T - 1], next_v_c[T - 1] = policy.values(pending)
-        keep = torch.from_numpy(~terminated).float()
-        buf.next_values_r.copy_(torch.from_numpy(next_v_r) * keep)
-        buf.next_values_c.copy_(torch.from_numpy(next_v_c) * keep)
-        shaped = self.agent.learning_reward(torch.from_numpy(rewards), torch.from_numpy(costs))
+        if self.normalizer_learns:
+            self.normalizer.update(self.obs)
+        obs_t = self.normalizer.normalize(self.obs, self.cfg.obs_clip)
+        epoch.t_inference += time.perf_counter() - t0
+        return obs_t
+
+    def act(self, epoch: "EpochArrays", t: int, obs_t: np.ndarray, step: ActingStep) -> None:
+        """A step's second part: store the policy's ``step`` (and the previous step's bootstrap
+        values), step the envs on its actions and keep what they return."""
+        t0 = time.perf_counter()
+        if epoch.pending is not None:
+            epoch.next_v_r[t - 1], epoch.next_v_c[t - 1] = step.next_values
+        epoch.obs[t], epoch.act[t], epoch.logp[t] = obs_t, step.act, step.logp
+        epoch.v_r[t], epoch.v_c[t] = step.value_r, step.value_c
+        env_act = scale_action(step.act, epoch.low, epoch.high)
+        t1 = time.perf_counter()
+        next_obs, reward, term, trunc, info = self.envs.step(env_act)
+        t2 = time.perf_counter()
+        epoch.done[t] = np.logical_or(term, trunc)
+        epoch.terminated[t] = term
+        epoch.rewards[t] = reward
+        epoch.costs[t] = info["cost"]  # the step's own cost in every env (safecl.envs.vector)
+        epoch.pending = self.bootstrap_rows(next_obs, epoch.done[t], info)
+        self.obs = next_obs
+        epoch.t_inference += (t1 - t0) + (time.perf_counter() - t2)
+        epoch.t_env += t2 - t1
+
+    def end(self, epoch: "EpochArrays", policy: Any, visit_id: int) -> tuple[RolloutBatch, dict[str, float]]:
+        """After the epoch's last step: the last bootstrap values, the learning rewards, GAE, the
+        episode tracker, and the epoch's log values."""
+        cfg, buf, T = self.cfg, epoch.buffer, epoch.steps
+        t0 = time.perf_counter()
+        epoch.next_v_r[T - 1], epoch.next_v_c[T - 1] = policy.values(epoch.pending)
+        keep = torch.from_numpy(~epoch.terminated).float()
+        buf.next_values_r.copy_(torch.from_numpy(epoch.next_v_r) * keep)
+        buf.next_values_c.copy_(torch.from_numpy(epoch.next_v_c) * keep)
+        shaped = self.agent.learning_reward(torch.from_numpy(epoch.rewards), torch.from_numpy(epoch.costs))
         buf.rewards.copy_(shaped)
-        buf.costs.copy_(torch.from_numpy(costs))
-        buf.episode_end.copy_(torch.from_numpy(done))
+        buf.costs.copy_(torch.from_numpy(epoch.costs))
+        buf.episode_end.copy_(torch.from_numpy(epoch.done))
         buf.episode_end[T - 1] = True
         self.tracker.start_epoch()
         shaped_np = shaped.numpy()
         for t in range(T):
-            self.tracker.step(rewards[t], shaped_np[t], costs[t], done[t], visit_id)
-        t_inference += time.perf_counter() - t0
+            self.tracker.step(epoch.rewards[t], shaped_np[t], epoch.costs[t], epoch.done[t], visit_id)
+        epoch.t_inference += time.perf_counter() - t0
 
         logs = {**self.tracker.window_means(visit_id), **self.tracker.epoch_means(),
-                C.TIME_ENV: t_env, C.TIME_INFERENCE: t_inference}
+                C.TIME_ENV: epoch.t_env, C.TIME_INFERENCE: epoch.t_inference}
         # J_c for the constrained agents (TrainConfig.cost_estimate); an epoch in which no
         # episode ended falls back on the window, and a run that has finished none on 0.
         mean_cost = logs[C.COST_SAFEPO] if cfg.cost_estimate == "epoch-mean" else math.nan
@@ -262,3 +286,23 @@ class Collector:
         batch = buf.finish(cfg.gamma, cfg.gae_lambda, cfg.cost_gae_lambda,
                            0.0 if math.isnan(mean_cost) else mean_cost)
         return batch, logs
+
+
+class EpochArrays:
+    """What one epoch of :meth:`Collector.collect` fills: the rollout buffer (its arrays as numpy
+    views), the bootstrap values, rewards, costs and episode flags per step and env, the previous
+    step's normalised true next states (``pending``) and the epoch's clocks."""
+
+    def __init__(self, buffer: RolloutBuffer, low: np.ndarray, high: np.ndarray, steps: int, envs: int) -> None:
+        self.buffer, self.low, self.high, self.steps = buffer, low, high, steps
+        self.obs, self.act, self.logp = buffer.obs.numpy(), buffer.act.numpy(), buffer.logp.numpy()
+        self.v_r, self.v_c = buffer.values_r.numpy(), buffer.values_c.numpy()
+        self.next_v_r = np.zeros((steps, envs), np.float32)
+        self.next_v_c = np.zeros((steps, envs), np.float32)
+        self.rewards, self.costs = np.zeros((steps, envs)), np.zeros((steps, envs))
+        self.terminated = np.zeros((steps, envs), bool)
+        self.done = np.zeros((steps, envs), bool)
+        self.pending: np.ndarray | None = None
+        """The normalised true next states of the previous step (None before the first)."""
+        self.t_inference = 0.0
+        self.t_env = 0.0

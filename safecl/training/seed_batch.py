@@ -6,10 +6,13 @@ costing more in per-call overhead than in arithmetic, and S seeds trained apart 
 :func:`~safecl.training.train.train` trains it alone (its own run folder, envs, normaliser, RNG
 streams, EWC memory, Lagrange multiplier, snapshots and checkpoints), except that the epoch's
 update runs for all of them in one call per minibatch step
-(:meth:`safecl.fast.seeds.SeedBatch.update`): per epoch, every run collects its experience
-(:meth:`_Run.collect <safecl.training.train._Run.collect>`), the batch updates, every run
-finishes its epoch (Fisher, evaluation, log row; :meth:`_Run.finish
-<safecl.training.train._Run.finish>`) and saves what is due.
+(:meth:`safecl.fast.seeds.SeedBatch.update`) and each step of their envs is acted on by one
+policy forward for all (:class:`~safecl.fast.networks.FusedSeeds`): per epoch, the runs collect
+their experience step by step together (each run's own normaliser, generator, envs and buffer:
+:meth:`~safecl.training.rollout.Collector.observe`, one forward, then each
+:meth:`~safecl.training.rollout.Collector.act`), the batch updates, every run finishes its epoch
+(Fisher, evaluation, log row; :meth:`_Run.finish <safecl.training.train._Run.finish>`) and saves
+what is due.
 
 What a batched run is: the same run. Its config hash is its own (batching is how it was
 computed, like the CPU it ran on) and its sittings record the batch's seeds
@@ -204,12 +207,7 @@ class _BatchTraining:
         epochs); returns how many runs trained it."""
         epoch = min(m.run.state.epoch for m in self.members.values())
         keys = tuple(i for i, m in self.members.items() if m.run.state.epoch == epoch)
-        collected = {}
-        for i in keys:
-            try:
-                collected[i] = self.members[i].run.collect(epoch)
-            except NonFiniteLossError as exc:
-                self._fail(i, exc)
+        collected = self._collect(keys, epoch)
         keys = tuple(i for i in keys if i in collected)
         if not keys:
             return 0
@@ -242,6 +240,57 @@ class _BatchTraining:
             if done or stopping:
                 self._leave(i, RunResult(self.members[i].out, row[C.EPOCH], done))
         return len(finished)
+
+    def _collect(self, keys: tuple[int, ...], epoch: int) -> dict[int, Any]:
+        """Steps 1-2 of the epoch for the runs ``keys`` in lockstep: each run's schedule, then
+        the steps of all their envs together, each step's policy forward one for every run
+        (:class:`~safecl.fast.networks.FusedSeeds`; its time shared out equally), each run's
+        collector doing the rest (:meth:`~safecl.training.rollout.Collector.observe`,
+        :meth:`~safecl.training.rollout.Collector.act`). A run whose step meets non-finite
+        values fails alone; the others go on."""
+        from safecl.fast.networks import FusedSeeds
+
+        runs = {i: self.members[i].run for i in keys}
+        starts = {i: run.start_epoch(epoch) for i, run in runs.items()}
+        arrays = {i: run.collector.begin() for i, run in runs.items()}
+        policies = {i: run.agent.acting_policy() for i, run in runs.items()}
+        live = list(keys)
+        acting = FusedSeeds([policies[i] for i in live])
+
+        def guarded(i: int, action: Callable[[], Any]) -> Any:
+            run = runs[i]
+            try:
+                with _NonFiniteGuard(run.agent, run.ckpt_path, epoch + 1):
+                    return action()
+            except NonFiniteLossError as exc:
+                self._fail(i, exc)
+                return None
+
+        for t in range(self.cfgs[0].steps_per_env):
+            obs = {i: guarded(i, lambda i=i: runs[i].collector.observe(arrays[i])) for i in live}
+            if any(o is None for o in obs.values()):
+                live = [i for i in live if obs[i] is not None]
+                acting = FusedSeeds([policies[i] for i in live]) if live else None
+            if not live:
+                return {}
+            t0 = time.perf_counter()
+            steps = acting.step([obs[i] for i in live], [runs[i].collector.generator for i in live],
+                                [arrays[i].pending for i in live])
+            share = (time.perf_counter() - t0) / len(live)
+            failed = []
+            for i, step in zip(live, steps):
+                arrays[i].t_inference += share
+                if guarded(i, lambda i=i, step=step: runs[i].collector.act(arrays[i], t, obs[i], step) or True) is None:
+                    failed.append(i)
+            if failed:
+                live = [i for i in live if i not in failed]
+                acting = FusedSeeds([policies[i] for i in live]) if live else None
+        collected = {}
+        for i in live:
+            ended = guarded(i, lambda i=i: runs[i].collector.end(arrays[i], policies[i], starts[i].visit_id))
+            if ended is not None:
+                collected[i] = starts[i].collected(*ended)
+        return collected
 
     def _save(self, finished: list[tuple[int, dict[str, Any], bool]]) -> None:
         """Every run's :meth:`_Run.save <safecl.training.train._Run.save>`, its checkpoint

@@ -213,6 +213,24 @@ def visit_learned(cfg: TrainConfig, window_return: float) -> bool:
 
 
 @dataclass
+class _EpochStart:
+    """Where an epoch starts (:meth:`_Run.start_epoch`): its task visit and its clock."""
+
+    epoch: int
+    task: str
+    visit: int
+    index: int
+    visit_id: int
+    """The visit's index in the schedule, which the episode tracker files episodes under."""
+    t_start: float
+
+    def collected(self, batch: Any, row_stats: dict[str, float]) -> "_Collected":
+        """The epoch with its experience collected."""
+        return _Collected(self.epoch, self.task, self.visit, self.index, batch, row_stats,
+                          time.perf_counter() - self.t_start)
+
+
+@dataclass
 class _Collected:
     """An epoch's experience, collected and not yet learned from (:meth:`_Run.collect`)."""
 
@@ -280,23 +298,26 @@ class _Run:
 
     def collect(self, epoch: int) -> "_Collected":
         """Steps 1-2 of epoch ``epoch`` (0-based): the schedule, then the epoch's experience."""
+        start = self.start_epoch(epoch)
+        with _NonFiniteGuard(self.agent, self.ckpt_path, epoch + 1):
+            batch, row_stats = self.collector.collect(start.visit_id)
+        return start.collected(batch, row_stats)
+
+    def start_epoch(self, epoch: int) -> "_EpochStart":
+        """Step 1: the schedule. A new task visit switches and resets every env, and the
+        normaliser learns in every epoch, or in the first visit's only (``cfg.obs_normalizer``):
+        a function of the epoch, so a resumed run sets it as the uninterrupted one did."""
         cfg = self.cfg
-        # 1. the schedule: a new task visit switches and resets every env.
         t_start = time.perf_counter()
         step = epoch * cfg.steps_per_epoch
         task, visit = self.schedule.visit_at(step)
         if epoch % cfg.epochs_per_task == 0 and epoch > 0:
             set_vec_task(self.envs, task)
             self.collector.reset()
-        # the normaliser learns in every epoch, or in the first visit's only (cfg.obs_normalizer);
-        # a function of the epoch, so a resumed run sets it as the uninterrupted one did.
         self.collector.normalizer_learns = (cfg.obs_normalizer == "running"
                                             or epoch < cfg.epochs_per_task)
-        # 2. collect the epoch.
-        with _NonFiniteGuard(self.agent, self.ckpt_path, epoch + 1):
-            batch, row_stats = self.collector.collect(self.visit_ids[(task, visit)])
-        return _Collected(epoch, task, visit, self.schedule.index_at(step), batch, row_stats,
-                          time.perf_counter() - t_start)
+        return _EpochStart(epoch, task, visit, self.schedule.index_at(step),
+                           self.visit_ids[(task, visit)], t_start)
 
     def finish(self, collected: "_Collected", update_logs: dict[str, float],
                t_update: float) -> dict[str, Any]:
