@@ -164,6 +164,33 @@ def test_fused_forward_draws_the_same_actions_and_values_as_the_networks():
     np.testing.assert_allclose(mean, deterministic.numpy(), rtol=1e-5, atol=1e-7)
 
 
+def test_fused_seeds_act_as_each_seeds_own_snapshot_bit_for_bit():
+    """Three seeds' networks in one forward (:class:`FusedSeeds`, a seed batch's acting policy):
+    each seed's actions, log-probabilities, values and bootstrap values are those its own
+    :class:`FusedActorCritic` gives, bit for bit, with each seed's generator drawn as alone."""
+    from safecl.fast.networks import FusedSeeds
+
+    models = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        models.append(ActorCritic(17, 6, (64, 64)))
+    singles = [FusedActorCritic(m) for m in models]
+    together = FusedSeeds([FusedActorCritic(m) for m in models])
+    rng = np.random.default_rng(0)
+    for bootstrap in (False, True):
+        obs = [rng.normal(size=(10, 17)).astype(np.float32) for _ in models]
+        boot = [rng.normal(size=(10, 17)).astype(np.float32) if bootstrap else None for _ in models]
+        alone = [p.step(o, torch.Generator().manual_seed(9 + s), bootstrap=b)
+                 for s, (p, o, b) in enumerate(zip(singles, obs, boot))]
+        batched = together.step(obs, [torch.Generator().manual_seed(9 + s) for s in range(3)], boot)
+        for a, b in zip(alone, batched):
+            for x, y in zip(a[:4], b[:4]):
+                assert np.array_equal(x, y) and x.dtype == y.dtype
+            assert (a.next_values is None) == (b.next_values is None)
+            if a.next_values is not None:
+                assert all(np.array_equal(x, y) for x, y in zip(a.next_values, b.next_values))
+
+
 def test_fisher_by_layers_equals_the_per_sample_gradient_fisher():
     torch.manual_seed(2)
     actor = GaussianActor(OBS, ACT, (8, 8))
