@@ -9,13 +9,18 @@ EWC penalty is live in the second visit), S = 1 through
 :func:`~safecl.training.seed_batch.train_seed_batch`. Every point runs in a fresh process (its
 memory and compiled graphs its own), one torch thread, as a grid worker.
 
+Early in a run PPO's KL stop rarely fires, so the timed epochs run nearly all 40 passes (a
+working EWC's runs do so throughout; the paper's PPO runs stop earlier later on): the run-hours
+are those of a run whose every epoch is like the timed ones, and the JSON records the passes.
+
 What it reports per point, from the runs' own logs (``Time/*``, a batched run's ``Time/Update``
 being its share of the batch's update): the seconds per epoch per seed of the second visit's
 epochs (median over seeds and repeats, and the range over repeats), split into env, inference
 and update; those as run-hours of a 400-epoch run; the peak resident memory of the process per
 seed; and the ratio to S = 1 and to the single-core floor (8 million steps at the rate of bare
-``mj_step``, ``benchmarks/raw_env_rate.py``'s lowest level). Numbers mean something on an idle
-machine only; the JSON records the load average before and after.
+``mj_step``, ``benchmarks/raw_env_rate.py``'s lowest level). S = 1 must come first in
+``--seeds`` (the ratios are to it). Numbers mean something on an idle machine only; the JSON
+records the load average before and after, and is rewritten after every point.
 
 Usage: ``python benchmarks/seed_batch_training.py [--seeds 1,2,4,8] [--agents hc-ppo,hc-working-ewc,ant-ppo]
 [--epochs-per-task 3] [--repeats 3] [--json PATH]``; by default it writes
@@ -75,15 +80,17 @@ def _point(agent: str, seeds: int, epochs_per_task: int, out: Path) -> dict:
     columns = {"total": C.TIME_TOTAL, "env": C.TIME_ENV, "inference": C.TIME_INFERENCE,
                "update": C.TIME_UPDATE}
     per_seed = {name: [] for name in columns}
+    passes = []
     for folder in folders:
         df = pd.read_csv(folder / "progress.csv")
         second = df[df[C.EPOCH] > epochs_per_task]  # the second visit: EWC live
         for name, column in columns.items():
             per_seed[name].append(float(second[column].mean()))
+        passes.append(float(second[C.STOP_ITER].mean()))
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {"seconds_per_epoch": {k: statistics.median(v) for k, v in per_seed.items()},
-            "wall_seconds": wall, "peak_mib_per_seed": peak_kib / 1024 / seeds,
-            "compute_backend": base.compute_backend}
+            "passes": statistics.median(passes), "wall_seconds": wall,
+            "peak_mib_per_seed": peak_kib / 1024 / seeds, "compute_backend": base.compute_backend}
 
 
 def _floor_steps_per_second(robot: str, steps: int = 20_000) -> float:
@@ -121,8 +128,14 @@ def main() -> None:
         return
 
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    load_before = os.getloadavg()
-    rows = []
+    from safecl.reporting.bench import machine_info
+
+    machine = machine_info()
+    out = Path(args.json) if args.json else (Path(__file__).parent / "results" /
+                                             f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch.json")
+    result = {"machine": machine, "made_at": time.strftime("%Y-%m-%d %H:%M"), "load_before": os.getloadavg(),
+              "load_after": None, "epochs_per_task": args.epochs_per_task, "repeats": args.repeats, "rows": []}
+    rows = result["rows"]
     for agent in args.agents.split(","):
         robot = AGENTS[agent][0]
         floor_hours = PAPER_STEPS / _floor_steps_per_second(robot) / 3600
@@ -141,29 +154,21 @@ def main() -> None:
                    "seconds_per_epoch_per_seed": {k: statistics.median(r["seconds_per_epoch"][k] for r in repeats)
                                                   for k in repeats[0]["seconds_per_epoch"]},
                    "total_range": [min(totals), max(totals)],
+                   "passes": statistics.median(r["passes"] for r in repeats),
                    "run_hours_per_seed": statistics.median(totals) * PAPER_EPOCHS / 3600,
                    "peak_mib_per_seed": statistics.median(r["peak_mib_per_seed"] for r in repeats),
                    "floor_run_hours": floor_hours}
             row["times_floor"] = row["run_hours_per_seed"] / floor_hours
+            single = next((r for r in rows if r["agent"] == agent and r["seeds"] == 1), row)
+            row["vs_single"] = row["run_hours_per_seed"] / single["run_hours_per_seed"]
+            row["update_vs_single"] = (row["seconds_per_epoch_per_seed"]["update"]
+                                       / single["seconds_per_epoch_per_seed"]["update"])
             rows.append(row)
-    for row in rows:
-        single = next(r for r in rows if r["agent"] == row["agent"] and r["seeds"] == 1)
-        row["vs_single"] = row["run_hours_per_seed"] / single["run_hours_per_seed"]
-        row["update_vs_single"] = (row["seconds_per_epoch_per_seed"]["update"]
-                                   / single["seconds_per_epoch_per_seed"]["update"])
-    from safecl.reporting.bench import machine_info
-
-    machine = machine_info()
-    result = {"machine": machine, "made_at": time.strftime("%Y-%m-%d %H:%M"), "load_before": load_before,
-              "load_after": os.getloadavg(), "epochs_per_task": args.epochs_per_task,
-              "repeats": args.repeats, "rows": rows}
-    for row in rows:
-        print(f"{row['agent']:>15} S={row['seeds']}: {row['run_hours_per_seed']:.3f} run-h/seed "
-              f"({row['vs_single']:.2f}x S=1, update {row['update_vs_single']:.2f}x, "
-              f"{row['times_floor']:.1f}x floor), {row['peak_mib_per_seed']:.0f} MiB/seed")
-    out = Path(args.json) if args.json else (Path(__file__).parent / "results" /
-                                             f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch.json")
-    out.write_text(json.dumps(result, indent=1))
+            print(f"{row['agent']:>15} S={row['seeds']}: {row['run_hours_per_seed']:.3f} run-h/seed "
+                  f"({row['vs_single']:.2f}x S=1, update {row['update_vs_single']:.2f}x, "
+                  f"{row['times_floor']:.1f}x floor), {row['peak_mib_per_seed']:.0f} MiB/seed", flush=True)
+            result["load_after"] = os.getloadavg()
+            out.write_text(json.dumps(result, indent=1))  # after every point: a stopped run keeps its points
     print(f"wrote {out}")
 
 

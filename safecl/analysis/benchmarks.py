@@ -250,7 +250,7 @@ def seed_batch_table(path: str | Path) -> tuple[pd.DataFrame, str]:
         rows.append({"agent": SEED_BATCH_AGENTS.get(r["agent"], r["agent"]), "seeds a process": r["seeds"],
                      "run-hours per seed": f"{sig(r['run_hours_per_seed'])} ({sig(low)} to {sig(high)})",
                      "env s/epoch": sig(phases["env"]), "inference s/epoch": sig(phases["inference"]),
-                     "update s/epoch": sig(phases["update"]),
+                     "update s/epoch": sig(phases["update"]), "passes": sig(r.get("passes", float("nan"))),
                      "time vs 1 a process": sig(r["vs_single"]), "update vs 1 a process": sig(r["update_vs_single"]),
                      "times the floor": sig(r["times_floor"]), "MiB per seed": sig(r["peak_mib_per_seed"])})
     machine = doc["machine"]
