@@ -52,7 +52,7 @@ PAPER_EPOCHS = 400
 PAPER_STEPS = 8_000_000
 
 
-def _point(agent: str, seeds: int, epochs_per_task: int, out: Path) -> dict:
+def _point(agent: str, seeds: int, epochs_per_task: int, out: Path, backend: str) -> dict:
     """Train one point in this process and read its logs (called in a child process)."""
     import pandas as pd
     import torch
@@ -63,6 +63,8 @@ def _point(agent: str, seeds: int, epochs_per_task: int, out: Path) -> dict:
     torch.set_num_threads(1)
     robot, algo, extra = AGENTS[agent]
     base = profile_config("paper", robot=robot, algo=algo, **extra)
+    if backend != "profile":
+        base = base.replace(compute_backend=backend)
     base = base.replace(tasks=("nominal", "back"), steps_per_task=epochs_per_task * base.steps_per_epoch,
                         torch_threads=1)
     cfgs = [base.replace(seed=seed) for seed in range(seeds)]
@@ -119,12 +121,14 @@ def main() -> None:
     parser.add_argument("--json", default=None,
                         help="write the results here (default benchmarks/results/<date>-<cores>core-seed-batch.json, "
                         "which the Performance chapter reads)")
-    parser.add_argument("--_point", nargs=3, help=argparse.SUPPRESS)
+    parser.add_argument("--backend", default="profile",
+                        help="compute_backend of every run: fast, compiled, or profile (the paper profile's, default)")
+    parser.add_argument("--_point", nargs=4, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args._point:
-        agent, seeds, epochs = args._point
+        agent, seeds, epochs, backend = args._point
         with tempfile.TemporaryDirectory() as tmp:
-            print(json.dumps(_point(agent, int(seeds), int(epochs), Path(tmp))))
+            print(json.dumps(_point(agent, int(seeds), int(epochs), Path(tmp), backend)))
         return
 
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -132,7 +136,8 @@ def main() -> None:
 
     machine = machine_info()
     out = Path(args.json) if args.json else (Path(__file__).parent / "results" /
-                                             f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch.json")
+                                             f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch"
+                                             + ("" if args.backend == "profile" else f"-{args.backend}") + ".json")
     result = {"machine": machine, "made_at": time.strftime("%Y-%m-%d %H:%M"), "load_before": os.getloadavg(),
               "load_after": None, "epochs_per_task": args.epochs_per_task, "repeats": args.repeats, "rows": []}
     rows = result["rows"]
@@ -143,8 +148,8 @@ def main() -> None:
             repeats = []
             for repeat in range(args.repeats):
                 done = subprocess.run([sys.executable, __file__, "--_point", agent, str(seeds),
-                                       str(args.epochs_per_task)], capture_output=True, text=True,
-                                      env=env, check=True)
+                                       str(args.epochs_per_task), args.backend], capture_output=True,
+                                      text=True, env=env, check=True)
                 repeats.append(json.loads(done.stdout.strip().splitlines()[-1]))
                 print(f"{agent} S={seeds} repeat {repeat + 1}: "
                       f"{repeats[-1]['seconds_per_epoch']['total']:.2f} s/epoch/seed", flush=True)

@@ -244,12 +244,14 @@ class _BatchTraining:
     def _collect(self, keys: tuple[int, ...], epoch: int) -> dict[int, Any]:
         """Steps 1-2 of the epoch for the runs ``keys`` in lockstep: each run's schedule, then
         the steps of all their envs together, each step's policy forward one for every run
-        (:class:`~safecl.fast.networks.FusedSeeds`; its time shared out equally), each run's
+        (:class:`~safecl.fast.networks.FusedSeeds`; its time shared out equally, as is the
+        collection's wall time, ``Time/Rollout``), each run's
         collector doing the rest (:meth:`~safecl.training.rollout.Collector.observe`,
         :meth:`~safecl.training.rollout.Collector.act`). A run whose step meets non-finite
         values fails alone; the others go on."""
         from safecl.fast.networks import FusedSeeds
 
+        t_start = time.perf_counter()
         runs = {i: self.members[i].run for i in keys}
         starts = {i: run.start_epoch(epoch) for i, run in runs.items()}
         arrays = {i: run.collector.begin() for i, run in runs.items()}
@@ -285,12 +287,11 @@ class _BatchTraining:
             if failed:
                 live = [i for i in live if i not in failed]
                 acting = FusedSeeds([policies[i] for i in live]) if live else None
-        collected = {}
-        for i in live:
-            ended = guarded(i, lambda i=i: runs[i].collector.end(arrays[i], policies[i], starts[i].visit_id))
-            if ended is not None:
-                collected[i] = starts[i].collected(*ended)
-        return collected
+        ended = {i: guarded(i, lambda i=i: runs[i].collector.end(arrays[i], policies[i], starts[i].visit_id))
+                 for i in live}
+        ended = {i: e for i, e in ended.items() if e is not None}
+        share = (time.perf_counter() - t_start) / max(len(ended), 1)  # each run's part of the wall time
+        return {i: starts[i].collected(*e, t_rollout=share) for i, e in ended.items()}
 
     def _save(self, finished: list[tuple[int, dict[str, Any], bool]]) -> None:
         """Every run's :meth:`_Run.save <safecl.training.train._Run.save>`, its checkpoint

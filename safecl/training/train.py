@@ -224,10 +224,13 @@ class _EpochStart:
     """The visit's index in the schedule, which the episode tracker files episodes under."""
     t_start: float
 
-    def collected(self, batch: Any, row_stats: dict[str, float]) -> "_Collected":
-        """The epoch with its experience collected."""
-        return _Collected(self.epoch, self.task, self.visit, self.index, batch, row_stats,
-                          time.perf_counter() - self.t_start)
+    def collected(self, batch: Any, row_stats: dict[str, float],
+                  t_rollout: float | None = None) -> "_Collected":
+        """The epoch with its experience collected; ``t_rollout`` the seconds charged to it
+        (default: the wall time since the epoch started; a seed batch charges each run its share)."""
+        if t_rollout is None:
+            t_rollout = time.perf_counter() - self.t_start
+        return _Collected(self.epoch, self.task, self.visit, self.index, batch, row_stats, t_rollout)
 
 
 @dataclass
