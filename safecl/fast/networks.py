@@ -173,6 +173,19 @@ class StackedMLP:
         return out
 
 
+def stacked_tanh_forward(x: np.ndarray, weights: Sequence[np.ndarray], biases: Sequence[np.ndarray]) -> np.ndarray:
+    """The numpy forward of stacked tanh MLPs: per layer ``x @ W + b`` (numpy broadcasting the
+    stack axes: each matrix of the stack multiplied apart), tanh between layers, linear out."""
+    h = x
+    last = len(weights) - 1
+    for depth, (weight, bias) in enumerate(zip(weights, biases)):
+        h = np.matmul(h, weight)
+        h += bias
+        if depth < last:
+            np.tanh(h, out=h)
+    return h
+
+
 class FusedActorCritic:
     """Actor mean and both critics in one forward: one stacked matrix product per layer.
 
@@ -208,13 +221,7 @@ class FusedActorCritic:
 
     def forward(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(action mean, V_r, V_c) of a float32 batch of normalised observations."""
-        h = obs
-        last = len(self.weights) - 1
-        for depth, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            h = np.matmul(h, weight)
-            h += bias
-            if depth < last:
-                np.tanh(h, out=h)
+        h = stacked_tanh_forward(obs, self.weights, self.biases)
         return h[0, :, : self.act_dim], h[1, :, 0], h[2, :, 0]
 
     def sample(self, mean: np.ndarray, generator: torch.Generator | None) -> tuple[np.ndarray, np.ndarray]:
@@ -268,13 +275,7 @@ class FusedSeeds:
 
     def forward(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(action means ``(S, R, A)``, V_r ``(S, R)``, V_c ``(S, R)``) of each seed's float32 rows ``(S, R, obs)``."""
-        h = rows[:, None]
-        last = len(self.weights) - 1
-        for depth, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            h = np.matmul(h, weight)
-            h += bias
-            if depth < last:
-                np.tanh(h, out=h)
+        h = stacked_tanh_forward(rows[:, None], self.weights, self.biases)
         return h[:, 0, :, : self.act_dim], h[:, 1, :, 0], h[:, 2, :, 0]
 
     def step(self, obs: Sequence[np.ndarray], generators: Sequence[torch.Generator],
