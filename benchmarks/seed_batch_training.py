@@ -135,9 +135,9 @@ def main() -> None:
     from safecl.reporting.bench import machine_info
 
     machine = machine_info()
-    out = Path(args.json) if args.json else (Path(__file__).parent / "results" /
-                                             f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch"
-                                             + ("" if args.backend == "profile" else f"-{args.backend}") + ".json")
+    suffix = "" if args.backend == "profile" else f"-{args.backend}"
+    name = f"{time.strftime('%Y-%m-%d')}-{machine['cores']}core-seed-batch{suffix}.json"
+    out = Path(args.json) if args.json else Path(__file__).parent / "results" / name
     result = {"machine": machine, "made_at": time.strftime("%Y-%m-%d %H:%M"), "load_before": os.getloadavg(),
               "load_after": None, "epochs_per_task": args.epochs_per_task, "repeats": args.repeats, "rows": []}
     rows = result["rows"]
