@@ -32,16 +32,25 @@ def subnormals_flushed(enabled: bool = True) -> Iterator[None]:
     lr * m / eps with |m| < 1.2e-38 is below a float32 parameter's resolution. The fast agents
     run their updates and their Fisher in this block (the plain reference does not, nor does the
     physics, which runs outside it); where the CPU has no such mode (``torch.set_flush_denormal``
-    returns False) nothing changes.
+    returns False) nothing changes. Blocks nest (a seed batch's update runs its passes in one
+    inside its own): only the outermost block's end stops the flushing.
     """
     if not enabled:
         yield
         return
-    torch.set_flush_denormal(True)
+    _flush_depth[0] += 1
+    if _flush_depth[0] == 1:
+        torch.set_flush_denormal(True)
     try:
         yield
     finally:
-        torch.set_flush_denormal(False)
+        _flush_depth[0] -= 1
+        if _flush_depth[0] == 0:
+            torch.set_flush_denormal(False)
+
+
+_flush_depth = [0]
+"""How many :func:`subnormals_flushed` blocks this process is inside (its training runs on one thread)."""
 
 
 class FastAgent:

@@ -293,15 +293,17 @@ class EpochArrays:
     views), the bootstrap values, rewards, costs and episode flags per step and env, the previous
     step's normalised true next states (``pending``) and the epoch's clocks."""
 
-    def __init__(self, buffer: RolloutBuffer, low: np.ndarray, high: np.ndarray, steps: int, envs: int) -> None:
+    def __init__(self, buffer: RolloutBuffer, low: np.ndarray, high: np.ndarray, steps: int,
+                 num_envs: int) -> None:
         self.buffer, self.low, self.high, self.steps = buffer, low, high, steps
         self.obs, self.act, self.logp = buffer.obs.numpy(), buffer.act.numpy(), buffer.logp.numpy()
         self.v_r, self.v_c = buffer.values_r.numpy(), buffer.values_c.numpy()
-        self.next_v_r = np.zeros((steps, envs), np.float32)
-        self.next_v_c = np.zeros((steps, envs), np.float32)
-        self.rewards, self.costs = np.zeros((steps, envs)), np.zeros((steps, envs))
-        self.terminated = np.zeros((steps, envs), bool)
-        self.done = np.zeros((steps, envs), bool)
+        shape = (steps, num_envs)
+        self.next_v_r = np.zeros(shape, np.float32)
+        self.next_v_c = np.zeros(shape, np.float32)
+        self.rewards, self.costs = np.zeros(shape), np.zeros(shape)
+        self.terminated = np.zeros(shape, bool)
+        self.done = np.zeros(shape, bool)
         self.pending: np.ndarray | None = None
         """The normalised true next states of the previous step (None before the first)."""
         self.t_inference = 0.0
