@@ -9,7 +9,8 @@ study          its stages (and its rule)
                lambda*, :func:`~safecl.studies.working_ewc.decide_lambda`); ``agents``: PPO+EWC,
                Safe EWC, PPO, PPO-Lag, PPO-Lag+EWC on the paper's sequence, the EWC agents at lambda*
 ``ewc-frontier`` ``points``: three arms of EWC over decades of lambda (rule: the chosen point,
-               :func:`~safecl.studies.ewc_frontier.decide_point`)
+               :func:`~safecl.studies.ewc_frontier.decide_point`); ``agents``: the chosen EWC on
+               the paper's sequence (:mod:`~safecl.studies.frontier_scale`)
 ============== =====================================================================================
 
 A new study is one more entry here: its stages' run functions (where its specs are built) and,
@@ -87,6 +88,22 @@ def _frontier_runs(profile: str, results: Path, robots=None, algos=None,
     return F.frontier_runs(profile, seeds, **overrides)
 
 
+def frontier_choice(results: str | Path) -> list | None:
+    """The EWC frontier's chosen point ``[arm, lambda]`` as recorded in ``results`` (None before
+    its points have all finished)."""
+    from safecl.studies import ewc_frontier as F
+
+    choice = read_choice(results, F.NAME)
+    return None if choice is None else list(choice.value)
+
+
+def _frontier_agent_runs(profile: str, results: Path, robots=None, algos=None,
+                         seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
+    from safecl.studies import frontier_scale as FS
+
+    return FS.agent_runs(profile, frontier_choice(results), results, seeds, **overrides)
+
+
 def _decide_point(specs: Sequence[RunSpec], results: Path):
     from safecl.studies import ewc_frontier as F
 
@@ -106,10 +123,12 @@ STUDIES: Mapping[str, Study] = MappingProxyType({s.name: s for s in (
         rule=Rule("lambda", _decide_lambda, "safecl.studies.working_ewc.choose_lambda"),
         reads=("paper",), selection=("robots", "algos", "seeds"), fixed_fields=_EWC_FIELDS),
     Study("ewc-frontier", "The EWC frontier", (
-        Stage("points", _frontier_runs, "three arms of EWC over decades of lambda"),),
+        Stage("points", _frontier_runs, "three arms of EWC over decades of lambda"),
+        Stage("agents", _frontier_agent_runs, "the chosen EWC on the paper's sequence: "
+              "HalfCheetah PPO+EWC and Safe EWC, an Ant pilot, Ant in full if it learns")),
         rule=Rule("points", _decide_point, "safecl.studies.ewc_frontier.choose_point"),
         selection=("seeds",),
-        fixed_fields=_EWC_FIELDS + ("robot", "obs_normalizer", "ewc_params")),
+        fixed_fields=_EWC_FIELDS + ("robot", "obs_normalizer", "ewc_params", "ewc_learned_return")),
 )})
 """Every study, by name: what ``safecl grid --study`` trains, what the book's chapters read."""
 
