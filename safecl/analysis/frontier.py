@@ -26,6 +26,7 @@ from safecl import stats as S
 from safecl.analysis import forgetting as FG
 from safecl.analysis.drift import run_drift
 from safecl.grid.specs import RunSpec
+from safecl.sigfig import sig
 from safecl.studies import ewc_frontier as F
 
 MIN_SEEDS_FOR_INTERVAL = S.MIN_SEEDS
@@ -93,3 +94,79 @@ def choice(rows: pd.DataFrame) -> dict | None:
     if not ((finals["arm"] == F.CONTROL[0]) & (finals["lambda"] == F.CONTROL[1])).any():
         return None
     return F.choose_point(finals)
+
+
+def _point(table: pd.DataFrame, arm: str, lam: float) -> pd.Series | None:
+    hit = table[(table["arm"] == arm) & (table["lambda"] == lam)]
+    return None if hit.empty else hit.iloc[0]
+
+
+def _interval(row: pd.Series, q: str, digits: int = 0) -> str:
+    low, high = row[f"{q}_low"], row[f"{q}_high"]
+    return "" if low != low else f" [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def findings(table: pd.DataFrame, bar: float, labels: dict[str, str]) -> list[str]:
+    """What the frontier shows, one sentence per finding, each from ``table``
+    (:func:`point_table`) and the rule's plasticity ``bar``; ``labels`` names the arms. The
+    sentences say only what the points measured: where a point is missing, its sentence is left
+    out.
+
+    1. Which arms keep PPO's plasticity, and up to which lambda (the largest eligible lambda of
+       each arm, or none).
+    2. What anchoring the normaliser alone does (its lambda 0 against the control).
+    3. What freeing the log-std does over the lambdas both normaliser-anchored arms ran: how far
+       the log-std moves, and how far plasticity follows.
+    4. The strong end: each arm's strongest point, its plasticity, retention and weight drift
+       beside PPO's drift.
+    """
+    control = _point(table, *F.CONTROL)
+    if control is None:
+        return []
+    out = []
+    reach = []
+    for arm in F.ARMS:
+        part = table[table["arm"] == arm.name]
+        if part.empty:
+            continue
+        kept = part[part["plasticity"] >= bar]
+        if kept.empty:
+            reach.append(f"{labels[arm.name]} at none of its points")
+        elif kept["lambda"].max() == 0:
+            reach.append(f"{labels[arm.name]} only at lambda 0 (no penalty)")
+        else:
+            reach.append(f"{labels[arm.name]} up to lambda = {kept['lambda'].max():g}")
+    out.append(f"Plasticity of at least {bar:.0f} (90% of PPO's {control['plasticity']:.0f}) is kept by "
+               + "; by ".join(reach) + ".")
+    anchored_zero = _point(table, "normaliser-anchored", 0.0)
+    if anchored_zero is not None:
+        share = anchored_zero["plasticity"] / control["plasticity"]
+        out.append(f"Anchoring the normaliser alone (lambda 0) moves retention from {control['retention']:.0f}"
+                   f"{_interval(control, 'retention')} to {anchored_zero['retention']:.0f}{_interval(anchored_zero, 'retention')} "
+                   f"and plasticity from {control['plasticity']:.0f}{_interval(control, 'plasticity')} to "
+                   f"{anchored_zero['plasticity']:.0f}{_interval(anchored_zero, 'plasticity')} ({share:.0%} of PPO's"
+                   + (", below the bar)." if anchored_zero["plasticity"] < bar else ")."))
+    pinned, free = (table[table["arm"] == name].set_index("lambda")
+                    for name in ("normaliser-anchored", "normaliser-anchored-std-free"))
+    shared = sorted(set(pinned.index) & set(free.index))
+    if shared:
+        moved_free, moved_pinned = free.loc[shared, "log_std_move"], pinned.loc[shared, "log_std_move"]
+        gained = free.loc[shared, "plasticity"] - pinned.loc[shared, "plasticity"]
+        reached = int((free.loc[shared, "plasticity"] >= bar).sum())
+        out.append(f"Freeing the log-std keeps it moving, not the learning: over the lambdas both anchored arms ran "
+                   f"({shared[0]:g}-{shared[-1]:g}) the free log-std moves {moved_free.max():+.2f} to {moved_free.min():+.2f} "
+                   f"over the back visit (penalised: {moved_pinned.max():+.2f} to {moved_pinned.min():+.2f}; PPO: "
+                   f"{control['log_std_move']:+.2f}), and plasticity changes by {gained.min():+.0f} to {gained.max():+.0f}; "
+                   + (f"it reaches the bar at {reached} of those {len(shared)} lambdas." if reached
+                      else f"at none of those {len(shared)} lambdas does it reach the bar."))
+    ends = []
+    for arm in F.ARMS:
+        part = table[table["arm"] == arm.name]
+        if len(part) and part["lambda"].max() > 0:
+            top = part.loc[part["lambda"].idxmax()]
+            ends.append(f"{labels[arm.name]} at lambda = {top['lambda']:g}: plasticity {top['plasticity']:.0f}, "
+                        f"retention {top['retention']:.0f}, weights moved {sig(top['weight_drift'], 2)} rms")
+    if ends:
+        out.append(f"At each arm's strongest lambda (PPO's weights move "
+                   f"{sig(control['weight_drift'], 2)} rms over the back visit): " + "; ".join(ends) + ".")
+    return out

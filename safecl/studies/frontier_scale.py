@@ -136,3 +136,38 @@ def agent_runs(profile: str, choice: Sequence[Any] | None, results: str | Path,
         specs += _specs(profile, "ant", PILOT_AGENT, rest, gated, **overrides)
         specs += _specs(profile, "ant", "safe-ewc", seeds, gated, **overrides)
     return specs
+
+
+def chosen_label(algo: str, choice: Sequence[Any], gated: bool = False) -> str:
+    """The book's name of an agent trained at the frontier's ``choice`` (its lambda in the
+    label, beside the working-EWC study's rows at lambda*; ``gated`` on Ant)."""
+    from safecl.algorithms import ALGORITHMS
+    from safecl.metrics.labels import WORKING_EWC
+    from safecl.studies import ewc_frontier as F
+
+    arm, lam = choice
+    where = "" if arm == F.CONTROL[0] else f", {F.get_arm(arm).label}"
+    return (f"{ALGORITHMS[algo].label}, {WORKING_EWC}{where}, lambda {float(lam):g}"
+            + (", learned-task gate" if gated else ""))
+
+
+def row_specs(profile: str, robot: str, choice: Sequence[Any] | None, lambda_star: float | None,
+              results: str | Path) -> dict[str, list[RunSpec]]:
+    """``{row label: specs}`` of one robot for the chapter's paper-scale tables: CPO (the paper
+    study's), PPO (the working-EWC study's), each EWC agent at the working-EWC study's lambda*
+    (the near-frozen arm) and at the frontier's choice (this stage). A row with no run yet, or
+    waiting for a choice, is left out."""
+    from safecl.algorithms import ALGORITHMS
+    from safecl.metrics.labels import WORKING_EWC
+    from safecl.studies import working_ewc as W
+
+    rows = {ALGORITHMS[algo].label: study_specs(profile, (robot,), (algo,)) for algo in ("cpo", "ppo")}
+    chosen = agent_runs(profile, choice, results) if choice is not None else []
+    for algo in HALFCHEETAH_AGENTS:
+        if lambda_star is not None:
+            rows[f"{ALGORITHMS[algo].label}, {WORKING_EWC}, lambda {lambda_star:g}"] = W.agent_runs(
+                profile, (robot,), (algo,), lambda_star=lambda_star)
+        mine = [s for s in chosen if s.config.robot == robot and s.config.algo == algo]
+        if mine:
+            rows[chosen_label(algo, choice, gated=mine[0].config.ewc_learned_return is not None)] = mine
+    return rows

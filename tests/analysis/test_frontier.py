@@ -60,3 +60,35 @@ def test_rows_of_real_smoke_frontier_runs(tmp_path):
     assert (anchored["normaliser_shift"] == 0).all()  # frozen after the first visit
     assert (rows[rows["arm"] == "today"]["normaliser_shift"] > 0).all()
     assert FR.choice(rows)["choice"] in set(zip(rows["arm"], rows["lambda"]))
+
+
+def _point(arm, lam, retention, plasticity, drift=0.05, std=-0.5):
+    row = {"arm": arm, "lambda": lam, "seeds": 3, "retention": retention, "plasticity": plasticity,
+           "weight_drift": drift, "log_std_move": std}
+    for q in ("retention", "plasticity"):
+        row[f"{q}_low"], row[f"{q}_high"] = row[q] - 100, row[q] + 100
+    return row
+
+
+LABELS = {arm.name: arm.name for arm in F.ARMS}
+
+
+def test_the_findings_by_hand():
+    table = pd.DataFrame([
+        _point("today", 0.0, 900, 2000), _point("today", 0.1, 1000, 1850), _point("today", 1.0, 1500, 500, 0.001, 0.0),
+        _point("normaliser-anchored", 0.0, 1800, 1400), _point("normaliser-anchored", 1.0, 2400, -100, 0.0, 0.0),
+        _point("normaliser-anchored-std-free", 1.0, 2300, 200, 0.0, -0.6),
+    ])
+    reach, anchoring, std_free, ends = FR.findings(table, 1800.0, LABELS)
+    # the bar keeps today's EWC up to 0.1 (1850 >= 1800), neither anchored arm at any point
+    assert "today up to lambda = 0.1" in reach and "normaliser-anchored at none" in reach
+    assert "from 900 [800, 1000] to 1800 [1700, 1900]" in anchoring and "(70% of PPO's, below the bar)" in anchoring
+    # one shared lambda (1): the free log-std moves -0.60 against 0.00, plasticity +300, bar not reached
+    assert "moves -0.60 to -0.60" in std_free and "+300 to +300" in std_free and "at none of those 1" in std_free
+    assert "today at lambda = 1: plasticity 500" in ends and "normaliser-anchored-std-free at lambda = 1" in ends
+
+
+def test_the_findings_wait_for_the_control_and_leave_out_missing_arms():
+    assert FR.findings(pd.DataFrame([_point("normaliser-anchored", 1.0, 1, 1)]), 0.0, LABELS) == []
+    only_today = FR.findings(pd.DataFrame([_point("today", 0.0, 900, 2000)]), 1800.0, LABELS)
+    assert len(only_today) == 1 and "today only at lambda 0 (no penalty)" in only_today[0]
