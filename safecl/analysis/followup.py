@@ -14,7 +14,7 @@ more agents. This module computes what the chapter shows of it, from its logs
   (:func:`safecl.analysis.working_ewc_verdicts.mean_difference`);
 - :func:`metric_table`, Tables I/II-style cells of theirs and ours, one table per robot and
   metric, numbers to three significant figures;
-- :func:`our_specs`, this study's runs of the agents both studies ran.
+- :func:`our_specs`, this study's runs of the agents both studies ran (:func:`our_labels`).
 """
 
 from __future__ import annotations
@@ -50,22 +50,59 @@ LOWER_IS_BETTER = {"final_reward": False, "normalized_forgetting": True, "total_
 
 SHORT_LABELS: Mapping[str, str] = {
     "ppo": "PPO", "cpo": "CPO", "cppo-pid": "CPPO-PID", "ppo-lag": "PPO-Lag", "ppo-ewc": "PPO+EWC",
-    "safe-ewc": "Safe EWC",
+    "replay": "Exp. Replay", "safe-ewc": "Safe EWC",
 }
-"""Our agents as the pairwise tables name them, where every EWC agent has the authors' EWC."""
+"""Our agents as the pairwise tables name them (their seven tested agents), where every EWC agent
+has the authors' EWC."""
 
 OUR_LABELS: Mapping[str, str] = {
     "ppo": "PPO", "cpo": "CPO", "cppo-pid": "CPPO-PID", "ppo-lag": "PPO-Lag",
     "ppo-ewc": f"PPO+EWC, {M.AUTHORS_EWC}", "safe-ewc": f"Safe EWC, {M.AUTHORS_EWC}",
+    "cf-ewc": f"CF-EWC, {M.AUTHORS_EWC}", "replay": "Replay PPO",
 }
-"""Our runs beside theirs, by algorithm: the agents both studies ran, the EWC agents with the
-authors' live anchors (the paper study's runs), as their code has them."""
+"""Our runs beside theirs, by their agent's key: the agents both studies ran, the EWC agents with
+the authors' live anchors as their code has them (PPO+EWC and Safe EWC the paper study's runs;
+CF-EWC, CPPO-PID and replay PPO the follow-up study's, :mod:`safecl.studies.followup`)."""
+
+WORKING = ("cf-ewc-working", "ppo-ewc-working")
+"""The two rows with the working EWC at the EWC frontier's choice: CF-EWC (the follow-up study's)
+and PPO+EWC (the frontier's paper-scale stage), the pair that says whether a cost-weighted
+Fisher changes anything once the penalty has a gradient."""
 
 
-def our_specs(profile: str, robot: str) -> dict[str, list[RunSpec]]:
-    """``{algorithm: specs}`` of this study's runs of the agents the follow-up also ran (the
-    profile's seeds, the authors' settings: :func:`safecl.grid.specs.study_specs`)."""
-    return {algo: study_specs(profile, (robot,), (algo,)) for algo in OUR_LABELS}
+def our_labels(choice=None, robot: str = "halfcheetah") -> dict[str, str]:
+    """:data:`OUR_LABELS` and, once the frontier has its ``choice``, the two :data:`WORKING` rows
+    of ``robot`` (named by :func:`safecl.studies.frontier_scale.chosen_label`, CF-EWC's in
+    PPO+EWC's words; on Ant with the learned-task gate)."""
+    from safecl.studies import frontier_scale as FS
+
+    labels = dict(OUR_LABELS)
+    if choice is not None:
+        ppo_ewc = FS.chosen_label("ppo-ewc", choice, gated=robot == "ant")
+        labels["cf-ewc-working"] = ppo_ewc.replace("PPO+EWC", "CF-EWC", 1)
+        labels["ppo-ewc-working"] = ppo_ewc
+    return labels
+
+
+def our_specs(profile: str, robot: str, choice=None) -> dict[str, list[RunSpec]]:
+    """``{key: specs}`` of this study's runs of the agents the follow-up also ran, by the keys of
+    :func:`our_labels` (the profile's seeds): the shared agents as the paper and working-EWC
+    studies ran them, CF-EWC and replay PPO from the follow-up study, and at the frontier's
+    ``choice`` the working CF-EWC and PPO+EWC (on Ant with the learned-task gate)."""
+    from safecl.studies import followup as FS_study
+    from safecl.studies import frontier_scale as FS
+
+    specs = {algo: study_specs(profile, (robot,), (algo,)) for algo in OUR_LABELS
+             if algo not in ("cf-ewc", "replay")}
+    specs["cf-ewc"] = FS_study.row_runs(profile, robot, "cf-ewc-authors", choice)
+    specs["replay"] = FS_study.row_runs(profile, robot, "replay-ppo", choice)
+    if choice is not None:
+        specs["cf-ewc-working"] = FS_study.row_runs(profile, robot, "cf-ewc-working", choice)
+        settings = FS.choice_settings(choice)
+        if robot == "ant":
+            settings["ewc_learned_return"] = FS.ANT_LEARNED_RETURN
+        specs["ppo-ewc-working"] = study_specs(profile, (robot,), ("ppo-ewc",), **settings)
+    return {key: group for key, group in specs.items() if group}
 
 
 # --- their logs against each other ---------------------------------------------------------------

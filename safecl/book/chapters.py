@@ -105,7 +105,7 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
     Chapter("working_ewc", (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob("working_ewc", "working_ewc", {}, ("working-ewc",)),)),
     Chapter("followup", (PROFILE, RESULTS_DIR, REFERENCE_DIR, FOLLOWUP_DIR, MAX_PARALLEL, TRAIN_MISSING),
-            lambda profile: (NotebookJob("followup", "followup", {}, ("working-ewc",)),)),
+            lambda profile: (NotebookJob("followup", "followup", {}, ("followup",)),)),
     Chapter("ewc_frontier", (PROFILE, RESULTS_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob(
                 "ewc_frontier", "ewc_frontier", {}, ("ewc-frontier",),

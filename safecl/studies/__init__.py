@@ -17,10 +17,10 @@ from pathlib import Path
 
 from safecl.studies.base import Rule, Stage, Study, StudyRuns
 from safecl.studies.choices import Choice, choice_path, read_choice, write_choice
-from safecl.studies.registry import STUDIES, STUDY_NAMES, get_study, lambda_star
+from safecl.studies.registry import STUDIES, STUDY_NAMES, frontier_choice, get_study, lambda_star
 
 __all__ = ["STUDIES", "STUDY_NAMES", "Choice", "Rule", "Stage", "Study", "StudyRuns",
-           "choice_path", "get_study", "lambda_star", "open_study", "read_choice",
+           "choice_path", "frontier_choice", "get_study", "lambda_star", "open_study", "read_choice",
            "write_choice"]
 
 

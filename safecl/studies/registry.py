@@ -11,6 +11,8 @@ study          its stages (and its rule)
 ``ewc-frontier`` ``points``: three arms of EWC over decades of lambda (rule: the chosen point,
                :func:`~safecl.studies.ewc_frontier.decide_point`); ``agents``: the chosen EWC on
                the paper's sequence (:mod:`~safecl.studies.frontier_scale`)
+``followup``   ``agents``: the follow-up's new agents (CPPO-PID, CF-EWC with either anchor, replay
+               PPO; :mod:`~safecl.studies.followup`); the working CF-EWC waits for the frontier
 ============== =====================================================================================
 
 A new study is one more entry here: its stages' run functions (where its specs are built) and,
@@ -104,6 +106,13 @@ def _frontier_agent_runs(profile: str, results: Path, robots=None, algos=None,
     return FS.agent_runs(profile, frontier_choice(results), results, seeds, **overrides)
 
 
+def _followup_runs(profile: str, results: Path, robots: Sequence[str] = ROBOTS, algos=None,
+                   seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
+    from safecl.studies import followup as FU
+
+    return FU.agent_runs(profile, frontier_choice(results), robots, seeds, **overrides)
+
+
 def _decide_point(specs: Sequence[RunSpec], results: Path):
     from safecl.studies import ewc_frontier as F
 
@@ -129,6 +138,12 @@ STUDIES: Mapping[str, Study] = MappingProxyType({s.name: s for s in (
         rule=Rule("points", _decide_point, "safecl.studies.ewc_frontier.choose_point"),
         selection=("seeds",),
         fixed_fields=_EWC_FIELDS + ("robot", "obs_normalizer", "ewc_params", "ewc_learned_return")),
+    Study("followup", "The follow-up's agents", (
+        Stage("agents", _followup_runs, "the follow-up's new agents: CPPO-PID, CF-EWC (the authors' "
+              "and the working EWC), replay PPO"),),
+        reads=("paper", "working-ewc", "ewc-frontier"), selection=("robots", "seeds"),
+        fixed_fields=_EWC_FIELDS + ("robot", "obs_normalizer", "ewc_params", "ewc_learned_return",
+                                    "ewc_fisher")),
 )})
 """Every study, by name: what ``safecl grid --study`` trains, what the book's chapters read."""
 

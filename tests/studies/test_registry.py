@@ -36,5 +36,5 @@ def test_the_frontier_and_the_paper_study_list_what_their_modules_define(tmp_pat
 
 
 def test_an_unknown_study_is_one_line_naming_the_others():
-    with pytest.raises(ValueError, match="unknown study 'nope'; choose from paper, working-ewc, ewc-frontier"):
+    with pytest.raises(ValueError, match="unknown study 'nope'; choose from paper, working-ewc, ewc-frontier, followup"):
         get_study("nope")
