@@ -20,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
 import pandas as pd
 
 from safecl import stats as S
@@ -170,3 +171,30 @@ def findings(table: pd.DataFrame, bar: float, labels: dict[str, str]) -> list[st
         out.append(f"At each arm's strongest lambda (PPO's weights move "
                    f"{sig(control['weight_drift'], 2)} rms over the back visit): " + "; ".join(ends) + ".")
     return out
+
+
+def published_points(runs) -> pd.DataFrame:
+    """The authors' published lambda runs (``{lambda: Run}``, their live anchors, seed 0) on the
+    frontier's axes: per lambda, ``retention`` and ``plasticity`` read as the rule reads ours
+    (their deterministic evaluations on nominal and on the leg task, the mean over the last
+    :data:`~safecl.studies.working_ewc.FINAL_EPOCHS` epochs of back), beside ``back_training``,
+    their training return (``Metrics/EpRet``) over the same epochs, and ``plasticity_best``, the
+    highest evaluation on the second task at any epoch of its visit. A run that stops before the
+    end of back is left out."""
+    from safecl import columns as C
+    from safecl import metrics as M
+    from safecl.studies.working_ewc import FINAL_EPOCHS
+
+    rows = []
+    for lam, run in sorted(runs.items()):
+        final = M.lambda_final_returns({lam: run}, epochs_per_task=run.epochs_per_task,
+                                       last=FINAL_EPOCHS).iloc[0]
+        if not final["complete"]:
+            continue
+        second = M.eval_series(run, "second", (run.sequence or ("nominal", "back"))[-1])
+        rows.append({"lambda": float(lam), "retention": float(final["nominal"]),
+                     "plasticity": float(final["second"]),
+                     "plasticity_best": float(np.nanmax(second[run.epochs_per_task:])),
+                     "back_training": float(run.progress[C.RETURN].iloc[-FINAL_EPOCHS:].mean())})
+    return pd.DataFrame(rows, columns=["lambda", "retention", "plasticity", "plasticity_best",
+                                       "back_training"])

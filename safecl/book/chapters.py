@@ -106,7 +106,7 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
             lambda profile: (NotebookJob("working_ewc", "working_ewc", {}, ("working-ewc",)),)),
     Chapter("followup", (PROFILE, RESULTS_DIR, REFERENCE_DIR, FOLLOWUP_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob("followup", "followup", {}, ("followup",)),)),
-    Chapter("ewc_frontier", (PROFILE, RESULTS_DIR, MAX_PARALLEL, TRAIN_MISSING),
+    Chapter("ewc_frontier", (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob(
                 "ewc_frontier", "ewc_frontier", {}, ("ewc-frontier",),
                 read_globs=(f"results/{profile}/derived/forgetting/lambda/*/*/*.csv",)),)),

@@ -92,3 +92,26 @@ def test_the_findings_wait_for_the_control_and_leave_out_missing_arms():
     assert FR.findings(pd.DataFrame([_point("normaliser-anchored", 1.0, 1, 1)]), 0.0, LABELS) == []
     only_today = FR.findings(pd.DataFrame([_point("today", 0.0, 900, 2000)]), 1800.0, LABELS)
     assert len(only_today) == 1 and "today only at lambda 0 (no penalty)" in only_today[0]
+
+
+def test_published_points_read_their_columns_by_hand():
+    from safecl import columns as C
+    from safecl.metrics import Run
+
+    epochs = 10  # 5 a task
+    log = pd.DataFrame({
+        "Task/Name": ["nominal"] * 5 + ["back"] * 5,
+        C.RETURN: [float(x) for x in range(10)],
+        C.SAFEPO_NOMINAL_EVAL_RETURN: [100.0] * 10,
+        C.SAFEPO_LEG_EVAL_RETURN: [50.0, 60.0, -9.0, -8.0, -7.0, -6.0, -5.0, -4.0, -3.0, -2.0],
+    })
+    run = Run(progress=log, config={"schedule": {"tasks": ["nominal", "back"], "steps_per_task": 500},
+                                    "steps_per_epoch": 100}, name="lam1")
+    (row,) = FR.published_points({1.0: run}).to_dict("records")
+    # the rule's finals: the last FINAL_EPOCHS (5) epochs of back
+    assert row["retention"] == 100.0 and row["plasticity"] == pytest.approx(-4.0)
+    assert row["back_training"] == pytest.approx(7.0)  # mean of 5..9
+    assert row["plasticity_best"] == -2.0  # back's epochs only: the 60 of nominal's is not back's
+    assert epochs == len(log)
+    short = Run(progress=log.iloc[:7], config=run.config, name="lam25")  # stops inside back
+    assert FR.published_points({25.0: short}).empty
