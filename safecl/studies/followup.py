@@ -12,7 +12,10 @@ the paper and working-EWC studies' runs; this study trains the rest, one stage:
 - **CF-EWC with the working EWC**: the same Fisher with frozen anchors at the EWC frontier's
   choice (:mod:`safecl.studies.frontier_scale`: its settings, and on Ant its learned-task gate),
   both robots, once the frontier has recorded its choice;
-- **replay PPO** (a reservoir of past transitions mixed into each minibatch), HalfCheetah.
+- **replay PPO** (a reservoir of past transitions mixed into each minibatch), HalfCheetah. Its
+  checkpoint holds the reservoir (hundreds of MB at paper scale), which the repository does not
+  keep (``.gitignore``): a replay run stopped in one session resumes only on the machine that
+  wrote it, so it is best started where it can finish.
 
 Seeds: the profile's (five at paper scale, the follow-up's analysed seeds 0-4).
 """
