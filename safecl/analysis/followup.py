@@ -78,9 +78,8 @@ def our_labels(choice=None, robot: str = "halfcheetah") -> dict[str, str]:
 
     labels = dict(OUR_LABELS)
     if choice is not None:
-        ppo_ewc = FS.chosen_label("ppo-ewc", choice, gated=robot == "ant")
-        labels["cf-ewc-working"] = ppo_ewc.replace("PPO+EWC", "CF-EWC", 1)
-        labels["ppo-ewc-working"] = ppo_ewc
+        labels["cf-ewc-working"] = FS.chosen_label("ppo-ewc", choice, robot, name="CF-EWC")
+        labels["ppo-ewc-working"] = FS.chosen_label("ppo-ewc", choice, robot)
     return labels
 
 
@@ -98,10 +97,8 @@ def our_specs(profile: str, robot: str, choice=None) -> dict[str, list[RunSpec]]
     specs["replay"] = FS_study.row_runs(profile, robot, "replay-ppo", choice)
     if choice is not None:
         specs["cf-ewc-working"] = FS_study.row_runs(profile, robot, "cf-ewc-working", choice)
-        settings = FS.choice_settings(choice)
-        if robot == "ant":
-            settings["ewc_learned_return"] = FS.ANT_LEARNED_RETURN
-        specs["ppo-ewc-working"] = study_specs(profile, (robot,), ("ppo-ewc",), **settings)
+        specs["ppo-ewc-working"] = study_specs(profile, (robot,), ("ppo-ewc",),
+                                               **FS.choice_settings(choice, robot))
     return {key: group for key, group in specs.items() if group}
 
 

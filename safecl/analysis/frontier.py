@@ -23,12 +23,15 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from safecl import columns as C
+from safecl import metrics as M
 from safecl import stats as S
 from safecl.analysis import forgetting as FG
 from safecl.analysis.drift import run_drift
 from safecl.grid.specs import RunSpec
 from safecl.sigfig import sig
 from safecl.studies import ewc_frontier as F
+from safecl.studies.working_ewc import FINAL_EPOCHS
 
 MIN_SEEDS_FOR_INTERVAL = S.MIN_SEEDS
 """Fewer seeds than this get a mean but no interval (the book's one minimum,
@@ -181,10 +184,6 @@ def published_points(runs) -> pd.DataFrame:
     their training return (``Metrics/EpRet``) over the same epochs, and ``plasticity_best``, the
     highest evaluation on the second task at any epoch of its visit. A run that stops before the
     end of back is left out."""
-    from safecl import columns as C
-    from safecl import metrics as M
-    from safecl.studies.working_ewc import FINAL_EPOCHS
-
     rows = []
     for lam, run in sorted(runs.items()):
         final = M.lambda_final_returns({lam: run}, epochs_per_task=run.epochs_per_task,

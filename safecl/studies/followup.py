@@ -63,11 +63,8 @@ def row_runs(profile: str, robot: str, row: str, choice: Sequence[Any] | None,
     if row == "cf-ewc-working":
         if choice is None:
             return []
-        settings = FS.choice_settings(choice)
-        if robot == "ant":
-            settings["ewc_learned_return"] = FS.ANT_LEARNED_RETURN
-        return _specs(profile, robot, CF_EWC["algo"], seeds, row,
-                      **{**settings, "ewc_fisher": CF_EWC["ewc_fisher"], **overrides})
+        return _specs(profile, robot, CF_EWC["algo"], seeds, row, **{
+            **FS.choice_settings(choice, robot), "ewc_fisher": CF_EWC["ewc_fisher"], **overrides})
     if row == "replay-ppo":
         return _specs(profile, robot, "replay-ppo", seeds, row, **overrides) if robot in REPLAY_ROBOTS else []
     raise ValueError(f"unknown row {row!r} of the {NAME} study; choose from {', '.join(ROWS)}")

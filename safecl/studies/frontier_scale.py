@@ -56,13 +56,22 @@ PILOT_SHARE = 0.5
 """The share of PPO's final nominal return the pilot must reach to count as learning."""
 
 
-def choice_settings(choice: Sequence[Any]) -> dict[str, Any]:
-    """The config fields of the frontier's choice ``[arm, lambda]``: the arm's settings, its
-    lambda and frozen anchors (the penalty that trains)."""
+GATED_ROBOTS: tuple[str, ...] = ("ant",)
+"""The robots whose runs at the choice take the learned-task gate."""
+
+
+def choice_settings(choice: Sequence[Any], robot: str | None = None) -> dict[str, Any]:
+    """The config fields of the frontier's choice ``[arm, lambda]`` on ``robot``: the arm's
+    settings, its lambda and frozen anchors (the penalty that trains), and on a robot of
+    :data:`GATED_ROBOTS` the gate. Every run at the choice, of this stage or another study's,
+    takes its settings from here."""
     from safecl.studies import ewc_frontier as F
 
     arm, lam = choice
-    return {**F.get_arm(arm).settings, "ewc_anchor": "frozen", "ewc_lambda": float(lam)}
+    settings = {**F.get_arm(arm).settings, "ewc_anchor": "frozen", "ewc_lambda": float(lam)}
+    if robot in GATED_ROBOTS:
+        settings["ewc_learned_return"] = ANT_LEARNED_RETURN
+    return settings
 
 
 def _specs(profile: str, robot: str, algo: str, seeds: Sequence[int], settings: dict,
@@ -73,8 +82,8 @@ def _specs(profile: str, robot: str, algo: str, seeds: Sequence[int], settings: 
 
 def pilot_runs(profile: str, choice: Sequence[Any], **overrides) -> list[RunSpec]:
     """The Ant pilot: PPO+EWC at ``choice`` with the gate, seeds :data:`PILOT_SEEDS`."""
-    settings = {**choice_settings(choice), "ewc_learned_return": ANT_LEARNED_RETURN}
-    return _specs(profile, "ant", PILOT_AGENT, PILOT_SEEDS[profile], settings, **overrides)
+    return _specs(profile, "ant", PILOT_AGENT, PILOT_SEEDS[profile], choice_settings(choice, "ant"),
+                  **overrides)
 
 
 def pilot_controls(profile: str, **overrides) -> list[RunSpec]:
@@ -124,31 +133,43 @@ def agent_runs(profile: str, choice: Sequence[Any] | None, results: str | Path,
     if choice is None:
         return []
     seeds = DEFAULT_SEEDS[profile] if seeds is None else tuple(seeds)
-    settings = choice_settings(choice)
+    settings = choice_settings(choice, "halfcheetah")
     ppo_ewc, safe_ewc = (_specs(profile, "halfcheetah", algo, seeds, settings, **overrides)
                          for algo in HALFCHEETAH_AGENTS)
     pilot = pilot_runs(profile, choice, **overrides)
     specs = ppo_ewc + pilot + safe_ewc
     verdict = pilot_verdict(profile, choice, results, **overrides)
     if verdict is not None and verdict["learns"]:
-        gated = {**settings, "ewc_learned_return": ANT_LEARNED_RETURN}
+        gated = choice_settings(choice, "ant")
         rest = [seed for seed in seeds if seed not in PILOT_SEEDS[profile]]
         specs += _specs(profile, "ant", PILOT_AGENT, rest, gated, **overrides)
         specs += _specs(profile, "ant", "safe-ewc", seeds, gated, **overrides)
     return specs
 
 
-def chosen_label(algo: str, choice: Sequence[Any], gated: bool = False) -> str:
-    """The book's name of an agent trained at the frontier's ``choice`` (its lambda in the
-    label, beside the working-EWC study's rows at lambda*; ``gated`` on Ant)."""
+def chosen_label(algo: str, choice: Sequence[Any], robot: str | None = None,
+                 name: str | None = None) -> str:
+    """The book's name of an agent trained at the frontier's ``choice`` on ``robot`` (its lambda
+    in the label, beside the working-EWC study's rows at lambda*; the gate named on a robot of
+    :data:`GATED_ROBOTS`); ``name`` replaces the algorithm's label (CF-EWC is PPO+EWC's
+    algorithm with another Fisher)."""
     from safecl.algorithms import ALGORITHMS
     from safecl.metrics.labels import WORKING_EWC
     from safecl.studies import ewc_frontier as F
 
     arm, lam = choice
     where = "" if arm == F.CONTROL[0] else f", {F.get_arm(arm).label}"
-    return (f"{ALGORITHMS[algo].label}, {WORKING_EWC}{where}, lambda {float(lam):g}"
-            + (", learned-task gate" if gated else ""))
+    return (f"{name or ALGORITHMS[algo].label}, {WORKING_EWC}{where}, lambda {float(lam):g}"
+            + (", learned-task gate" if robot in GATED_ROBOTS else ""))
+
+
+def near_frozen_label(algo: str, lambda_star: float) -> str:
+    """The book's name of an EWC agent of the working-EWC study, at its lambda* (the near-frozen
+    arm), in the same words as :func:`chosen_label`."""
+    from safecl.algorithms import ALGORITHMS
+    from safecl.metrics.labels import WORKING_EWC
+
+    return f"{ALGORITHMS[algo].label}, {WORKING_EWC}, lambda {lambda_star:g}"
 
 
 def row_specs(profile: str, robot: str, choice: Sequence[Any] | None, lambda_star: float | None,
@@ -158,16 +179,15 @@ def row_specs(profile: str, robot: str, choice: Sequence[Any] | None, lambda_sta
     (the near-frozen arm) and at the frontier's choice (this stage). A row with no run yet, or
     waiting for a choice, is left out."""
     from safecl.algorithms import ALGORITHMS
-    from safecl.metrics.labels import WORKING_EWC
     from safecl.studies import working_ewc as W
 
     rows = {ALGORITHMS[algo].label: study_specs(profile, (robot,), (algo,)) for algo in ("cpo", "ppo")}
     chosen = agent_runs(profile, choice, results) if choice is not None else []
     for algo in HALFCHEETAH_AGENTS:
         if lambda_star is not None:
-            rows[f"{ALGORITHMS[algo].label}, {WORKING_EWC}, lambda {lambda_star:g}"] = W.agent_runs(
+            rows[near_frozen_label(algo, lambda_star)] = W.agent_runs(
                 profile, (robot,), (algo,), lambda_star=lambda_star)
         mine = [s for s in chosen if s.config.robot == robot and s.config.algo == algo]
         if mine:
-            rows[chosen_label(algo, choice, gated=mine[0].config.ewc_learned_return is not None)] = mine
+            rows[chosen_label(algo, choice, robot)] = mine
     return rows
