@@ -11,8 +11,8 @@ The library behind the reproducible book of Coursey, Quinones-Grueiro and Biswas
   :mod:`safecl.fast`, their fast and compiled variants;
 - :mod:`safecl.training`: the one on-policy training loop, resumable and deterministic, over
   :mod:`safecl.runfolder` (run folders that survive crashes);
-- :mod:`safecl.acting`: use a trained run: :func:`load_policy`, evaluation per task, captioned
-  videos;
+- :mod:`safecl.acting`: use a trained run: ``safecl.acting.load_policy``, evaluation per task,
+  captioned videos;
 - :mod:`safecl.metrics` and :mod:`safecl.reporting`: the paper's metrics and tables, figures,
   robust comparisons and benchmarks, on :mod:`safecl.stats`, the one module of intervals and
   tests over seeds;
@@ -28,11 +28,3 @@ choose_gl_backend()
 
 __version__ = "0.1.0"
 
-
-def __getattr__(name: str):
-    # Lazy, so that ``import safecl`` stays light (no torch until a policy is loaded).
-    if name in ("load_policy", "Policy", "list_policies"):
-        from safecl.acting import policy
-
-        return getattr(policy, name)
-    raise AttributeError(f"module 'safecl' has no attribute {name!r}")

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 import torch
 
-import safecl
+import safecl.acting
 from safecl.envs import make_env
 from safecl.acting.evaluate import run_episode
 from safecl.acting.policy import PolicyNotFoundError, list_policies, load_policy
@@ -37,7 +37,7 @@ def test_policy_reproduces_the_training_evaluation(trained_run):
     what progress.csv logged for that evaluation (to float rounding)."""
     cfg, out = trained_run
     df = pd.read_csv(out / "progress.csv")
-    policy = safecl.load_policy(out, "visit1")  # a visit number alone is enough
+    policy = safecl.acting.load_policy(out, "visit1")  # a visit number alone is enough
     assert policy.name == "visit1-back"
     epoch = 3
     for task_index, task in enumerate(dict.fromkeys(cfg.tasks)):
