@@ -1,5 +1,5 @@
-"""The EWC frontier on the page: its figure (retention against plasticity, one line per arm
-through its lambdas) and its table."""
+"""The EWC frontier on the page: its figure (retention against plasticity, a panel per arm with
+a line through its lambdas) and its table."""
 
 from __future__ import annotations
 
@@ -19,42 +19,59 @@ ARM_STYLES: Mapping[str, dict] = {
 a line style and marker of its own so that the arms part in grey print too."""
 
 
-def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], ax=None, choice=None,
-                  control=None):
-    """Each point of ``table`` (:func:`safecl.analysis.frontier.point_table`) at (plasticity,
-    retention), with its seed intervals as error bars, joined in lambda order within its arm and
-    labelled with lambda at the ends; ``choice`` and ``control`` ((arm, lambda)) ringed and named."""
+def _arm_style(arm: str) -> dict:
+    return dict(ARM_STYLES.get(arm, {"color": "0.4", "marker": "o", "linestyle": "-"}))
+
+
+def _ring(ax, table: pd.DataFrame, point, text: str, marker: str) -> None:
+    hit = table[(table["arm"] == point[0]) & (table["lambda"] == point[1])]
+    if len(hit):
+        ax.scatter(hit["plasticity"], hit["retention"], s=200, marker=marker, facecolors="none",
+                   edgecolors="black", linewidths=1.5, zorder=5, label=text)
+
+
+def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], choice=None, control=None):
+    """The frontier as one panel per arm, on shared axes: in each, that arm's points of ``table``
+    (:func:`safecl.analysis.frontier.point_table`) at (plasticity, retention) with their seed
+    intervals as error bars, joined in lambda order and labelled with lambda; the other arms as
+    grey lines without bars, for reference; ``control`` and ``choice`` ((arm, lambda)) ringed in
+    every panel and named in the first panel's legend. Returns the figure."""
     import matplotlib.pyplot as plt
 
-    ax = ax or plt.gca()
-    for arm, group in table.groupby("arm", sort=False):
-        group = group.sort_values("lambda")
-        style = ARM_STYLES.get(arm, {"color": "0.4", "marker": "o", "linestyle": "-"})
+    arms = list(dict.fromkeys(table["arm"]))
+    fig, axes = plt.subplots(1, len(arms), figsize=(4.6 * len(arms) + 0.6, 5.2), sharex=True,
+                             sharey=True, squeeze=False)
+    marks = [(control, "PPO (lambda 0)", "o"), (choice, "the rule's choice", "D")]
+    if choice is not None and choice == control:
+        marks = [(control, "PPO (lambda 0), the rule's choice", "o")]
+    for ax, arm in zip(axes[0], arms):
+        for other in arms:
+            if other != arm:
+                rest = table[table["arm"] == other].sort_values("lambda")
+                ax.plot(rest["plasticity"], rest["retention"], color="0.75", linewidth=0.9,
+                        marker=".", markersize=3, zorder=1)
+        group = table[table["arm"] == arm].sort_values("lambda")
+        style = _arm_style(arm)
         x, y = group["plasticity"].to_numpy(), group["retention"].to_numpy()
         xerr = np.abs(np.vstack([x - group["plasticity_low"], group["plasticity_high"] - x]))
         yerr = np.abs(np.vstack([y - group["retention_low"], group["retention_high"] - y]))
-        ax.errorbar(x, y, xerr=np.nan_to_num(xerr), yerr=np.nan_to_num(yerr), label=labels.get(arm, arm),
-                    capsize=2, linewidth=1.2, markersize=5, **style)
-        for (lam, xi, yi) in zip(group["lambda"], x, y):
-            ax.annotate(f"{lam:g}", (xi, yi), textcoords="offset points", xytext=(4, 4), fontsize=9,
-                        color=style["color"])
-    marks = [(control, "PPO (lambda 0)"), (choice, "the rule's choice")]
-    if choice is not None and choice == control:
-        marks = [(control, "PPO (lambda 0), the rule's choice")]
-    for point, text in marks:
-        if point is None:
-            continue
-        hit = table[(table["arm"] == point[0]) & (table["lambda"] == point[1])]
-        if len(hit):
-            ax.scatter(hit["plasticity"], hit["retention"], s=180, facecolors="none",
-                       edgecolors="black", linewidths=1.5, zorder=5)
-            ax.annotate(text, (hit["plasticity"].iloc[0], hit["retention"].iloc[0]),
-                        textcoords="offset points", xytext=(8, -14), fontsize=10)
-    ax.set_xlabel("plasticity: final return on back (learnt second)")
-    ax.set_ylabel("retention: final return on nominal (learnt first)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=10, loc="best")
-    return ax
+        ax.errorbar(x, y, xerr=np.nan_to_num(xerr), yerr=np.nan_to_num(yerr), capsize=2,
+                    linewidth=1.2, markersize=5, elinewidth=0.8, zorder=3, **style)
+        for k, (lam, xi, yi) in enumerate(zip(group["lambda"], x, y)):
+            # neighbours in lambda often sit close: their labels go above and below in turn
+            ax.annotate(f"{lam:g}", (xi, yi), textcoords="offset points", fontsize=8,
+                        xytext=(5, 5) if k % 2 == 0 else (5, -11), color=style["color"])
+        for point, text, marker in marks:
+            if point is not None:
+                _ring(ax, table, point, text, marker)
+        ax.set_title(labels.get(arm, arm), fontsize=11, color=style["color"])
+        ax.set_xlabel("plasticity: final return on back")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("retention: final return on nominal")
+    if axes[0][0].get_legend_handles_labels()[0]:
+        axes[0][0].legend(loc="lower left", fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def _with_interval(row: pd.Series, name: str, digits: int = 3) -> str:

@@ -1,0 +1,47 @@
+"""The frontier's figure: one panel per arm, each arm's own points in colour, the others in grey."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pandas as pd
+from matplotlib.collections import PathCollection
+
+from safecl.reporting.frontier import ARM_STYLES, plot_frontier
+
+
+def _table() -> pd.DataFrame:
+    rows = []
+    for arm, shift in (("today", 0.0), ("normaliser-anchored", 100.0)):
+        for lam in (0.0, 1.0, 10.0):
+            rows.append({"arm": arm, "lambda": lam, "plasticity": 1000 - 50 * lam + shift,
+                         "retention": 500 + 100 * lam + shift, "plasticity_low": np.nan,
+                         "plasticity_high": np.nan, "retention_low": 400.0, "retention_high": 600.0})
+    return pd.DataFrame(rows)
+
+
+def test_one_panel_per_arm_with_its_points_in_its_colour_and_the_control_ringed():
+    table = _table()
+    fig = plot_frontier(table, {"today": "today's EWC"}, control=("today", 0.0), choice=("today", 1.0))
+    axes = fig.axes
+    assert [ax.get_title() for ax in axes] == ["today's EWC", "normaliser-anchored"]
+    for ax, arm in zip(axes, ["today", "normaliser-anchored"]):
+        coloured = [line for line in ax.lines if line.get_color() == ARM_STYLES[arm]["color"]
+                    and line.get_marker() == ARM_STYLES[arm]["marker"]]  # not the bars' caps
+        grey = [line for line in ax.lines if line.get_color() == "0.75"]
+        assert len(coloured) == 1 and len(grey) == 1
+        mine = table[table["arm"] == arm]
+        np.testing.assert_array_equal(coloured[0].get_xdata(), mine["plasticity"])
+        assert {t.get_text() for t in ax.texts} == {"0", "1", "10"}
+        rings = [c for c in ax.collections if isinstance(c, PathCollection)]  # not the error bars
+        assert len(rings) == 2
+    assert [t.get_text() for t in axes[0].get_legend().get_texts()] == ["PPO (lambda 0)", "the rule's choice"]
+    # shared axes: every point of every arm is in view in each panel
+    assert axes[0].get_xlim() == axes[1].get_xlim()
+
+
+def test_the_choice_at_the_control_is_named_once():
+    fig = plot_frontier(_table(), {}, control=("today", 0.0), choice=("today", 0.0))
+    names = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert names == ["PPO (lambda 0), the rule's choice"]
