@@ -196,9 +196,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"{len(todo)} run(s) decomposed into {results / 'derived' / 'forgetting'}")
 
 
-if __name__ == "__main__":
-    main()
-
 
 def share_by_label(folders_by_label: dict[str, list[Path]], results: str | Path) -> pd.DataFrame:
     """Per label: :func:`normaliser_share` over the decomposed runs among its folders (those whose
@@ -217,3 +214,7 @@ def share_by_label(folders_by_label: dict[str, list[Path]], results: str | Path)
         rows.append({"label": label, "runs": len(frames), **share, "low": low, "high": high})
     return pd.DataFrame(rows, columns=["label", "runs", "share", "low", "high", "entries", "seeds",
                                        "forgetting"])
+
+
+if __name__ == "__main__":
+    main()

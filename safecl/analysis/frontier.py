@@ -179,7 +179,7 @@ def findings(table: pd.DataFrame, bar: float, labels: dict[str, str]) -> list[st
 def published_points(runs) -> pd.DataFrame:
     """The authors' published lambda runs (``{lambda: Run}``, their live anchors, seed 0) on the
     frontier's axes: per lambda, ``retention`` and ``plasticity`` read as the rule reads ours
-    (their deterministic evaluations on nominal and on the leg task, the mean over the last
+    (their evaluations on nominal, deterministic, and on the leg task, sampled: the mean over the last
     :data:`~safecl.studies.working_ewc.FINAL_EPOCHS` epochs of back), beside ``back_training``,
     their training return (``Metrics/EpRet``) over the same epochs, and ``plasticity_best``, the
     highest evaluation on the second task at any epoch of its visit. A run that stops before the

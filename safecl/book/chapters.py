@@ -109,7 +109,8 @@ CHAPTERS: Mapping[str, Chapter] = MappingProxyType({c.notebook: c for c in (
     Chapter("ewc_frontier", (PROFILE, RESULTS_DIR, REFERENCE_DIR, MAX_PARALLEL, TRAIN_MISSING),
             lambda profile: (NotebookJob(
                 "ewc_frontier", "ewc_frontier", {}, ("ewc-frontier",),
-                read_globs=(f"results/{profile}/derived/forgetting/lambda/*/*/*.csv",)),)),
+                read_globs=(f"results/{profile}/derived/forgetting/lambda/*/*/*.csv",
+                            f"results/{profile}/derived/private-normaliser/lambda/*/*/*.csv")),)),
     Chapter("performance", (
         PROFILE, RESULTS_DIR,
         Parameter("raw_steps", int, 3000, "steps of each raw environment-rate timing"),
