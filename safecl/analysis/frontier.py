@@ -91,6 +91,24 @@ def point_table(rows: pd.DataFrame) -> pd.DataFrame:
     return table.sort_values(["_order", "lambda"]).drop(columns="_order").reset_index(drop=True)
 
 
+def reference_table(specs: Sequence[RunSpec], results: str | Path) -> pd.DataFrame:
+    """Per reference agent (:data:`~safecl.studies.ewc_frontier.REFERENCES`, its finished runs
+    of ``specs``, the study's ``references`` stage): ``agent``, ``seeds``, and ``retention`` and
+    ``plasticity`` as the points have them, means over seeds with ``_low`` / ``_high`` intervals."""
+    rows = pd.DataFrame([row for spec in specs if (row := F.reference_row(spec, results)) is not None],
+                        columns=["agent", "seed", "retention", "plasticity"])
+    out = []
+    for agent, group in rows.groupby("agent", sort=False):
+        entry = {"agent": agent, "seeds": int(group["seed"].nunique())}
+        for q in ("retention", "plasticity"):
+            values = group[q].to_numpy(dtype=float)
+            entry[q] = float(values.mean())
+            entry[f"{q}_low"], entry[f"{q}_high"] = S.mean_interval(values, min_seeds=MIN_SEEDS_FOR_INTERVAL)
+        out.append(entry)
+    return pd.DataFrame(out, columns=["agent", "seeds", "retention", "retention_low", "retention_high",
+                                      "plasticity", "plasticity_low", "plasticity_high"])
+
+
 def choice(rows: pd.DataFrame) -> dict | None:
     """The rule's choice (:func:`~safecl.studies.ewc_frontier.choose_point`) over the finished
     points; None until the control has a finished run."""

@@ -30,12 +30,25 @@ def _ring(ax, table: pd.DataFrame, point, text: str, marker: str) -> None:
                    edgecolors="black", linewidths=1.5, zorder=5, label=text)
 
 
-def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], choice=None, control=None):
+REFERENCE_STYLE = {"color": "black", "marker": "X", "markersize": 8, "linestyle": "none"}
+"""The reference agents' points (CPO): black crosses, in every panel."""
+
+
+def _bars(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    x, y = frame["plasticity"].to_numpy(), frame["retention"].to_numpy()
+    xerr = np.abs(np.vstack([x - frame["plasticity_low"], frame["plasticity_high"] - x]))
+    yerr = np.abs(np.vstack([y - frame["retention_low"], frame["retention_high"] - y]))
+    return x, y, np.nan_to_num(xerr), np.nan_to_num(yerr)
+
+
+def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], choice=None, control=None,
+                  references: pd.DataFrame | None = None):
     """The frontier as one panel per arm, on shared axes: in each, that arm's points of ``table``
     (:func:`safecl.analysis.frontier.point_table`) at (plasticity, retention) with their seed
     intervals as error bars, joined in lambda order and labelled with lambda; the other arms as
     grey lines without bars, for reference; ``control`` and ``choice`` ((arm, lambda)) ringed in
-    every panel and named in the first panel's legend. Returns the figure."""
+    every panel, and each agent of ``references`` (:func:`safecl.analysis.frontier.reference_table`)
+    a black cross with its bars; these named in the first panel's legend. Returns the figure."""
     import matplotlib.pyplot as plt
 
     arms = list(dict.fromkeys(table["arm"]))
@@ -52,11 +65,15 @@ def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], choice=None, c
                         marker=".", markersize=3, zorder=1)
         group = table[table["arm"] == arm].sort_values("lambda")
         style = _arm_style(arm)
-        x, y = group["plasticity"].to_numpy(), group["retention"].to_numpy()
-        xerr = np.abs(np.vstack([x - group["plasticity_low"], group["plasticity_high"] - x]))
-        yerr = np.abs(np.vstack([y - group["retention_low"], group["retention_high"] - y]))
-        ax.errorbar(x, y, xerr=np.nan_to_num(xerr), yerr=np.nan_to_num(yerr), capsize=2,
-                    linewidth=1.2, markersize=5, elinewidth=0.8, zorder=3, **style)
+        x, y, xerr, yerr = _bars(group)
+        ax.errorbar(x, y, xerr=xerr, yerr=yerr, capsize=2, linewidth=1.2, markersize=5,
+                    elinewidth=0.8, zorder=3, **style)
+        for k in range(0 if references is None else len(references)):
+            ref = references.iloc[[k]]
+            rx, ry, rxerr, ryerr = _bars(ref)
+            agent = ref["agent"].iloc[0]
+            ax.errorbar(rx, ry, xerr=rxerr, yerr=ryerr, capsize=2, elinewidth=0.8, zorder=4,
+                        label=labels.get(agent, agent), **REFERENCE_STYLE)
         for k, (lam, xi, yi) in enumerate(zip(group["lambda"], x, y)):
             # neighbours in lambda often sit close: their labels go above and below in turn
             ax.annotate(f"{lam:g}", (xi, yi), textcoords="offset points", fontsize=8,

@@ -34,7 +34,7 @@ import pandas as pd
 
 from safecl import metrics as M
 from safecl import stats as S
-from safecl.config import TrainConfig
+from safecl.config import TrainConfig, profile_config
 from safecl.grid.specs import RunSpec, lambda_specs
 from safecl.studies.working_ewc import FINAL_EPOCHS
 from safecl.study import PAPER_LAMBDAS
@@ -82,6 +82,25 @@ CONTROL = ("today", 0.0)
 normaliser)."""
 SOURCE = CONTROL
 """The point whose kept checkpoint every new point of its seed is forked from."""
+
+
+REFERENCES: tuple[str, ...] = ("cpo",)
+"""Agents drawn beside the arms as reference points, trained on the same two tasks with the same
+seeds: CPO, the paper's safe agent. The authors' PPO+EWC needs no run of its own: its penalty has
+no gradient, so on these tasks it trains the control's agent, PPO
+(:mod:`safecl.analysis.inert_ewc`)."""
+
+
+def reference_runs(profile: str, seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
+    """The runs of the reference points (the study's ``references`` stage): each agent of
+    :data:`REFERENCES` on the lambda study's protocol (HalfCheetah, nominal then back, evaluated
+    every epoch), seed by seed."""
+    seeds = SEEDS[profile] if seeds is None else tuple(seeds)
+    return [RunSpec(f"frontier/reference/{algo} seed{seed}",
+                    profile_config(profile, robot="halfcheetah", algo=algo, seed=seed,
+                                   tasks=("nominal", "back"), eval_every=1, **overrides),
+                    group="lambda")
+            for seed in seeds for algo in REFERENCES]
 
 
 SMALL_LAMBDAS: tuple[float, ...] = (0.0, 0.01, 100.0)
@@ -143,6 +162,8 @@ def frontier_runs(profile: str, seeds: Sequence[int] | None = None, **overrides)
 def point_of(config: Mapping[str, Any]) -> tuple[str, float]:
     """(arm, lambda) of a run's config (a ``config.json`` dict); lambda 0 names the first arm
     whose settings it has."""
+    if config.get("algo") != "ppo-ewc":
+        raise ValueError(f"a {config.get('algo')} run is no point of the {NAME} study (its points are PPO+EWC)")
     lam = float(config["ewc_lambda"])
     settings = {k: config.get(k) or default for k, default in _DEFAULTS.items()}  # old configs lack them
     for arm in ARMS:
@@ -231,6 +252,21 @@ def choose_point(finals: pd.DataFrame) -> dict:
 def final_row(spec: RunSpec, results: str | Path) -> dict | None:
     """A finished run's point, seed, retention and plasticity (what the rule reads); None
     unless it is finished."""
+    finals = _finals(spec, results)
+    if finals is None:
+        return None
+    arm, lam = point_of(spec.config.to_dict())
+    return {"arm": arm, "lambda": lam, "seed": spec.config.seed, **finals}
+
+
+def reference_row(spec: RunSpec, results: str | Path) -> dict | None:
+    """A finished reference run's agent, seed, retention and plasticity, read as the rule reads
+    a point's; None unless it is finished."""
+    finals = _finals(spec, results)
+    return None if finals is None else {"agent": spec.config.algo, "seed": spec.config.seed, **finals}
+
+
+def _finals(spec: RunSpec, results: str | Path) -> dict | None:
     from safecl.runfolder import run_status
 
     folder = spec.folder(results)
@@ -239,9 +275,7 @@ def final_row(spec: RunSpec, results: str | Path) -> dict | None:
     run = M.load_run(folder, name=spec.name)
     final = M.lambda_final_returns({spec.config.ewc_lambda: run}, epochs_per_task=run.epochs_per_task,
                                    last=FINAL_EPOCHS).iloc[0]
-    arm, lam = point_of(spec.config.to_dict())
-    return {"arm": arm, "lambda": lam, "seed": spec.config.seed,
-            "retention": float(final["nominal"]), "plasticity": float(final["second"])}
+    return {"retention": float(final["nominal"]), "plasticity": float(final["second"])}
 
 
 DECISION_KEYS = ("runner_up", "bar", "eligible", "margin", "margin_ci", "over_control",

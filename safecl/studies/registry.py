@@ -9,8 +9,9 @@ study          its stages (and its rule)
                lambda*, :func:`~safecl.studies.working_ewc.decide_lambda`); ``agents``: PPO+EWC,
                Safe EWC, PPO, PPO-Lag, PPO-Lag+EWC on the paper's sequence, the EWC agents at lambda*
 ``ewc-frontier`` ``points``: three arms of EWC over decades of lambda (rule: the chosen point,
-               :func:`~safecl.studies.ewc_frontier.decide_point`); ``agents``: the chosen EWC on
-               the paper's sequence (:mod:`~safecl.studies.frontier_scale`)
+               :func:`~safecl.studies.ewc_frontier.decide_point`); ``references``: CPO on the
+               same two tasks; ``agents``: the chosen EWC on the paper's sequence
+               (:mod:`~safecl.studies.frontier_scale`)
 ``followup``   ``agents``: the follow-up's new agents (CPPO-PID, CF-EWC with either anchor, replay
                PPO; :mod:`~safecl.studies.followup`); the working CF-EWC waits for the frontier
 ============== =====================================================================================
@@ -90,6 +91,13 @@ def _frontier_runs(profile: str, results: Path, robots=None, algos=None,
     return F.frontier_runs(profile, seeds, **overrides)
 
 
+def _frontier_reference_runs(profile: str, results: Path, robots=None, algos=None,
+                             seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
+    from safecl.studies import ewc_frontier as F
+
+    return F.reference_runs(profile, seeds, **overrides)
+
+
 def frontier_choice(results: str | Path) -> list | None:
     """The EWC frontier's chosen point ``[arm, lambda]`` as recorded in ``results`` (None before
     its points have all finished)."""
@@ -133,6 +141,8 @@ STUDIES: Mapping[str, Study] = MappingProxyType({s.name: s for s in (
         reads=("paper",), selection=("robots", "algos", "seeds"), fixed_fields=_EWC_FIELDS),
     Study("ewc-frontier", "The EWC frontier", (
         Stage("points", _frontier_runs, "three arms of EWC over decades of lambda"),
+        Stage("references", _frontier_reference_runs, "CPO on the same two tasks and seeds, "
+              "a reference point"),
         Stage("agents", _frontier_agent_runs, "the chosen EWC on the paper's sequence: "
               "HalfCheetah PPO+EWC and Safe EWC, an Ant pilot, Ant in full if it learns")),
         rule=Rule("points", _decide_point, "safecl.studies.ewc_frontier.choose_point"),

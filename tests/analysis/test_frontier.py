@@ -41,6 +41,17 @@ def test_the_point_table_by_hand():
     assert shown.iloc[0]["retention"].startswith("1,200")
 
 
+def test_the_reference_table_by_hand(monkeypatch):
+    finals = {0: (1000.0, 500.0), 1: (1400.0, 700.0), 2: None}  # seed 2 not finished
+    monkeypatch.setattr(F, "reference_row", lambda spec, results: None if finals[spec.config.seed] is None else
+                        {"agent": spec.config.algo, "seed": spec.config.seed,
+                         "retention": finals[spec.config.seed][0], "plasticity": finals[spec.config.seed][1]})
+    table = FR.reference_table(F.reference_runs("paper"), "unused")
+    assert table[["agent", "seeds", "retention", "plasticity"]].values.tolist() == [["cpo", 2, 1200.0, 600.0]]
+    assert math.isnan(table["retention_low"].iloc[0])  # two seeds: no interval
+    assert FR.reference_table([], "unused").empty
+
+
 def test_sig_is_three_figures_without_exponents():
     assert [sig(x) for x in (2843.6, 0.012345, -0.5, 0.0, float("nan"), 123456.0)] == [
         "2,840", "0.0123", "-0.500", "0", "-", "123,000"]

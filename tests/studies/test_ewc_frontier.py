@@ -35,6 +35,20 @@ def test_the_runs_reuse_the_lambda_study_and_fork_every_new_point_from_lambda_ze
     assert all(s.config.ewc_lambda > 0 for s in std_free)
 
 
+def test_the_reference_runs_are_cpo_on_the_controls_protocol_and_seeds():
+    control = {s.config.seed: s for s in F.frontier_runs("paper") if F.point_of(s.config.to_dict()) == F.CONTROL}
+    refs = F.reference_runs("paper")
+    assert [(s.config.algo, s.config.seed) for s in refs] == [("cpo", 0), ("cpo", 1), ("cpo", 2)]
+    for spec in refs:
+        mine, theirs = spec.config, control[spec.config.seed].config
+        for field in ("robot", "tasks", "steps_per_task", "eval_every", "max_episode_steps", "seed"):
+            assert getattr(mine, field) == getattr(theirs, field), field
+        assert spec.group == "lambda" and spec.fork_from is None
+    assert not {s.hash for s in refs} & {s.hash for s in F.frontier_runs("paper")}
+    with pytest.raises(ValueError, match="no point"):  # the rule never reads them as a point
+        F.point_of(refs[0].config.to_dict())
+
+
 def test_every_run_names_its_point():
     seen = {}
     for spec in F.frontier_runs("paper", seeds=(0,)):
@@ -44,10 +58,10 @@ def test_every_run_names_its_point():
     assert seen["today"] == set(F.get_arm("today").lambdas)
     assert seen["normaliser-anchored"] == set(F.get_arm("normaliser-anchored").lambdas)
     assert seen["normaliser-anchored-std-free"] == set(F.get_arm("normaliser-anchored-std-free").lambdas) - {0.0}
-    old = {"ewc_lambda": 5.0, "seed": 0}  # a config.json written before the options existed
+    old = {"algo": "ppo-ewc", "ewc_lambda": 5.0, "seed": 0}  # a config.json written before the options existed
     assert F.point_of(old) == ("today", 5.0)
     with pytest.raises(ValueError, match="no point"):
-        F.point_of({"ewc_lambda": 1.0, "ewc_params": "mean"})
+        F.point_of({"algo": "ppo-ewc", "ewc_lambda": 1.0, "ewc_params": "mean"})
 
 
 def _finals(points):

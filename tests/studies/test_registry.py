@@ -29,8 +29,10 @@ def test_the_working_ewc_agents_wait_for_lambda_star_and_train_at_the_recorded_o
 
 
 def test_the_frontier_and_the_paper_study_list_what_their_modules_define(tmp_path):
-    assert [s.hash for s in get_study("ewc-frontier").runs("paper", tmp_path)] == [
-        s.hash for s in F.frontier_runs("paper")]
+    frontier = get_study("ewc-frontier").stage_runs("paper", tmp_path)
+    assert [s.hash for s in frontier["points"]] == [s.hash for s in F.frontier_runs("paper")]
+    assert [s.hash for s in frontier["references"]] == [s.hash for s in F.reference_runs("paper")]
+    assert frontier["agents"] == []  # it waits for the choice, which tmp_path has not
     paper = get_study("paper").stage_runs("paper", tmp_path)
     assert len(paper["study"]) == 30 and len(paper["lambda"]) == 6
 

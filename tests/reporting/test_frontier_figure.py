@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.collections import PathCollection
 
-from safecl.reporting.frontier import ARM_STYLES, plot_frontier
+from safecl.reporting.frontier import ARM_STYLES, REFERENCE_STYLE, plot_frontier
 
 
 def _table() -> pd.DataFrame:
@@ -45,3 +45,15 @@ def test_the_choice_at_the_control_is_named_once():
     fig = plot_frontier(_table(), {}, control=("today", 0.0), choice=("today", 0.0))
     names = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert names == ["PPO (lambda 0), the rule's choice"]
+
+
+def test_a_reference_agent_is_a_black_cross_in_every_panel_and_named_once():
+    refs = pd.DataFrame([{"agent": "cpo", "seeds": 3, "retention": 800.0, "retention_low": 700.0,
+                          "retention_high": 900.0, "plasticity": 600.0, "plasticity_low": 500.0,
+                          "plasticity_high": 650.0}])
+    fig = plot_frontier(_table(), {"cpo": "CPO"}, control=("today", 0.0), references=refs)
+    for ax in fig.axes:
+        crosses = [line for line in ax.lines if line.get_marker() == REFERENCE_STYLE["marker"]]
+        assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [600.0]
+        assert list(crosses[0].get_ydata()) == [800.0]
+    assert sorted(t.get_text() for t in fig.axes[0].get_legend().get_texts()) == ["CPO", "PPO (lambda 0)"]
