@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from safecl import stats as S
+from safecl.analysis import derived as DV
 from safecl.acting.policy import LAST, Policy, list_policies, load_policy
 
 EPISODES = 5
@@ -136,28 +137,22 @@ def normaliser_share(frame: pd.DataFrame, reps: int = 10_000, seed: int = 0) -> 
             "seeds": int(len(sums)), "forgetting": float(forgot["forgetting"].mean())}
 
 
+KIND = "forgetting"
+"""Its folder under ``<results>/derived/`` (:mod:`safecl.analysis.derived`)."""
+
+
 def derived_path(results: str | Path, run_dir: str | Path) -> Path:
     """Where the decomposition of ``run_dir`` (a folder under ``results``) is kept:
     ``<results>/derived/forgetting/<the run's path below results>.csv``."""
-    results, run_dir = Path(results), Path(run_dir)
-    return results / "derived" / "forgetting" / run_dir.relative_to(results).with_suffix(".csv")
+    return DV.derived_path(results, KIND, run_dir)
 
 
 def cached_decomposition(results: str | Path, run_dir: str | Path, compute: bool = False,
                          evaluate: Evaluator | None = None) -> pd.DataFrame | None:
     """The decomposition of ``run_dir`` from its CSV; with ``compute``, evaluated and written
     first where the CSV is missing. None when missing and not computed."""
-    path = derived_path(results, run_dir)
-    if path.exists():
-        return pd.read_csv(path)
-    if not compute:
-        return None
-    frame = decompose_run(run_dir, evaluate)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    frame.to_csv(tmp, index=False)
-    tmp.replace(path)
-    return frame
+    return DV.cached_frame(results, KIND, run_dir,
+                           (lambda: decompose_run(run_dir, evaluate)) if compute else None)
 
 
 def study_runs(profile: str, results) -> list:

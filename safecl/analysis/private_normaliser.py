@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from safecl.acting.evaluate import episode_seed
+from safecl.analysis import derived as DV
 from safecl.acting.policy import Policy, load_policy
 
 WARMUP_EPISODES = 50
@@ -121,26 +122,19 @@ def summary(frame: pd.DataFrame, last: int = LAST) -> dict[str, float]:
     return out
 
 
+KIND = "private-normaliser"
+"""Its folder under ``<results>/derived/`` (:mod:`safecl.analysis.derived`)."""
+
+
 def derived_path(results: str | Path, run_dir: str | Path) -> Path:
     """``<results>/derived/private-normaliser/<the run's path below results>.csv``."""
-    results, run_dir = Path(results), Path(run_dir)
-    return results / "derived" / "private-normaliser" / run_dir.relative_to(results).with_suffix(".csv")
+    return DV.derived_path(results, KIND, run_dir)
 
 
 def cached_replay(results: str | Path, run_dir: str | Path, compute: bool = False) -> pd.DataFrame | None:
     """The replay of ``run_dir`` from its CSV; with ``compute``, replayed and written first where
     the CSV is missing. None when missing and not computed."""
-    path = derived_path(results, run_dir)
-    if path.exists():
-        return pd.read_csv(path)
-    if not compute:
-        return None
-    frame = replay_run(run_dir)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    frame.to_csv(tmp, index=False)
-    tmp.replace(path)
-    return frame
+    return DV.cached_frame(results, KIND, run_dir, (lambda: replay_run(run_dir)) if compute else None)
 
 
 def control_folders(profile: str, results: str | Path) -> list[Path]:
