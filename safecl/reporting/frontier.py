@@ -48,16 +48,20 @@ def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], choice=None, c
     intervals as error bars, joined in lambda order and labelled with lambda; the other arms as
     grey lines without bars, for reference; ``control`` and ``choice`` ((arm, lambda)) ringed in
     every panel, and each agent of ``references`` (:func:`safecl.analysis.frontier.reference_table`)
-    a black cross with its bars; these named in the first panel's legend. Returns the figure."""
+    a black cross with its bars; these named in one legend, in the grid's empty place if it has
+    one. Two panels a row. Returns the figure."""
     import matplotlib.pyplot as plt
 
     arms = list(dict.fromkeys(table["arm"]))
-    fig, axes = plt.subplots(1, len(arms), figsize=(4.6 * len(arms) + 0.6, 5.2), sharex=True,
+    columns = min(2, len(arms))  # two panels a row: three in one row are too small on the page
+    rows = -(-len(arms) // columns)
+    fig, grid = plt.subplots(rows, columns, figsize=(5.2 * columns, 4.4 * rows), sharex=True,
                              sharey=True, squeeze=False)
+    panels, spare = grid.ravel()[: len(arms)], grid.ravel()[len(arms):]
     marks = [(control, "PPO (lambda 0)", "o"), (choice, "the rule's choice", "D")]
     if choice is not None and choice == control:
         marks = [(control, "PPO (lambda 0), the rule's choice", "o")]
-    for ax, arm in zip(axes[0], arms):
+    for ax, arm in zip(panels, arms):
         for other in arms:
             if other != arm:
                 rest = table[table["arm"] == other].sort_values("lambda")
@@ -83,10 +87,16 @@ def plot_frontier(table: pd.DataFrame, labels: Mapping[str, str], choice=None, c
                 _ring(ax, table, point, text, marker)
         ax.set_title(labels.get(arm, arm), fontsize=11, color=style["color"])
         ax.set_xlabel("plasticity: final return on back")
+        ax.xaxis.set_tick_params(labelbottom=True)  # a panel above an empty place has no axis below it
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("retention: final return on nominal")
-    if axes[0][0].get_legend_handles_labels()[0]:
-        axes[0][0].legend(loc="lower left", fontsize=9)
+    for ax in grid[:, 0]:
+        ax.set_ylabel("retention: final return on nominal")
+    handles, names = panels[0].get_legend_handles_labels()
+    for ax in spare:  # an empty place of the grid holds the legend
+        ax.axis("off")
+    if handles:
+        (spare[0] if len(spare) else panels[0]).legend(handles, names, loc="center" if len(spare) else "lower left",
+                                                       fontsize=10)
     fig.tight_layout()
     return fig
 

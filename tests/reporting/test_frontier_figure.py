@@ -57,3 +57,12 @@ def test_a_reference_agent_is_a_black_cross_in_every_panel_and_named_once():
         assert len(crosses) == 1 and list(crosses[0].get_xdata()) == [600.0]
         assert list(crosses[0].get_ydata()) == [800.0]
     assert sorted(t.get_text() for t in fig.axes[0].get_legend().get_texts()) == ["CPO", "PPO (lambda 0)"]
+
+
+def test_three_arms_take_two_rows_and_the_legend_takes_the_empty_place():
+    table = pd.concat([_table(), _table().query("arm == 'today'").assign(arm="normaliser-anchored-std-free")])
+    fig = plot_frontier(table, {}, control=("today", 0.0))
+    panels, spare = fig.axes[:3], fig.axes[3]
+    assert [ax.get_title() for ax in panels] == ["today", "normaliser-anchored", "normaliser-anchored-std-free"]
+    assert not spare.axison and [t.get_text() for t in spare.get_legend().get_texts()] == ["PPO (lambda 0)"]
+    assert all(ax.get_legend() is None for ax in panels)
