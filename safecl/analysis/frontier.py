@@ -63,6 +63,17 @@ def run_rows(specs: Sequence[RunSpec], results: str | Path) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=columns)
 
 
+def _seed_means(group: pd.DataFrame, quantities: Sequence[str]) -> dict:
+    """``seeds``, and per quantity its mean over ``group``'s rows (one a seed) with ``<q>_low`` /
+    ``<q>_high``, the seed bootstrap interval (:func:`safecl.stats.mean_interval`)."""
+    entry = {"seeds": int(group["seed"].nunique())}
+    for q in quantities:
+        values = group[q].to_numpy(dtype=float)
+        entry[q] = float(values.mean())
+        entry[f"{q}_low"], entry[f"{q}_high"] = S.mean_interval(values, min_seeds=MIN_SEEDS_FOR_INTERVAL)
+    return entry
+
+
 def point_table(rows: pd.DataFrame) -> pd.DataFrame:
     """Per (arm, lambda), in :data:`~safecl.studies.ewc_frontier.ARMS` order: the seeds, and per
     quantity its mean over seeds with ``<q>_low`` / ``<q>_high`` (the seed bootstrap interval,
@@ -72,12 +83,7 @@ def point_table(rows: pd.DataFrame) -> pd.DataFrame:
     out = []
     order = {name: i for i, name in enumerate(F.ARM_NAMES)}
     for (arm, lam), group in rows.groupby(["arm", "lambda"], sort=False):
-        entry = {"arm": arm, "lambda": lam, "seeds": int(group["seed"].nunique())}
-        for q in QUANTITIES:
-            values = group[q].to_numpy(dtype=float)
-            entry[q] = float(values.mean())
-            entry[f"{q}_low"], entry[f"{q}_high"] = S.mean_interval(
-                values, min_seeds=MIN_SEEDS_FOR_INTERVAL)
+        entry = {"arm": arm, "lambda": lam, **_seed_means(group, QUANTITIES)}
         decomposed = group.dropna(subset=["then", "now", "old_normaliser"])
         share = FG.normaliser_share(FG.combine(decomposed)) if len(decomposed) else None
         entry["normaliser_share"] = share["share"] if share else float("nan")
@@ -97,14 +103,8 @@ def reference_table(specs: Sequence[RunSpec], results: str | Path) -> pd.DataFra
     ``plasticity`` as the points have them, means over seeds with ``_low`` / ``_high`` intervals."""
     rows = pd.DataFrame([row for spec in specs if (row := F.reference_row(spec, results)) is not None],
                         columns=["agent", "seed", "retention", "plasticity"])
-    out = []
-    for agent, group in rows.groupby("agent", sort=False):
-        entry = {"agent": agent, "seeds": int(group["seed"].nunique())}
-        for q in ("retention", "plasticity"):
-            values = group[q].to_numpy(dtype=float)
-            entry[q] = float(values.mean())
-            entry[f"{q}_low"], entry[f"{q}_high"] = S.mean_interval(values, min_seeds=MIN_SEEDS_FOR_INTERVAL)
-        out.append(entry)
+    out = [{"agent": agent, **_seed_means(group, ("retention", "plasticity"))}
+           for agent, group in rows.groupby("agent", sort=False)]
     return pd.DataFrame(out, columns=["agent", "seeds", "retention", "retention_low", "retention_high",
                                       "plasticity", "plasticity_low", "plasticity_high"])
 

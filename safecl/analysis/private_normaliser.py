@@ -27,6 +27,7 @@ kept as ``<results>/derived/private-normaliser/<run>.csv``; :func:`summary` is p
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Sequence
 
@@ -94,7 +95,7 @@ def replay_run(run_dir: str | Path, warmup: int = WARMUP_EPISODES,
     from safecl.envs import make_env
 
     nominal, back = load_policy(run_dir, "visit0-nominal"), load_policy(run_dir, "visit1-back")
-    private_back = load_policy(run_dir, "visit1-back")
+    private_back = dataclasses.replace(back)  # its statistics are replaced, not written into
     seed = int(back.info.get("seed", 0))
     for k, policy in enumerate((nominal, private_back, back)):
         policy.seed(episode_seed(seed, TASK, 1_000_000 + k))
@@ -143,8 +144,7 @@ def control_folders(profile: str, results: str | Path) -> list[Path]:
     from safecl.runfolder import run_status
     from safecl.studies import ewc_frontier as EF
 
-    folders = [spec.folder(results) for spec in EF.frontier_runs(profile)
-               if EF.point_of(spec.config.to_dict()) == EF.CONTROL]
+    folders = [spec.folder(results) for spec in EF.control_specs(EF.frontier_runs(profile))]
     return [f for f in folders if f.is_dir() and run_status(f).get("state") == "finished"]
 
 

@@ -159,6 +159,11 @@ def frontier_runs(profile: str, seeds: Sequence[int] | None = None, **overrides)
     return specs + committed
 
 
+def control_specs(specs: Sequence[RunSpec]) -> list[RunSpec]:
+    """The runs of :data:`CONTROL` among ``specs`` (points of the study), one per seed."""
+    return [spec for spec in specs if point_of(spec.config.to_dict()) == CONTROL]
+
+
 def point_of(config: Mapping[str, Any]) -> tuple[str, float]:
     """(arm, lambda) of a run's config (a ``config.json`` dict); lambda 0 names the first arm
     whose settings it has."""
