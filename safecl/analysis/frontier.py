@@ -128,11 +128,12 @@ def _interval(row: pd.Series, q: str, digits: int = 0) -> str:
     return "" if low != low else f" [{low:.{digits}f}, {high:.{digits}f}]"
 
 
-def findings(table: pd.DataFrame, bar: float, labels: dict[str, str]) -> list[str]:
+def findings(table: pd.DataFrame, bar: float, labels: dict[str, str],
+             references: pd.DataFrame | None = None) -> list[str]:
     """What the frontier shows, one sentence per finding, each from ``table``
-    (:func:`point_table`) and the rule's plasticity ``bar``; ``labels`` names the arms. The
-    sentences say only what the points measured: where a point is missing, its sentence is left
-    out.
+    (:func:`point_table`) and the rule's plasticity ``bar``; ``labels`` names the arms and the
+    reference agents. The sentences say only what the points measured: where a point is
+    missing, its sentence is left out.
 
     1. Which arms keep PPO's plasticity, and up to which lambda (the largest eligible lambda of
        each arm, or none).
@@ -141,6 +142,9 @@ def findings(table: pd.DataFrame, bar: float, labels: dict[str, str]) -> list[st
        the log-std moves, and how far plasticity follows.
     4. The strong end: each arm's strongest point, its plasticity, retention and weight drift
        beside PPO's drift.
+    5. Each reference agent of ``references`` (:func:`reference_table`; CPO): its retention and
+       plasticity, whether it clears the bar, and how many of the points are above it on both
+       axes (a point dominates it) and below it on both (it dominates the point).
     """
     control = _point(table, *F.CONTROL)
     if control is None:
@@ -191,6 +195,13 @@ def findings(table: pd.DataFrame, bar: float, labels: dict[str, str]) -> list[st
     if ends:
         out.append(f"At each arm's strongest lambda (PPO's weights move "
                    f"{sig(control['weight_drift'], 2)} rms over the back visit): " + "; ".join(ends) + ".")
+    for _, ref in (references if references is not None else pd.DataFrame()).iterrows():
+        above = int(((table["retention"] > ref["retention"]) & (table["plasticity"] > ref["plasticity"])).sum())
+        below = int(((table["retention"] < ref["retention"]) & (table["plasticity"] < ref["plasticity"])).sum())
+        out.append(f"{labels.get(ref['agent'], ref['agent'])} on the same two tasks ({ref['seeds']:.0f} seeds) retains "
+                   f"{ref['retention']:.0f}{_interval(ref, 'retention')} and learns back to {ref['plasticity']:.0f}"
+                   f"{_interval(ref, 'plasticity')} ({'at or above' if ref['plasticity'] >= bar else 'below'} the bar); "
+                   f"{above} of the {len(table)} points are above it on both axes, {below} below it on both.")
     return out
 
 

@@ -129,14 +129,15 @@ def agent_runs(profile: str, choice: Sequence[Any] | None, results: str | Path,
                seeds: Sequence[int] | None = None, **overrides) -> list[RunSpec]:
     """The stage's runs in the order they train: HalfCheetah PPO+EWC, the Ant pilot, HalfCheetah
     Safe EWC, then (once :func:`pilot_verdict` says the pilot learns) Ant PPO+EWC on the other
-    seeds and Ant Safe EWC. None while the frontier has made no choice."""
+    seeds and Ant Safe EWC, each on those of ``seeds`` it has (the pilot too; its verdict reads
+    all of its seeds). None while the frontier has made no choice."""
     if choice is None:
         return []
     seeds = DEFAULT_SEEDS[profile] if seeds is None else tuple(seeds)
     settings = choice_settings(choice, "halfcheetah")
     ppo_ewc, safe_ewc = (_specs(profile, "halfcheetah", algo, seeds, settings, **overrides)
                          for algo in HALFCHEETAH_AGENTS)
-    pilot = pilot_runs(profile, choice, **overrides)
+    pilot = [spec for spec in pilot_runs(profile, choice, **overrides) if spec.config.seed in seeds]
     specs = ppo_ewc + pilot + safe_ewc
     verdict = pilot_verdict(profile, choice, results, **overrides)
     if verdict is not None and verdict["learns"]:

@@ -99,6 +99,20 @@ def test_the_findings_by_hand():
     assert "today at lambda = 1: plasticity 500" in ends and "normaliser-anchored-std-free at lambda = 1" in ends
 
 
+def test_the_findings_place_a_reference_agent_among_the_points_by_hand():
+    table = pd.DataFrame([
+        _point("today", 0.0, 900, 2000), _point("today", 0.1, 1000, 1850), _point("today", 1.0, 300, 500),
+    ])
+    references = pd.DataFrame([{"agent": "cpo", "seeds": 3, "retention": 400.0, "retention_low": 10.0,
+                                "retention_high": 800.0, "plasticity": 1700.0, "plasticity_low": 1600.0,
+                                "plasticity_high": 1800.0}])
+    *_, cpo = FR.findings(table, 1800.0, {**LABELS, "cpo": "CPO"}, references)
+    # 900/2000 and 1000/1850 beat (400, 1700) on both axes; 300/500 is below it on both
+    assert cpo.startswith("CPO on the same two tasks (3 seeds) retains 400 [10, 800] and learns back to 1700 [1600, 1800]")
+    assert "(below the bar)" in cpo and "2 of the 3 points are above it on both axes, 1 below it on both" in cpo
+    assert len(FR.findings(table, 1800.0, LABELS)) == len(FR.findings(table, 1800.0, LABELS, references)) - 1
+
+
 def test_the_findings_wait_for_the_control_and_leave_out_missing_arms():
     assert FR.findings(pd.DataFrame([_point("normaliser-anchored", 1.0, 1, 1)]), 0.0, LABELS) == []
     only_today = FR.findings(pd.DataFrame([_point("today", 0.0, 900, 2000)]), 1800.0, LABELS)

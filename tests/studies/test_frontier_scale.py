@@ -64,6 +64,16 @@ def test_ant_in_full_joins_only_once_the_pilot_learns(tmp_path, monkeypatch):
                for s in specs[13:])
 
 
+def test_seeds_select_the_pilots_runs_too(tmp_path, monkeypatch):
+    write_choice(tmp_path, make_choice("ewc-frontier", CHOICE, "r", (), {}))
+    monkeypatch.setattr(FS, "pilot_verdict", lambda *a, **k: {"learns": True})
+    specs = FS.agent_runs("paper", CHOICE, tmp_path, seeds=(1, 3))
+    assert [(s.config.robot, s.config.algo, s.config.seed) for s in specs] == [
+        ("halfcheetah", "ppo-ewc", 1), ("halfcheetah", "ppo-ewc", 3), ("ant", "ppo-ewc", 1),
+        ("halfcheetah", "safe-ewc", 1), ("halfcheetah", "safe-ewc", 3), ("ant", "ppo-ewc", 3),
+        ("ant", "safe-ewc", 1), ("ant", "safe-ewc", 3)]
+
+
 def test_a_runs_final_nominal_return_is_its_last_evaluation():
     import pandas as pd
 
