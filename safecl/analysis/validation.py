@@ -254,6 +254,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="override a config field of every run (repeatable)")
     parser.add_argument("--processes", type=int, default=2,
                         help="processes per run (default 2: one run uses both cores)")
+    parser.add_argument("--seeds-per-process", type=int, default=1, metavar="S",
+                        help="train up to S seeds of one robot and algorithm as one seed batch "
+                             "(safecl.training.seed_batch; one process each, --processes ignored; "
+                             "default 1: one run after another)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"results folder (default {DEFAULT_OUT})")
     args = parser.parse_args(argv)
     try:
@@ -264,6 +268,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(exc))
     if args.epochs < 1:
         parser.error("--epochs must be at least 1")
+    if args.seeds_per_process < 1:
+        parser.error("--seeds-per-process must be at least 1")
+    if args.seeds_per_process > 1:
+        configs = [cfg.replace(processes=None) for cfg in configs]
 
     from safecl.runfolder import run_status
     from safecl.training.train import train
@@ -277,20 +285,48 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, request_stop)
     signal.signal(signal.SIGINT, request_stop)
     out = Path(args.out)
-    for index, cfg in enumerate(configs, 1):
-        folder = run_folder(out, cfg)
-        done = run_status(folder)["epoch"]  # 0 without a status.json
-        label = f"[{index}/{len(configs)}] {cfg.robot} {cfg.algo} seed {cfg.seed}"
+    for index, batch in enumerate(validation_batches(configs, out, args.epochs, args.seeds_per_process), 1):
+        done = run_status(run_folder(out, batch[0]))["epoch"]  # 0 without a status.json
+        seeds = ", ".join(str(cfg.seed) for cfg in batch)
+        label = f"[{index}] {batch[0].robot} {batch[0].algo} seed{'s' if len(batch) > 1 else ''} {seeds}"
         if done >= args.epochs:
-            print(f"{label}: {done} epochs already in {folder}", flush=True)
+            print(f"{label}: {done} epochs already in {run_folder(out, batch[0])}", flush=True)
             continue
-        print(f"{label}: epochs {done + 1}-{args.epochs} into {folder}", flush=True)
-        train(cfg, folder, resume=done > 0, stop_after_epochs=args.epochs - done,
-              should_stop=lambda: stop["now"])
+        print(f"{label}: epochs {done + 1}-{args.epochs} into {out}"
+              + (", as one seed batch" if len(batch) > 1 else ""), flush=True)
+        if len(batch) == 1:
+            train(batch[0], run_folder(out, batch[0]), resume=done > 0, stop_after_epochs=args.epochs - done,
+                  should_stop=lambda: stop["now"])
+        else:
+            from safecl.training.seed_batch import train_seed_batch
+
+            train_seed_batch(batch, [run_folder(out, cfg) for cfg in batch], resume=done > 0,
+                             stop_after_epochs=args.epochs - done, should_stop=lambda: stop["now"])
         if stop["now"]:
             print("validation: stopped; rerun the same command to continue", flush=True)
             return 0
     return 0
+
+
+def validation_batches(configs: Sequence[TrainConfig], out: Path, epochs: int,
+                       seeds_per_process: int) -> list[list[TrainConfig]]:
+    """``configs`` in the order they train, in groups that train together: up to
+    ``seeds_per_process`` runs of one robot and algorithm whose folders hold the same number of
+    epochs (so that one ``stop_after_epochs`` ends them all at ``epochs``); one run a group at 1.
+    Finished runs are groups of their own (the caller skips them)."""
+    from safecl.runfolder import run_status
+
+    groups: list[list[TrainConfig]] = []
+    for cfg in configs:
+        done = min(run_status(run_folder(out, cfg))["epoch"], epochs)
+        last = groups[-1] if groups else None
+        if (last is not None and len(last) < seeds_per_process and done < epochs
+                and (last[0].robot, last[0].algo) == (cfg.robot, cfg.algo)
+                and min(run_status(run_folder(out, last[0]))["epoch"], epochs) == done):
+            last.append(cfg)
+        else:
+            groups.append([cfg])
+    return groups
 
 
 if __name__ == "__main__":

@@ -119,6 +119,24 @@ def test_runner_skips_done_runs_and_rejects_bad_values(tmp_path, capsys):
         V.main(["--set", "init=xavier", "--out", str(tmp_path)])
 
 
+def test_runner_batches_seeds_only_where_their_folders_hold_the_same_epochs(tmp_path):
+    from safecl.config import profile_config
+
+    cfgs = [profile_config("paper", robot="halfcheetah", algo=algo, seed=seed)
+            for algo in ("ppo", "cpo") for seed in range(4)]
+    for cfg, epochs in ((cfgs[1], 2), (cfgs[2], 2), (cfgs[3], 5)):  # ppo seeds 1, 2 part-way, 3 done
+        folder = V.run_folder(tmp_path, cfg)
+        folder.mkdir(parents=True)
+        (folder / "status.json").write_text(json.dumps({"state": "running", "epoch": epochs, "total_epochs": 400}))
+    groups = V.validation_batches(cfgs, tmp_path, epochs=5, seeds_per_process=3)
+    assert [[(c.algo, c.seed) for c in g] for g in groups] == [
+        [("ppo", 0)], [("ppo", 1), ("ppo", 2)], [("ppo", 3)],   # 0 fresh, 1-2 at epoch 2, 3 finished
+        [("cpo", 0), ("cpo", 1), ("cpo", 2)], [("cpo", 3)]]      # at most 3, never across algorithms
+    assert [len(g) for g in V.validation_batches(cfgs, tmp_path, 5, 1)] == [1] * 8
+    with pytest.raises(SystemExit):
+        V.main(["--seeds-per-process", "0", "--out", str(tmp_path)])
+
+
 def test_gap_table_tells_a_real_gap_from_chance():
     def runs(values):
         return [M.Run(progress=pd.DataFrame({V.QUANTITIES["return"][0]: [v] * 50,
