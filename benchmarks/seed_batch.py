@@ -60,6 +60,34 @@ def random_batch(agent, obs_dim: int, rows: int, seed: int) -> RolloutBatch:
     return RolloutBatch(obs, act, logp, adv_r, adv_c, ret_r, ret_c, mean_episode_cost=0.0)
 
 
+def step_flops(obs_dim: int, act_dim: int, hidden: tuple[int, ...], minibatch: int, rows: int) -> int:
+    """Floating-point operations of the matrix products of one PPO minibatch step, per seed.
+
+    Per network of layer sizes n_0 .. n_L on B rows (a multiply-add counted as 2): the forward
+    2 B sum_l n_{l-1} n_l, the weight gradients as much again, the input gradients of layers 2..L
+    2 B sum_{l>=2} n_{l-1} n_l; for the actor (output A) and both critics (output 1). Plus the
+    pass's KL forward of the actor over all ``rows``, shared out over the pass's minibatches
+    (ceil(rows / B) of them). Elementwise work (tanh, Adam, the surrogate) is not counted: the
+    rate this gives is what the step achieves on its matrix products, a lower bound of the
+    core's matrix rate it would need.
+    """
+    def products(sizes: list[int]) -> int:
+        return sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+    actor, critic = [obs_dim, *hidden, act_dim], [obs_dim, *hidden, 1]
+    per_network = lambda sizes: 2 * minibatch * (2 * products(sizes) + products(sizes[1:]))  # noqa: E731
+    kl_forward = 2 * rows * products(actor) / -(-rows // minibatch)
+    return int(per_network(actor) + 2 * per_network(critic) + kl_forward)
+
+
+def matmul_rate(size: int = 1024, repeats: int = 5) -> float:
+    """The core's matrix rate in GFLOP/s: a one-thread float32 ``size`` x ``size`` product, best of ``repeats``."""
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    a @ b
+    best = min(time_repeats(lambda: a @ b, repeats))
+    return 2 * size**3 / best / 1e9
+
+
 def time_repeats(run, repeats: int) -> list[float]:
     """Seconds of each of ``repeats`` calls of ``run``, after one untimed call (warm-up, compilation)."""
     run()
@@ -103,14 +131,15 @@ def bench_backend(cfg: TrainConfig, dims: tuple[int, int], seed_counts: list[int
     return out
 
 
-def format_table(results: dict) -> str:
-    """A Markdown table: backend, S, ms per step per seed (median [min, max]), ratio to the baseline."""
-    lines = ["| backend | seeds | ms per minibatch step per seed: median [min, max] | vs single-seed |",
-             "|---|---|---|---|"]
+def format_table(results: dict, flops: int) -> str:
+    """A Markdown table: backend, S, ms per step per seed (median [min, max]), ratio to the
+    baseline, and the matrix products' rate at the median (``flops`` per step, :func:`step_flops`)."""
+    lines = ["| backend | seeds | ms per minibatch step per seed: median [min, max] | vs single-seed "
+             "| matrix products, GFLOP/s |", "|---|---|---|---|---|"]
 
     def row(backend: str, label: str, s: dict, base: float) -> str:
         return (f"| {backend} | {label} | {1e3 * s['median_s']:.3f} [{1e3 * s['min_s']:.3f}, "
-                f"{1e3 * s['max_s']:.3f}] | {s['median_s'] / base:.2f}x |")
+                f"{1e3 * s['max_s']:.3f}] | {s['median_s'] / base:.2f}x | {flops / s['median_s'] / 1e9:.1f} |")
 
     for backend, r in results.items():
         base = r["single"]["median_s"]
@@ -144,10 +173,15 @@ def main() -> None:
     print(f"\n{args.robot} (obs {dims[0]}, act {dims[1]}), {args.algo}, 64-64, minibatch 64, "
           f"{args.rows} rows x {args.passes} passes, {args.repeats} repeats, one thread; load "
           f"average {load_start[0]:.1f} at the start, {os.getloadavg()[0]:.1f} at the end\n")
-    print(format_table(results))
+    flops = step_flops(*dims, tuple(base_cfg.hidden_sizes), base_cfg.minibatch_size, args.rows)
+    rate = matmul_rate()
+    print(format_table(results, flops))
+    print(f"\n{flops / 1e6:.2f} MFLOP of matrix products per minibatch step per seed; the core's one-thread "
+          f"1024 x 1024 float32 product runs at {rate:.1f} GFLOP/s")
     if args.json:
         doc = {"machine": machine_info(), "robot": args.robot, "algo": args.algo, "dims": dims,
                "rows": args.rows, "passes": args.passes, "repeats": args.repeats,
+               "flops_per_step": flops, "matmul_gflops": rate,
                "load_start": load_start, "load_end": os.getloadavg(), "results": results}
         Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
 
