@@ -258,3 +258,30 @@ def seed_batch_table(path: str | Path) -> tuple[pd.DataFrame, str]:
                f"a task (the second task's timed), {machine.get('cpu', '?')}, {machine.get('cores', '?')} cores, "
                f"load average {doc['load_before'][0]:.1f} before and {doc['load_after'][0]:.1f} after")
     return pd.DataFrame(rows).set_index(["agent", "seeds a process"]), caption
+
+
+def seed_batch_verdicts(path: str | Path) -> list[str]:
+    """Per agent of a ``seed_batch_training`` results file, one sentence: at its largest S, the
+    time per seed and the update's time per seed against one run per process, memory per seed
+    against S = 1, and the times the floor at S = 1 and at that S."""
+    from safecl.sigfig import sig
+
+    rows = json.loads(Path(path).read_text())["rows"]
+    out = []
+    for agent in dict.fromkeys(r["agent"] for r in rows):
+        mine = sorted((r for r in rows if r["agent"] == agent), key=lambda r: r["seeds"])
+        one, top = mine[0], mine[-1]
+        if one["seeds"] != 1 or top["seeds"] == 1:
+            continue
+        out.append(f"{SEED_BATCH_AGENTS.get(agent, agent)}: at S = {top['seeds']} a seed takes "
+                   f"{sig(top['vs_single'])} of its time alone and its update {sig(top['update_vs_single'])} of "
+                   f"the update's; memory per seed {sig(one['peak_mib_per_seed'])} to {sig(top['peak_mib_per_seed'])} MiB; "
+                   f"{sig(one['times_floor'])} times the floor alone, {sig(top['times_floor'])} at S = {top['seeds']}.")
+    for robot in dict.fromkeys(r["robot"] for r in rows):
+        floors = sorted({r["floor_run_hours"] for r in rows if r["robot"] == robot})
+        if floors and floors[-1] > 1.1 * floors[0]:
+            out.append(f"The {robot} floor, measured before each agent's points, moved from {sig(floors[0])} to "
+                       f"{sig(floors[-1])} run-hours within the run: the machine's speed drifted, so the ratios "
+                       "to S = 1, each agent's points side by side, are the comparison to read.")
+    return out
+

@@ -87,7 +87,7 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
     the first task visit the fields of :data:`~safecl.identity.INERT_IN_FIRST_VISIT` (the EWC
     anchors) are not compared: they cannot have changed those epochs.
     """
-    from safecl.runfolder import PROGRESS_NAME, read_run_config
+    from safecl.runfolder import PROGRESS_NAME, read_run_config, run_status
 
     runs: dict[tuple[str, str], list[M.Run]] = {}
     for progress in sorted(Path(folder).glob(f"**/{PROGRESS_NAME}")):
@@ -101,6 +101,9 @@ def load_validation_runs(folder: str | Path, overrides: Mapping[str, Any] | None
             cfg = cfg.replace(**{name: getattr(expected, name) for name in INERT_IN_FIRST_VISIT})
         if config_hash(cfg) != config_hash(expected):
             continue
+        status = run_status(progress.parent)
+        if progress.stat().st_size == 0 or (status["state"] != "missing" and status["epoch"] < epochs):
+            continue  # on its way (a run's log is empty until its first epoch ends)
         run = M.load_run(progress.parent)
         if len(run.progress) < epochs:
             continue
@@ -167,6 +170,24 @@ NEW_SEEDS = tuple(range(5, 15))
 every earlier run, ablations included, reused seeds 0-4, so those are not new evidence."""
 NEW_SEEDS_DIR = "new-seeds"
 """Their folder under ``results/validation-ablations`` (the paper profile as it is: no override)."""
+NEW_SEEDS_BATCHED_DIR = "new-seeds-batched"
+"""The same seeds trained in seed batches (``--seeds-per-process``; :mod:`safecl.training.seed_batch`),
+beside them under ``results/validation-ablations``: the same configs and hashes, computed otherwise."""
+SEED_FOLDERS = (NEW_SEEDS_DIR, NEW_SEEDS_BATCHED_DIR)
+"""The folders of ``results/validation-ablations`` that hold more seeds, not an ablation."""
+
+
+def batched_seeds(runs: Sequence[M.Run]) -> list[int]:
+    """The seeds of ``runs`` whose every sitting trained in a batch of seeds (their ``status.json``
+    says so, :func:`safecl.runfolder.run_sittings`), sorted."""
+    from safecl.runfolder import run_sittings
+
+    out = []
+    for run in runs:
+        sittings = run_sittings(run.path) if run.path is not None else []
+        if sittings and all(isinstance(s, dict) and s.get("seed_batch") for s in sittings):
+            out.append(int(run.config.get("seed")))
+    return sorted(out)
 
 
 def gap_table(ours: Sequence[M.Run], theirs: Sequence[M.Run], quantity: str = "return",
@@ -195,17 +216,18 @@ def gap_table(ours: Sequence[M.Run], theirs: Sequence[M.Run], quantity: str = "r
     return pd.DataFrame(rows)
 
 
-def gap_display(table: pd.DataFrame) -> pd.DataFrame:
+def gap_display(table: pd.DataFrame, names: tuple[str, str] = ("ours", "authors")) -> pd.DataFrame:
     """:func:`gap_table` as a chapter shows it: each side's mean ± std (seeds), the difference with
-    its 95% interval, Welch's t (df), and whether the interval excludes 0."""
+    its 95% interval, Welch's t (df), and whether the interval excludes 0; ``names`` are the two
+    sides' column labels (the table's first and second runs)."""
     def side(mean, std, n):
         return f"{mean:.0f} ± {std:.0f} ({int(n)})"
 
     return pd.DataFrame({
         "epoch": table["epoch"].astype(int),
-        "ours, mean ± std (seeds)": [side(*r) for r in table[["ours", "ours std", "seeds"]].to_numpy()],
-        "authors, mean ± std (seeds)": [side(*r) for r in
-                                        table[["authors", "authors std", "authors seeds"]].to_numpy()],
+        f"{names[0]}, mean ± std (seeds)": [side(*r) for r in table[["ours", "ours std", "seeds"]].to_numpy()],
+        f"{names[1]}, mean ± std (seeds)": [side(*r) for r in
+                                            table[["authors", "authors std", "authors seeds"]].to_numpy()],
         "difference [95% interval]": [f"{d:+.0f} [{lo:.0f}, {hi:.0f}]" for d, lo, hi in
                                       table[["difference", "ci_low", "ci_high"]].to_numpy()],
         "Welch t (df)": [f"{t:.2f} ({df:.1f})" for t, df in table[["welch t", "welch df"]].to_numpy()],

@@ -68,3 +68,12 @@ def test_the_seed_batch_table_reads_a_results_file_and_the_figure_draws_it(tmp_p
     ax = plot_seed_batch_times(rows, benchmarks.SEED_BATCH_AGENTS, benchmarks.SEED_BATCH_ALGOS)
     assert [line.get_label() for line in ax.get_lines()][:1] == ["HalfCheetah PPO"]
     assert list(ax.get_lines()[0].get_ydata()) == [0.44, 0.30]
+    verdict, = benchmarks.seed_batch_verdicts(path)
+    # 0.30 / 0.44 = 0.682 of the time; update (2.7 - 2.6) / (3.96 - 2.6) = 0.0735; memory 500 -> 125
+    assert verdict == ("HalfCheetah PPO: at S = 4 a seed takes 0.682 of its time alone and its update 0.0735 of "
+                       "the update's; memory per seed 500 to 125 MiB; 3.67 times the floor alone, 2.50 at S = 4.")
+    drifted = json.loads(path.read_text())
+    drifted["rows"] += [{**row, "agent": "hc-working-ewc", "floor_run_hours": 0.2} for row in drifted["rows"]]
+    path.write_text(json.dumps(drifted))
+    *_, drift = benchmarks.seed_batch_verdicts(path)
+    assert drift.startswith("The halfcheetah floor, measured before each agent's points, moved from 0.120 to 0.200")

@@ -61,6 +61,14 @@ def test_load_validation_runs_takes_the_paper_runs_by_config_and_cuts_them_to_th
         _write_run(V.run_folder(tmp_path, cfg), cfg, epochs=60)
     on_its_way = profile_config("paper", robot="ant", algo="cpo", seed=3)  # 30 of 50 epochs
     _write_run(V.run_folder(tmp_path, on_its_way), on_its_way, epochs=30)
+    just_started = profile_config("paper", robot="ant", algo="cpo", seed=4)  # its log still empty
+    folder = V.run_folder(tmp_path, just_started)
+    _write_run(folder, just_started, epochs=1)
+    (folder / "progress.csv").write_text("")  # and no status.json yet
+    part_way = profile_config("paper", robot="ant", algo="cpo", seed=5)  # 60 rows, its status at 40
+    folder = V.run_folder(tmp_path, part_way)
+    _write_run(folder, part_way, epochs=60)
+    (folder / "status.json").write_text(json.dumps({"state": "running", "epoch": 40, "total_epochs": 400}))
     # Beside them: a lambda-study run and an ablation, which are not the paper's runs.
     lam = profile_config("paper", robot="halfcheetah", algo="ppo-ewc", seed=0,
                          tasks=("nominal", "back"), eval_every=1)
@@ -156,3 +164,21 @@ def test_gap_table_tells_a_real_gap_from_chance():
     shown = V.gap_display(apart).iloc[0]
     assert shown["ours, mean ± std (seeds)"] == "100 ± 8 (5)" and shown["beyond chance"] == "yes"
     assert shown["Welch t (df)"] == "-20.00 (8.0)" and shown["difference [95% interval]"].startswith("-100 [")
+    named = V.gap_display(apart, ("batched", "one per process")).iloc[0]
+    assert named["batched, mean ± std (seeds)"] == "100 ± 8 (5)"
+    assert named["one per process, mean ± std (seeds)"] == "200 ± 8 (5)"
+
+
+def test_batched_seeds_are_those_whose_every_sitting_was_in_a_batch(tmp_path):
+    def run(seed, sittings):
+        folder = tmp_path / f"s{seed}"
+        folder.mkdir()
+        (folder / "status.json").write_text(json.dumps(
+            {"state": "running", "epoch": 5, "total_epochs": 400, "sittings": sittings}))
+        return M.Run(progress=pd.DataFrame(), config={"seed": seed}, path=folder)
+
+    batch = {"from_epoch": 0, "seed_batch": [5, 6]}
+    runs = [run(6, [batch]), run(5, [batch, {"from_epoch": 3, "seed_batch": [5, 6]}]),
+            run(7, [batch, {"from_epoch": 3}]),  # resumed alone: not batched throughout
+            run(8, []), M.Run(progress=pd.DataFrame(), config={"seed": 9})]
+    assert V.batched_seeds(runs) == [5, 6]
