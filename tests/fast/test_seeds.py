@@ -144,10 +144,11 @@ def test_each_seed_of_a_batch_of_three_takes_the_update_it_takes_alone():
     ("ppo-lag", "halfcheetah", {"target_kl": 0.017}), ("ppo-lag", "ant", {"target_kl": 0.02}),
     ("ppo-lag-ewc", "halfcheetah", {"target_kl": 0.03, "grad_clip": "joint", "max_grad_norm": 0.5}),
     ("ppo-ewc", "halfcheetah", {"target_kl": 0.017, "ewc_anchor": "live"}),
+    ("cppo-pid", "halfcheetah", {"target_kl": 0.017}),
 ])
 def test_seed_batches_of_the_ppo_family_take_each_seeds_own_update(algo, robot, overrides):
     """PPO, PPO+EWC, Safe EWC, PPO-Lagrangian (and with EWC, clipped jointly), at both robots'
-    sizes; live anchors (an EWC penalty without gradient) too. The seeds stop at different
+    sizes; live anchors (an EWC penalty without gradient) too; CPPO-PID (its PID multiplier). The seeds stop at different
     passes (8 at most)."""
     results_alone, results_together, alone, together = _alone_and_together(algo, robot, **overrides)
     _assert_same_updates(results_alone, results_together, alone, together)
