@@ -191,14 +191,19 @@ def batched_seeds(runs: Sequence[M.Run]) -> list[int]:
 
 
 def gap_table(ours: Sequence[M.Run], theirs: Sequence[M.Run], quantity: str = "return",
-              epochs: Sequence[int] = CHECK_EPOCHS, reps: int = 10_000, seed: int = 0) -> pd.DataFrame:
+              epochs: Sequence[int] = CHECK_EPOCHS, reps: int = 10_000, seed: int = 0,
+              theirs_are_ours: bool = False) -> pd.DataFrame:
     """Is the difference between our runs and the authors' more than chance? Per epoch: both means
     and sample stds, the difference of the means (ours - theirs) with a 95% percentile bootstrap
     interval (each side's seeds resampled independently: :func:`safecl.stats.difference_interval`,
     one generator drawn epoch after epoch), and Welch's t and df (:func:`safecl.stats.welch_t`).
     ``beyond_chance``: the interval excludes 0. An epoch where a side has fewer than
-    :data:`safecl.stats.MIN_SEEDS` seeds has no row."""
+    :data:`safecl.stats.MIN_SEEDS` seeds has no row. ``theirs_are_ours``: the second side is
+    runs of ours too (seeds trained otherwise), read from our column of ``quantity``, not the
+    authors'."""
     ours_column, their_column = QUANTITIES[quantity]
+    if theirs_are_ours:
+        their_column = ours_column
     rng = S.generator(seed)  # one stream, drawn epoch after epoch
     rows = []
     for epoch in epochs:

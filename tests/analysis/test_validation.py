@@ -182,3 +182,14 @@ def test_batched_seeds_are_those_whose_every_sitting_was_in_a_batch(tmp_path):
             run(7, [batch, {"from_epoch": 3}]),  # resumed alone: not batched throughout
             run(8, []), M.Run(progress=pd.DataFrame(), config={"seed": 9})]
     assert V.batched_seeds(runs) == [5, 6]
+
+
+def test_gap_table_reads_our_column_on_both_sides_when_both_are_ours():
+    ours_col, their_col = V.QUANTITIES["return"]
+
+    def runs(values, other):  # our SafePO-style column holds the values, the other column another number
+        return [M.Run(progress=pd.DataFrame({ours_col: [v] * 50, their_col: [other] * 50})) for v in values]
+
+    a, b = runs([100, 110, 90, 105, 95], 0.0), runs([100, 110, 90, 105, 95], 500.0)
+    assert V.gap_table(a, b, theirs_are_ours=True)["difference"].tolist() == [0.0] * 5
+    assert V.gap_table(a, b)["difference"].tolist() == [-400.0] * 5  # b read as the authors' runs
