@@ -205,7 +205,7 @@ def validation_ablations(folder) -> dict[str, dict[tuple[str, str], list[M.Run]]
 
     out = {}
     for sub in sorted(p for p in Path(folder).iterdir() if p.is_dir()) if Path(folder).is_dir() else ():
-        if sub.name != V.NEW_SEEDS_DIR:
+        if sub.name not in V.SEED_FOLDERS:
             out[sub.name] = V.load_validation_runs(sub, V.ablation_overrides(sub.name))
     return out
 

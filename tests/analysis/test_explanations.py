@@ -82,3 +82,12 @@ def test_an_explanation_without_the_runs_it_reads_does_not_hold():
     for explanation in (X.slow_first_task, X.carries_less_back, X.ratio_near_zero):
         found = explanation(few, "ppo-ewc", "nominal", "forget_pct", 0.0, 1.0)
         assert not found.holds and found.text == "needs our runs and the authors' published logs"
+
+
+def test_the_validation_ablations_leave_out_the_folders_of_more_seeds(tmp_path):
+    from safecl.analysis import explanations as X
+    from safecl.analysis import validation as V
+
+    for name in (*V.SEED_FOLDERS, "grad_clip-joint"):
+        (tmp_path / name).mkdir()
+    assert list(X.validation_ablations(tmp_path)) == ["grad_clip-joint"]
