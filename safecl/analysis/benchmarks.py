@@ -260,6 +260,40 @@ def seed_batch_table(path: str | Path) -> tuple[pd.DataFrame, str]:
     return pd.DataFrame(rows).set_index(["agent", "seeds a process"]), caption
 
 
+SEED_BATCH_AIMS = (
+    ("The update's time per seed, against one run per process", "update_vs_single", None, 0.4),
+    ("A HalfCheetah working PPO+EWC run's time per seed, against one run per process", "vs_single",
+     "hc-working-ewc", 0.55),
+    ("HalfCheetah PPO's time per seed, in times the single-core floor", "times_floor", "hc-ppo", 2.5),
+    ("Ant PPO's time per seed, against one run per process", "vs_single", "ant-ppo", 1.0),
+)
+"""The aims the seed batch was built to, set before it was built: (what, the results file's
+field, the agent it holds for or None for every agent, the most it may be at the largest S)."""
+
+
+def seed_batch_aims(path: str | Path) -> list[str]:
+    """Per aim of :data:`SEED_BATCH_AIMS`, one sentence: its bound, each agent's value at its
+    largest S in the results file, and whether every one of them meets the bound (aims whose
+    agent the file lacks are left out)."""
+    from safecl.sigfig import sig
+
+    rows = json.loads(Path(path).read_text())["rows"]
+    tops = {}
+    for r in rows:
+        if r["agent"] not in tops or r["seeds"] > tops[r["agent"]]["seeds"]:
+            tops[r["agent"]] = r
+    out = []
+    for what, field_name, agent, bound in SEED_BATCH_AIMS:
+        measured = [r for a, r in tops.items() if agent in (None, a) and r["seeds"] > 1]
+        if not measured:
+            continue
+        values = ", ".join(f"{SEED_BATCH_AGENTS.get(r['agent'], r['agent'])} {sig(r[field_name])} at "
+                           f"S = {r['seeds']}" for r in measured)
+        met = all(r[field_name] <= bound for r in measured)
+        out.append(f"{what}: at most {bound:g}; measured {values}: {'met' if met else 'not met'}.")
+    return out
+
+
 def seed_batch_verdicts(path: str | Path) -> list[str]:
     """Per agent of a ``seed_batch_training`` results file, one sentence: at its largest S, the
     time per seed and the update's time per seed against one run per process, memory per seed

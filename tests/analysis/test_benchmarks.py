@@ -72,6 +72,12 @@ def test_the_seed_batch_table_reads_a_results_file_and_the_figure_draws_it(tmp_p
     # 0.30 / 0.44 = 0.682 of the time; update (2.7 - 2.6) / (3.96 - 2.6) = 0.0735; memory 500 -> 125
     assert verdict == ("HalfCheetah PPO: at S = 4 a seed takes 0.682 of its time alone and its update 0.0735 of "
                        "the update's; memory per seed 500 to 125 MiB; 3.67 times the floor alone, 2.50 at S = 4.")
+    # the aims that name hc-ppo or every agent: the update 0.0735 <= 0.4, the floor 2.50 <= 2.5
+    assert benchmarks.seed_batch_aims(path) == [
+        "The update's time per seed, against one run per process: at most 0.4; measured HalfCheetah PPO "
+        "0.0735 at S = 4: met.",
+        "HalfCheetah PPO's time per seed, in times the single-core floor: at most 2.5; measured HalfCheetah PPO "
+        "2.50 at S = 4: met."]
     drifted = json.loads(path.read_text())
     drifted["rows"] += [{**row, "agent": "hc-working-ewc", "floor_run_hours": 0.2} for row in drifted["rows"]]
     path.write_text(json.dumps(drifted))
