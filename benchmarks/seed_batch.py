@@ -74,8 +74,10 @@ def step_flops(obs_dim: int, act_dim: int, hidden: tuple[int, ...], minibatch: i
     def products(sizes: list[int]) -> int:
         return sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
 
+    def per_network(sizes: list[int]) -> int:  # forward and weight gradients, then input gradients
+        return 2 * minibatch * (2 * products(sizes) + products(sizes[1:]))
+
     actor, critic = [obs_dim, *hidden, act_dim], [obs_dim, *hidden, 1]
-    per_network = lambda sizes: 2 * minibatch * (2 * products(sizes) + products(sizes[1:]))  # noqa: E731
     kl_forward = 2 * rows * products(actor) / -(-rows // minibatch)
     return int(per_network(actor) + 2 * per_network(critic) + kl_forward)
 

@@ -271,20 +271,25 @@ SEED_BATCH_AIMS = (
 field, the agent it holds for or None for every agent, the most it may be at the largest S)."""
 
 
+def _agent_ends(rows: list[dict]) -> dict[str, tuple[dict, dict]]:
+    """Per agent of a results file's rows, in their order: its rows at the smallest and the largest S."""
+    ends: dict[str, tuple[dict, dict]] = {}
+    for r in rows:
+        low, high = ends.get(r["agent"], (r, r))
+        ends[r["agent"]] = (r if r["seeds"] < low["seeds"] else low, r if r["seeds"] > high["seeds"] else high)
+    return ends
+
+
 def seed_batch_aims(path: str | Path) -> list[str]:
     """Per aim of :data:`SEED_BATCH_AIMS`, one sentence: its bound, each agent's value at its
     largest S in the results file, and whether every one of them meets the bound (aims whose
     agent the file lacks are left out)."""
     from safecl.sigfig import sig
 
-    rows = json.loads(Path(path).read_text())["rows"]
-    tops = {}
-    for r in rows:
-        if r["agent"] not in tops or r["seeds"] > tops[r["agent"]]["seeds"]:
-            tops[r["agent"]] = r
+    ends = _agent_ends(json.loads(Path(path).read_text())["rows"])
     out = []
     for what, field_name, agent, bound in SEED_BATCH_AIMS:
-        measured = [r for a, r in tops.items() if agent in (None, a) and r["seeds"] > 1]
+        measured = [top for a, (_, top) in ends.items() if agent in (None, a) and top["seeds"] > 1]
         if not measured:
             continue
         values = ", ".join(f"{SEED_BATCH_AGENTS.get(r['agent'], r['agent'])} {sig(r[field_name])} at "
@@ -302,9 +307,7 @@ def seed_batch_verdicts(path: str | Path) -> list[str]:
 
     rows = json.loads(Path(path).read_text())["rows"]
     out = []
-    for agent in dict.fromkeys(r["agent"] for r in rows):
-        mine = sorted((r for r in rows if r["agent"] == agent), key=lambda r: r["seeds"])
-        one, top = mine[0], mine[-1]
+    for agent, (one, top) in _agent_ends(rows).items():
         if one["seeds"] != 1 or top["seeds"] == 1:
             continue
         out.append(f"{SEED_BATCH_AGENTS.get(agent, agent)}: at S = {top['seeds']} a seed takes "

@@ -195,7 +195,7 @@ def findings(table: pd.DataFrame, bar: float, labels: dict[str, str],
     if ends:
         out.append(f"At each arm's strongest lambda (PPO's weights move "
                    f"{sig(control['weight_drift'], 2)} rms over the back visit): " + "; ".join(ends) + ".")
-    for _, ref in (references if references is not None else pd.DataFrame()).iterrows():
+    for _, ref in (() if references is None else references.iterrows()):
         above = int(((table["retention"] > ref["retention"]) & (table["plasticity"] > ref["plasticity"])).sum())
         below = int(((table["retention"] < ref["retention"]) & (table["plasticity"] < ref["plasticity"])).sum())
         out.append(f"{labels.get(ref['agent'], ref['agent'])} on the same two tasks ({ref['seeds']:.0f} seeds) retains "

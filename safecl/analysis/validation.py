@@ -313,22 +313,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, request_stop)
     out = Path(args.out)
     for index, batch in enumerate(validation_batches(configs, out, args.epochs, args.seeds_per_process), 1):
-        done = run_status(run_folder(out, batch[0]))["epoch"]  # 0 without a status.json
+        folders = [run_folder(out, cfg) for cfg in batch]
+        done = run_status(folders[0])["epoch"]  # 0 without a status.json; the batch's runs hold as many
         seeds = ", ".join(str(cfg.seed) for cfg in batch)
         label = f"[{index}] {batch[0].robot} {batch[0].algo} seed{'s' if len(batch) > 1 else ''} {seeds}"
         if done >= args.epochs:
-            print(f"{label}: {done} epochs already in {run_folder(out, batch[0])}", flush=True)
+            print(f"{label}: {done} epochs already in {folders[0]}", flush=True)
             continue
         print(f"{label}: epochs {done + 1}-{args.epochs} into {out}"
               + (", as one seed batch" if len(batch) > 1 else ""), flush=True)
+        options = dict(resume=done > 0, stop_after_epochs=args.epochs - done, should_stop=lambda: stop["now"])
         if len(batch) == 1:
-            train(batch[0], run_folder(out, batch[0]), resume=done > 0, stop_after_epochs=args.epochs - done,
-                  should_stop=lambda: stop["now"])
+            train(batch[0], folders[0], **options)
         else:
             from safecl.training.seed_batch import train_seed_batch
 
-            train_seed_batch(batch, [run_folder(out, cfg) for cfg in batch], resume=done > 0,
-                             stop_after_epochs=args.epochs - done, should_stop=lambda: stop["now"])
+            train_seed_batch(batch, folders, **options)
         if stop["now"]:
             print("validation: stopped; rerun the same command to continue", flush=True)
             return 0
@@ -344,15 +344,16 @@ def validation_batches(configs: Sequence[TrainConfig], out: Path, epochs: int,
     from safecl.runfolder import run_status
 
     groups: list[list[TrainConfig]] = []
+    group_done = 0  # the epochs the last group's runs hold
     for cfg in configs:
         done = min(run_status(run_folder(out, cfg))["epoch"], epochs)
         last = groups[-1] if groups else None
-        if (last is not None and len(last) < seeds_per_process and done < epochs
-                and (last[0].robot, last[0].algo) == (cfg.robot, cfg.algo)
-                and min(run_status(run_folder(out, last[0]))["epoch"], epochs) == done):
+        if (last is not None and len(last) < seeds_per_process and done < epochs and done == group_done
+                and (last[0].robot, last[0].algo) == (cfg.robot, cfg.algo)):
             last.append(cfg)
         else:
             groups.append([cfg])
+            group_done = done
     return groups
 
 
